@@ -1,0 +1,39 @@
+"""The record that describes one object variant of the catalog."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+CATEGORIES: tuple[str, ...] = ("fruit", "soda can", "food container", "spray bottle", "hardware")
+
+
+@dataclass(frozen=True)
+class VisualPart:
+    """One visual mesh of an object, with its colour (multi-colour objects have several)."""
+
+    mesh: Path
+    rgba: tuple[float, float, float, float]
+
+
+@dataclass(frozen=True)
+class ObjectAsset:
+    """One object variant.
+
+    Mesh frame convention: +z up, the object's resting face at z = 0, centred in x/y, so a body
+    placed at the table-top height rests on the table.
+    """
+
+    variant: str  # unique id, e.g. "apple_red_large"; also the folder name of its meshes
+    name: str  # what a person calls it, e.g. "apple", "coke can"
+    category: str  # one of CATEGORIES
+    color: str  # a colour word as it appears in a query, e.g. "red"
+    shape: str  # "round", "cylindrical", "rectangular", ...
+    size_cm: tuple[float, float, float]  # x, y, z extents of the visual mesh
+    mass_kg: float
+    friction: float  # sliding friction coefficient
+    nouns: tuple[str, ...]  # ways a query may name it; nouns[0] == name
+    category_nouns: tuple[str, ...]  # ways a query may name its category; [0] is the canonical noun
+    visual_parts: tuple[VisualPart, ...]
+    collision_meshes: tuple[Path, ...]  # convex parts
+    upright: bool = True  # rests on its base (a banana or a lying charger may be False)

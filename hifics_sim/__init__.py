@@ -1,0 +1,9 @@
+"""hifics-sim: a MuJoCo benchmark for referring grasp synthesis (HiFi-CS protocol, automatic SA/GA).
+
+Importing the package selects a headless OpenGL backend (``MUJOCO_GL=egl`` unless already set)
+and registers the Gymnasium environment ``HiFiCS-Grasp-v0``. It never imports torch.
+"""
+
+from hifics_sim import _gl  # noqa: F401  (must precede any mujoco import)
+
+__version__ = "0.1.0"

@@ -1,0 +1,149 @@
+"""Headless camera rendering: RGB, planar depth, per-object segmentation, intrinsics and pose.
+
+Camera convention (used everywhere in this project): ``camera_pose`` is the 4x4 world-from-camera
+transform in the OpenCV convention — camera +x points right in the image, +y down, +z forward
+along the optical axis. ``intrinsics`` K maps camera coordinates to pixels, ``(u, v, 1)^T ~ K p``,
+with ``u`` the column, ``v`` the row and pixel centres at integer coordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
+
+import mujoco  # noqa: E402
+
+from hifics_sim.robot import OBJECT_BODY_PREFIX  # noqa: E402
+
+EGL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
+# MuJoCo -> OpenCV camera axes: flip y (up -> down) and z (backward -> forward).
+_MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+
+Quality = Literal["fast", "high"]
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One camera's images and geometry. Arrays absent when not requested are None."""
+
+    rgb: np.ndarray | None  # (H, W, 3) uint8
+    depth: np.ndarray | None  # (H, W) float32 metres, planar z; 0 where nothing was hit
+    segmentation: np.ndarray | None  # (H, W) int32 scene-object index, -1 for background/robot/table
+    intrinsics: np.ndarray  # (3, 3) float64
+    camera_pose: np.ndarray  # (4, 4) float64 world-from-camera, OpenCV axes
+
+
+def camera_intrinsics(width: int, height: int, fovy_deg: float) -> np.ndarray:
+    """Pinhole K of a MuJoCo camera (square pixels, principal point at the image centre)."""
+    fy = 0.5 * height / np.tan(np.deg2rad(fovy_deg) / 2.0)
+    return np.array([[fy, 0.0, (width - 1) / 2.0], [0.0, fy, (height - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def camera_pose(data: mujoco.MjData, camera_id: int) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = data.cam_xmat[camera_id].reshape(3, 3) @ _MJ_TO_CV
+    pose[:3, 3] = data.cam_xpos[camera_id]
+    return pose
+
+
+def geom_object_index(model: mujoco.MjModel) -> np.ndarray:
+    """For every geom, the index of the scene object it belongs to (body ``obj{i:02d}``), else -1."""
+    body_object = np.full(model.nbody, -1, dtype=np.int32)
+    for body_id in range(model.nbody):
+        name = model.body(body_id).name
+        if name.startswith(OBJECT_BODY_PREFIX) and name[len(OBJECT_BODY_PREFIX) :].isdigit():
+            body_object[body_id] = int(name[len(OBJECT_BODY_PREFIX) :])
+    return body_object[model.geom_bodyid]
+
+
+class CameraRenderer:
+    """Renders named cameras of one model; reuses a single GL context for every modality.
+
+    ``quality="fast"`` (default) turns off shadows, reflections and multisampling — ~10x faster on
+    a software (llvmpipe) renderer; ``"high"`` turns them on for figures.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, quality: Quality = "fast") -> None:
+        if quality not in ("fast", "high"):
+            raise ValueError(f"quality must be 'fast' or 'high', got {quality!r}")
+        if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+            raise ValueError(
+                f"image {width}x{height} exceeds the model's offscreen buffer "
+                f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}; build the scene with a larger camera size"
+            )
+        self.model = model
+        self.width = width
+        self.height = height
+        model.vis.quality.offsamples = 4 if quality == "high" else 0
+        try:
+            self._renderer = mujoco.Renderer(model, height=height, width=width)
+        except Exception as error:  # mujoco raises several types when no GL context can be made
+            raise RuntimeError(
+                f"Could not create a headless OpenGL context (MUJOCO_GL={_gl.os.environ.get('MUJOCO_GL')}): {error}. "
+                f"On Debian/Ubuntu install the EGL stack: `apt-get install {EGL_PACKAGES}`, or set MUJOCO_GL=osmesa."
+            ) from error
+        flags = self._renderer.scene.flags
+        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality == "high"
+        flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality == "high"
+        self._option = mujoco.MjvOption()
+        # Visual geoms live in groups 0-2; collision hulls (group 3) and sites stay hidden.
+        self._option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
+        self._option.sitegroup[:] = [0, 0, 0, 0, 0, 0]
+        self._geom_object = geom_object_index(model)
+
+    def intrinsics(self, camera: str) -> np.ndarray:
+        return camera_intrinsics(self.width, self.height, float(self.model.camera(camera).fovy[0]))
+
+    def render(
+        self,
+        data: mujoco.MjData,
+        camera: str,
+        rgb: bool = True,
+        depth: bool = True,
+        segmentation: bool = True,
+    ) -> CameraFrame:
+        """Render the requested modalities of ``camera`` at the current state of ``data``."""
+        camera_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+        if camera_id < 0:
+            raise ValueError(f"unknown camera {camera!r}")
+        renderer = self._renderer
+        renderer.update_scene(data, camera=camera_id, scene_option=self._option)
+        rgb_image = depth_image = seg_image = None
+        if rgb:
+            rgb_image = renderer.render().copy()
+        if depth:
+            renderer.enable_depth_rendering()
+            depth_image = renderer.render().astype(np.float32)
+            renderer.disable_depth_rendering()
+            far = self.model.vis.map.zfar * self.model.stat.extent
+            depth_image[depth_image >= 0.999 * far] = 0.0
+        if segmentation:
+            renderer.enable_segmentation_rendering()
+            ids = renderer.render()
+            renderer.disable_segmentation_rendering()
+            geom_ids, obj_types = ids[..., 0], ids[..., 1]
+            seg_image = np.full(geom_ids.shape, -1, dtype=np.int32)
+            is_geom = (obj_types == mujoco.mjtObj.mjOBJ_GEOM) & (geom_ids >= 0)
+            seg_image[is_geom] = self._geom_object[geom_ids[is_geom]]
+        return CameraFrame(
+            rgb=rgb_image,
+            depth=depth_image,
+            segmentation=seg_image,
+            intrinsics=self.intrinsics(camera),
+            camera_pose=camera_pose(data, camera_id),
+        )
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> CameraRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

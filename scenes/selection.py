@@ -1,0 +1,95 @@
+"""Which catalog variants make up a level-L scene, and which of them is the target."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from assets.object_asset import CATEGORIES, ObjectAsset
+from scenes.attributes import SIZE_RATIO, volume_proxy
+
+# At levels >= 2 the target shares its name with a distractor this often (when its category has
+# a name with several variants), so that the MRQ needs 2-4 attributes as in the paper.
+NAME_SHARING_PROBABILITY = 2 / 3
+
+
+def choose_instances(
+    catalog: Sequence[ObjectAsset], level: int, rng: np.random.Generator, target_category: str | None = None
+) -> tuple[list[ObjectAsset], int]:
+    """``level`` distinct variants of each category (grouped by category in ``CATEGORIES`` order)
+    and the index of the target among them.
+
+    The target's category is drawn uniformly unless given. Within a category the variants are
+    chosen to differ pairwise in name, colour, shape or size (volume ratio >= ``SIZE_RATIO``)
+    whenever the catalog allows. At levels >= 2, with probability ``NAME_SHARING_PROBABILITY``
+    at least one distractor shares the target's name (e.g. a red and a green apple).
+    """
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 1:
+        raise ValueError(f"level must be an int >= 1, got {level!r}")
+    if target_category is not None and target_category not in CATEGORIES:
+        raise ValueError(f"target_category must be one of {CATEGORIES} or None, got {target_category!r}")
+    pools = {category: _distinct_variants(catalog, category) for category in CATEGORIES}
+    short = {category: len(pool) for category, pool in pools.items() if len(pool) < level}
+    if short:
+        raise ValueError(f"catalog must hold >= {level} variants per category for level {level}, has {short}")
+    if target_category is None:
+        target_category = CATEGORIES[int(rng.integers(len(CATEGORIES)))]
+
+    instances: list[ObjectAsset] = []
+    target_index = -1
+    for category in CATEGORIES:
+        if category == target_category:
+            group = _target_group(pools[category], level, rng)
+            # The target's slot is random so that placement order carries no hint of it.
+            slot = int(rng.integers(level))
+            group.insert(slot, group.pop(0))
+            target_index = len(instances) + slot
+        else:
+            group = _pick_distinguishable(pools[category], level, rng, chosen=[])
+        instances.extend(group)
+    return instances, target_index
+
+
+def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator) -> list[ObjectAsset]:
+    """The target's category group with the target first."""
+    if level >= 2 and rng.random() < NAME_SHARING_PROBABILITY:
+        shared_names = sorted({a.name for a in pool if sum(b.name == a.name for b in pool) >= 2})
+        if shared_names:
+            name = shared_names[int(rng.integers(len(shared_names)))]
+            same_name = [a for a in pool if a.name == name]
+            target = same_name[int(rng.integers(len(same_name)))]
+            group = [target]
+            group += _pick_distinguishable(same_name, 1, rng, chosen=group)
+            group += _pick_distinguishable(pool, level - 2, rng, chosen=group)
+            return group
+    return _pick_distinguishable(pool, level, rng, chosen=[])
+
+
+def _pick_distinguishable(
+    pool: list[ObjectAsset], count: int, rng: np.random.Generator, chosen: list[ObjectAsset]
+) -> list[ObjectAsset]:
+    """``count`` variants of ``pool`` not in ``chosen``, in random order, preferring ones that are
+    distinguishable from ``chosen`` and from each other."""
+    taken = {a.variant for a in chosen}
+    candidates = [pool[i] for i in rng.permutation(len(pool)) if pool[i].variant not in taken]
+    picks: list[ObjectAsset] = []
+    for candidate in candidates:
+        if len(picks) < count and all(_distinguishable(candidate, other) for other in chosen + picks):
+            picks.append(candidate)
+    for candidate in candidates:
+        if len(picks) < count and all(candidate.variant != p.variant for p in picks):
+            picks.append(candidate)
+    return picks
+
+
+def _distinguishable(a: ObjectAsset, b: ObjectAsset) -> bool:
+    if (a.name, a.color, a.shape) != (b.name, b.color, b.shape):
+        return True
+    volume_a, volume_b = volume_proxy(a), volume_proxy(b)
+    return max(volume_a, volume_b) >= SIZE_RATIO * min(volume_a, volume_b)
+
+
+def _distinct_variants(catalog: Sequence[ObjectAsset], category: str) -> list[ObjectAsset]:
+    by_variant = {a.variant: a for a in catalog if a.category == category}
+    return [by_variant[variant] for variant in sorted(by_variant)]
