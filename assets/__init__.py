@@ -1,8 +1,13 @@
 """Simulator assets: the Panda model files and the graspable object catalog."""
 
-from assets.catalog import add_object_body, catalog, get_asset
-from assets.object_asset import CATEGORIES, ObjectAsset, VisualPart
-from assets.panda import PandaAssetsError, panda_dir
+import os
+
+# Headless rendering needs the GL backend chosen before mujoco is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from assets.catalog import add_object_body, catalog, get_asset  # noqa: E402
+from assets.object_asset import CATEGORIES, ObjectAsset, VisualPart  # noqa: E402
+from assets.panda import PandaAssetsError, panda_dir  # noqa: E402
 
 __all__ = [
     "CATEGORIES",

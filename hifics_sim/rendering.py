@@ -95,6 +95,13 @@ class CameraRenderer:
         self._option.sitegroup[:] = [0, 0, 0, 0, 0, 0]
         self._geom_object = geom_object_index(model)
 
+    def set_geom_objects(self, geom_object: np.ndarray) -> None:
+        """Per geom, the scene-object index that segmentation reports (-1: not an object)."""
+        geom_object = np.asarray(geom_object, dtype=np.int32)
+        if geom_object.shape != (self.model.ngeom,):
+            raise ValueError(f"geom_object must have shape ({self.model.ngeom},), got {geom_object.shape}")
+        self._geom_object = geom_object
+
     def intrinsics(self, camera: str) -> np.ndarray:
         return camera_intrinsics(self.width, self.height, float(self.model.camera(camera).fovy[0]))
 

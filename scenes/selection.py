@@ -7,11 +7,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from assets.object_asset import CATEGORIES, ObjectAsset
-from scenes.attributes import SIZE_RATIO, volume_proxy
+from scenes.attributes import SIZE_RATIO, assign_attributes, volume_proxy
+from scenes.ladder import minimal_query_attributes
 
 # At levels >= 2 the target shares its name with a distractor this often (when its category has
 # a name with several variants), so that the MRQ needs 2-4 attributes as in the paper.
 NAME_SHARING_PROBABILITY = 2 / 3
+_GROUP_DRAWS = 20
 
 
 def choose_instances(
@@ -23,7 +25,10 @@ def choose_instances(
     The target's category is drawn uniformly unless given. Within a category the variants are
     chosen to differ pairwise in name, colour, shape or size (volume ratio >= ``SIZE_RATIO``)
     whenever the catalog allows. At levels >= 2, with probability ``NAME_SHARING_PROBABILITY``
-    at least one distractor shares the target's name (e.g. a red and a green apple).
+    at least one distractor shares the target's name (e.g. a red and a green apple). The target's
+    group is drawn so that the target has a unique description without its position whenever the
+    catalog allows, so (names being category-specific) ``query_ladder`` cannot fail on it whatever
+    the placement.
     """
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 1:
         raise ValueError(f"level must be an int >= 1, got {level!r}")
@@ -52,18 +57,23 @@ def choose_instances(
 
 
 def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator) -> list[ObjectAsset]:
-    """The target's category group with the target first."""
-    if level >= 2 and rng.random() < NAME_SHARING_PROBABILITY:
-        shared_names = sorted({a.name for a in pool if sum(b.name == a.name for b in pool) >= 2})
-        if shared_names:
-            name = shared_names[int(rng.integers(len(shared_names)))]
-            same_name = [a for a in pool if a.name == name]
-            target = same_name[int(rng.integers(len(same_name)))]
-            group = [target]
+    """The target's category group with the target first, redrawn (a bounded number of times) until
+    the target can be referred to without its position, so that no placement leaves it ambiguous."""
+    shared_names = sorted({a.name for a in pool if sum(b.name == a.name for b in pool) >= 2})
+    share_name = level >= 2 and bool(shared_names) and rng.random() < NAME_SHARING_PROBABILITY
+    group: list[ObjectAsset] = []
+    for _ in range(_GROUP_DRAWS):
+        if share_name:
+            same_name = [a for a in pool if a.name == shared_names[int(rng.integers(len(shared_names)))]]
+            group = [same_name[int(rng.integers(len(same_name)))]]
             group += _pick_distinguishable(same_name, 1, rng, chosen=group)
             group += _pick_distinguishable(pool, level - 2, rng, chosen=group)
-            return group
-    return _pick_distinguishable(pool, level, rng, chosen=[])
+        else:
+            group = _pick_distinguishable(pool, level, rng, chosen=[])
+        # Coincident positions: assign_attributes gives no instance a position.
+        if minimal_query_attributes(assign_attributes(group, np.zeros((level, 2))), 0) is not None:
+            break
+    return group
 
 
 def _pick_distinguishable(

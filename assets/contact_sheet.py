@@ -1,0 +1,94 @@
+"""A contact sheet of the object catalog: one labelled render per object, tiled into one image."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import cv2  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from assets.catalog import add_object_body, catalog  # noqa: E402
+from assets.object_asset import ObjectAsset  # noqa: E402
+
+SPACING = 0.5  # metres between objects, so that no neighbour enters a tile
+CHECKER_CM = 2.0  # floor squares, a scale reference in every tile
+LABEL_HEIGHT = 44
+HEADER_HEIGHT = 30
+
+
+def _scene(assets: list[ObjectAsset], columns: int) -> mujoco.MjSpec:
+    spec = mujoco.MjSpec()
+    spec.visual.headlight.ambient = (0.35, 0.35, 0.35)
+    spec.visual.headlight.diffuse = (0.45, 0.45, 0.45)
+    spec.add_texture(
+        name="checker",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=(0.86, 0.86, 0.84),
+        rgb2=(0.74, 0.74, 0.72),
+        width=64,
+        height=64,
+    )
+    # A builtin checker texture holds 2 x 2 squares; texuniform repeats it per metre.
+    spec.add_material(name="floor", texrepeat=(50.0 / CHECKER_CM, 50.0 / CHECKER_CM), texuniform=True).textures[
+        mujoco.mjtTextureRole.mjTEXROLE_RGB
+    ] = "checker"
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=(0.0, 0.0, 0.05), material="floor")
+    spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=(0.3, 0.5, -1.0), diffuse=(0.6,) * 3)
+    for index, asset in enumerate(assets):
+        row, column = divmod(index, columns)
+        add_object_body(spec.worldbody, asset, asset.variant, (column * SPACING, -row * SPACING, 0.0))
+    return spec
+
+
+def _label(tile: np.ndarray, asset: ObjectAsset) -> np.ndarray:
+    strip = np.full((LABEL_HEIGHT, tile.shape[1], 3), 255, np.uint8)
+    size = " x ".join(f"{v:.1f}" for v in asset.size_cm)
+    lines = (f"{asset.color} {asset.name}", f"{size} cm  {asset.mass_kg * 1000:.0f} g")
+    for k, text in enumerate(lines):
+        cv2.putText(strip, text, (4, 17 + 20 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return np.vstack([tile, strip])
+
+
+def render_contact_sheet(out_path: str | Path, image_size: int = 256, columns: int = 6) -> Path:
+    """Render every catalog object (name, colour, size, mass) into one PNG at ``out_path``; returns the path."""
+    if image_size < 64:
+        raise ValueError(f"image_size must be at least 64 pixels, got {image_size}")
+    if columns < 1:
+        raise ValueError(f"columns must be at least 1, got {columns}")
+    assets = catalog()
+    model = _scene(assets, columns).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.azimuth, camera.elevation = 225.0, -35.0  # from the front-left, looking down
+    tiles = []
+    with mujoco.Renderer(model, image_size, image_size) as renderer:
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+        for asset in assets:
+            centre = data.body(asset.variant).xpos.copy()
+            extents = np.asarray(asset.size_cm) / 100.0
+            centre[2] += extents[2] / 2
+            camera.lookat[:] = centre
+            camera.distance = 1.6 * float(np.linalg.norm(extents)) + 0.08
+            renderer.update_scene(data, camera)
+            tiles.append(_label(renderer.render(), asset))
+    rows = math.ceil(len(tiles) / columns)
+    blank = np.full_like(tiles[0], 255)
+    tiles += [blank] * (rows * columns - len(tiles))
+    grid = np.vstack([np.hstack(tiles[r * columns : (r + 1) * columns]) for r in range(rows)])
+    header = np.full((HEADER_HEIGHT, grid.shape[1], 3), 255, np.uint8)
+    title = f"hifics-sim object catalog: {len(assets)} objects, floor squares {CHECKER_CM:.0f} cm"
+    cv2.putText(header, title, (6, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    out = Path(out_path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(out), cv2.cvtColor(np.vstack([header, grid]), cv2.COLOR_RGB2BGR)):
+        raise ValueError(f"out_path {out} could not be written as an image")
+    return out

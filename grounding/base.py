@@ -1,0 +1,157 @@
+"""The ``Grounder`` interface, input checks shared by grounders, and the registry of grounders by name.
+
+Importing this module stays light (numpy only): grounders are registered as ``"module:attribute"``
+strings and imported only when ``load_grounder`` asks for them, so ``import grounding`` never pulls
+in torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+Camera = Mapping[str, np.ndarray]  # {"intrinsics": K (3, 3), "pose": world-from-camera (4, 4)}
+
+
+@runtime_checkable
+class Grounder(Protocol):
+    """Maps an RGB image and a referring query to a mask of the referred object.
+
+    ``predict`` returns an (H, W) bool mask at the resolution of ``rgb``; ``depth`` (H, W) float32
+    metres and ``camera`` (``{"intrinsics", "pose"}``) are there for grounders that use geometry and
+    may be ignored. ``predict_batch`` does the same for several images at once (faster for models
+    that batch).
+    """
+
+    def predict(
+        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> np.ndarray: ...
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+    ) -> list[np.ndarray]: ...
+
+
+class BaseGrounder:
+    """Convenience base: ``predict_batch`` as a loop over ``predict``; subclasses that batch override it."""
+
+    def predict(
+        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+    ) -> list[np.ndarray]:
+        depths, cameras = check_batch(rgbs, queries, depths, cameras)
+        return [self.predict(r, q, d, c) for r, q, d, c in zip(rgbs, queries, depths, cameras, strict=True)]
+
+
+def check_rgb(rgb: np.ndarray, name: str = "rgb") -> np.ndarray:
+    """Return ``rgb`` as an (H, W, 3) uint8 array, or raise ValueError saying what is wrong."""
+    array = np.asarray(rgb)
+    if array.ndim != 3 or array.shape[2] != 3 or array.shape[0] < 1 or array.shape[1] < 1:
+        raise ValueError(f"{name} must have shape (H, W, 3), got {array.shape}")
+    if array.dtype != np.uint8:
+        raise ValueError(f"{name} must be uint8 (0..255), got dtype {array.dtype}")
+    return array
+
+
+def check_query(query: str, name: str = "query") -> str:
+    if not isinstance(query, str) or not query.strip():
+        raise ValueError(f"{name} must be a non-empty string, got {query!r}")
+    return query
+
+
+def check_batch(
+    rgbs: Sequence[np.ndarray],
+    queries: Sequence[str],
+    depths: Sequence[np.ndarray | None] | None,
+    cameras: Sequence[Camera | None] | None,
+) -> tuple[Sequence[np.ndarray | None], Sequence[Camera | None]]:
+    """Check that the batch arguments have one entry per image; return depths/cameras with None filled in."""
+    n = len(rgbs)
+    if isinstance(queries, str) or len(queries) != n:
+        raise ValueError(f"queries must be a sequence of {n} strings (one per image), got {queries!r}")
+    depths = [None] * n if depths is None else depths
+    cameras = [None] * n if cameras is None else cameras
+    if len(depths) != n:
+        raise ValueError(f"depths must have one entry per image ({n}), got {len(depths)}")
+    if len(cameras) != n:
+        raise ValueError(f"cameras must have one entry per image ({n}), got {len(cameras)}")
+    return depths, cameras
+
+
+# name -> factory, or "module:attribute" (imported on first use); see load_grounder.
+_REGISTRY: dict[str, Callable[..., Grounder] | str] = {
+    "oracle": "grounding.oracle:OracleGrounder",
+    "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
+}
+
+
+def register_grounder(name: str, factory: Callable[..., Grounder] | str, *, overwrite: bool = False) -> None:
+    """Register ``factory`` (a callable returning a Grounder, or ``"module:attribute"``) under ``name``."""
+    if not isinstance(name, str) or not name or ":" in name:
+        raise ValueError(f"grounder name must be a non-empty string without ':', got {name!r}")
+    if not (callable(factory) or (isinstance(factory, str) and ":" in factory)):
+        raise ValueError(f"factory for {name!r} must be callable or 'module:attribute', got {factory!r}")
+    if name in _REGISTRY and not overwrite:
+        raise ValueError(f"grounder {name!r} is already registered (pass overwrite=True to replace it)")
+    _REGISTRY[name] = factory
+
+
+def available_grounders() -> tuple[str, ...]:
+    """The registered grounder names, sorted."""
+    return tuple(sorted(_REGISTRY))
+
+
+def load_grounder(name: str, **kwargs: Any) -> Grounder:
+    """Build the grounder registered as ``name``, or a plug-in given as ``"package.module:ClassName"``.
+
+    ``kwargs`` go to the factory (e.g. ``load_grounder("hifics", checkpoint="model.safetensors")``).
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"grounder name must be a non-empty string, got {name!r}")
+    if name in _REGISTRY:
+        factory = _REGISTRY[name]
+    elif ":" in name:
+        factory = name
+    else:
+        raise ValueError(
+            f"unknown grounder {name!r}; known: {', '.join(available_grounders())} "
+            "(or give a plug-in as 'package.module:ClassName')"
+        )
+    if isinstance(factory, str):
+        factory = _import_attribute(factory)
+    grounder = factory(**kwargs)
+    if not isinstance(grounder, Grounder):
+        raise ValueError(f"{name!r} built a {type(grounder).__name__}, which lacks predict/predict_batch")
+    return grounder
+
+
+def _import_attribute(spec: str) -> Callable[..., Grounder]:
+    module_name, _, attribute_path = spec.partition(":")
+    if not module_name or not attribute_path:
+        raise ValueError(f"plug-in must look like 'package.module:ClassName', got {spec!r}")
+    try:
+        target: Any = importlib.import_module(module_name)
+    except ImportError as error:
+        raise ValueError(f"cannot import module {module_name!r} of plug-in {spec!r}: {error}") from error
+    for part in attribute_path.split("."):
+        if not hasattr(target, part):
+            raise ValueError(f"plug-in {spec!r}: {target!r} has no attribute {part!r}")
+        target = getattr(target, part)
+    if not callable(target):
+        raise ValueError(f"plug-in {spec!r} is not callable")
+    return target

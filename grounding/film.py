@@ -1,0 +1,92 @@
+"""The trainable HiFi-CS decoder: hierarchical FiLM fusion of CLIP activations with the text embedding.
+
+Following the paper (Sec. 3) and its public code (CLIPSeg-derived ``CLIPDensePredT`` with
+``extended_film``): for decoder block i = 1..K, with P_i the i-th chosen vision activation reduced to
+D channels, taken deepest first,
+
+    D_1 = alpha_1(Q) * P_1 + beta_1(Q)
+    D_i = alpha_i(Q) * (P_i + T_{i-1}(D_{i-1})) + beta_i(Q)
+
+where alpha_i, beta_i are linear maps of the text embedding Q and T_i is the i-th decoder transformer
+block; the output T_K(D_K) loses its class token, is laid out on the patch grid and a transposed
+convolution (kernel = stride = patch size) brings it to the input resolution as one logit per pixel.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class FiLM(nn.Module):
+    """Feature-wise linear modulation ``alpha(q) * x + beta(q)`` (one linear map each, as the public code)."""
+
+    def __init__(self, cond_dim: int, dim: int):
+        super().__init__()
+        self.alpha = nn.Linear(cond_dim, dim)
+        self.beta = nn.Linear(cond_dim, dim)
+
+    def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        # x: (B, L, D) tokens, cond: (B, C) text embedding, broadcast over the tokens.
+        return self.alpha(cond)[:, None, :] * x + self.beta(cond)[:, None, :]
+
+
+class HiFiCSDecoder(nn.Module):
+    """Decoder over K activations of width ``vision_width`` (class token first) and a ``text_dim`` embedding."""
+
+    def __init__(
+        self,
+        vision_width: int,
+        text_dim: int,
+        num_layers: int,
+        patch_size: int,
+        reduce_dim: int = 64,
+        n_heads: int = 4,
+        ff_dim: int = 2048,
+        dropout: float = 0.1,
+    ):
+        super().__init__()
+        for name, value in (
+            ("vision_width", vision_width),
+            ("text_dim", text_dim),
+            ("num_layers", num_layers),
+            ("patch_size", patch_size),
+            ("reduce_dim", reduce_dim),
+            ("n_heads", n_heads),
+            ("ff_dim", ff_dim),
+        ):
+            if not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        if reduce_dim % n_heads:
+            raise ValueError(f"reduce_dim ({reduce_dim}) must be divisible by n_heads ({n_heads})")
+        if not 0.0 <= dropout < 1.0:
+            raise ValueError(f"dropout must be in [0, 1), got {dropout}")
+        self.reduces = nn.ModuleList(nn.Linear(vision_width, reduce_dim) for _ in range(num_layers))
+        self.films = nn.ModuleList(FiLM(text_dim, reduce_dim) for _ in range(num_layers))
+        # The public code uses torch's default encoder layer (post-norm, ReLU, 2048-wide MLP).
+        self.blocks = nn.ModuleList(
+            nn.TransformerEncoderLayer(reduce_dim, n_heads, ff_dim, dropout, batch_first=True)
+            for _ in range(num_layers)
+        )
+        self.upsample = nn.ConvTranspose2d(reduce_dim, 1, patch_size, stride=patch_size)
+
+    def forward(self, activations: torch.Tensor, text: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+        """Logits (B, 1, grid_h * patch, grid_w * patch) from activations (B, K, 1 + grid_h * grid_w, W).
+
+        ``activations[:, k]`` is the k-th extracted vision block in network order (shallow to deep).
+        """
+        num_layers = len(self.blocks)
+        batch, k, tokens, _ = activations.shape
+        if k != num_layers or tokens != 1 + grid[0] * grid[1]:
+            raise ValueError(
+                f"activations must be (B, {num_layers}, {1 + grid[0] * grid[1]}, W), got {tuple(activations.shape)}"
+            )
+        if text.shape[0] != batch:
+            raise ValueError(f"text must have one embedding per image ({batch}), got {tuple(text.shape)}")
+        x = None
+        for i, (reduce, film, block) in enumerate(zip(self.reduces, self.films, self.blocks, strict=True)):
+            projection = reduce(activations[:, num_layers - 1 - i])  # deepest first, as the public code
+            x = film(projection if x is None else projection + x, text)
+            x = block(x)
+        patches = x[:, 1:].transpose(1, 2).reshape(batch, -1, grid[0], grid[1])
+        return self.upsample(patches)

@@ -1,0 +1,374 @@
+"""HiFi-CS: a frozen open_clip ViT (image and text towers) with the hierarchical-FiLM decoder of ``film.py``.
+
+``HiFiCS.from_open_clip`` builds it on any open_clip ViT: a built-in architecture name, one registered
+with ``open_clip.add_model_config``, or a config dict (``model_cfg``, registered here). Weights come
+from an open_clip tag (downloaded the normal open_clip way), a local checkpoint file, or nowhere
+(random init, for tests and for training a backbone from scratch).
+
+``HiFiCS.save`` writes one safetensors file: the decoder (and, on request, the backbone) with the
+whole build recipe (``HiFiCSConfig``) in the file's metadata, so ``HiFiCS.load`` rebuilds the model
+without network when the backbone is inside the file. ``HiFiCSGrounder`` wraps a model as a Grounder.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+import open_clip
+import torch
+import torch.nn.functional as F
+from safetensors import safe_open
+from safetensors.torch import save_file
+from torch import nn
+
+from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.film import HiFiCSDecoder
+
+_METADATA_KEY = "hifics_config"
+
+
+@dataclass(frozen=True)
+class HiFiCSConfig:
+    """Everything needed to rebuild a HiFiCS model (stored in its checkpoint)."""
+
+    arch: str  # open_clip model name
+    open_clip_config: dict  # the open_clip model config registered under ``arch``
+    pretrained: str | None  # open_clip tag or checkpoint path of the backbone; None = random init
+    quick_gelu: bool  # forced QuickGELU (OpenAI weights on a non-quickgelu config)
+    extract_layers: tuple[int, ...]  # 0-based vision block indices, increasing (the public code's indexing)
+    reduce_dim: int  # D
+    n_heads: int
+    ff_dim: int
+    dropout: float
+    input_size: int  # square model input, a multiple of the patch size
+    mean: tuple[float, float, float]  # CLIP normalisation
+    std: tuple[float, float, float]
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> HiFiCSConfig:
+        data = json.loads(text)
+        expected = {f.name for f in fields(cls)}
+        if set(data) != expected:
+            raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
+        for key in ("extract_layers", "mean", "std"):
+            data[key] = tuple(data[key])
+        return cls(**data)
+
+
+def register_open_clip_config(arch: str, model_cfg: dict) -> None:
+    """Make ``model_cfg`` known to open_clip as ``arch`` (via ``open_clip.add_model_config``).
+
+    A no-op when ``arch`` already has this config; a ValueError when it has another one.
+    """
+    if not isinstance(model_cfg, dict) or not {"embed_dim", "vision_cfg", "text_cfg"} <= set(model_cfg):
+        raise ValueError("model_cfg must be an open_clip config dict with embed_dim, vision_cfg and text_cfg")
+    existing = open_clip.get_model_config(arch)
+    if existing is not None:
+        if existing != model_cfg:
+            raise ValueError(f"open_clip already has a different config named {arch!r}; choose another arch name")
+        return
+    text = json.dumps(model_cfg, sort_keys=True)
+    folder = Path(tempfile.gettempdir()) / "hifics_sim_open_clip" / hashlib.sha1(text.encode()).hexdigest()[:16]
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{arch}.json"
+    temporary = folder / f".{arch}.{os.getpid()}.tmp"
+    temporary.write_text(text)
+    os.replace(temporary, path)
+    open_clip.add_model_config(path)
+
+
+def _create_clip(arch: str, pretrained: str | None, input_size: int, quick_gelu: bool, device: str) -> nn.Module:
+    if open_clip.get_model_config(arch) is None:
+        raise ValueError(
+            f"open_clip has no architecture {arch!r}; pick one of open_clip.list_models(), or pass "
+            "model_cfg={...} (or register a config file with open_clip.add_model_config)"
+        )
+    tags = open_clip.list_pretrained_tags_by_model(arch)
+    if pretrained is not None and pretrained not in tags and not Path(pretrained).is_file():
+        raise ValueError(
+            f"pretrained={pretrained!r} for arch {arch!r} is neither an open_clip tag (known: {tags}) "
+            "nor an existing checkpoint file"
+        )
+    try:
+        return open_clip.create_model(
+            arch, pretrained=pretrained, force_image_size=input_size, force_quick_gelu=quick_gelu, device=device
+        )
+    except (RuntimeError, OSError) as error:
+        raise RuntimeError(
+            f"could not load the open_clip weights for arch {arch!r}, pretrained tag {pretrained!r}: {error}\n"
+            "Offline? Fetch the checkpoint on a machine with network access (open_clip keeps it in the Hugging "
+            "Face cache, e.g. open_clip_pytorch_model.bin or open_clip_model.safetensors) and pass its local "
+            "path instead of the tag: pretrained='/path/to/checkpoint' (train-grounder --pretrained PATH)."
+        ) from error
+
+
+class HiFiCS(nn.Module):
+    """Frozen open_clip towers + trainable ``HiFiCSDecoder``; ``forward`` gives per-pixel logits."""
+
+    def __init__(self, clip_model: nn.Module, tokenizer, config: HiFiCSConfig):
+        super().__init__()
+        visual = getattr(clip_model, "visual", None)
+        if not isinstance(visual, open_clip.transformer.VisionTransformer):
+            raise ValueError(f"HiFi-CS needs an open_clip ViT image tower; {config.arch!r} has {type(visual).__name__}")
+        depth = len(visual.transformer.resblocks)
+        layers = config.extract_layers
+        if not layers or list(layers) != sorted(set(layers)) or layers[0] < 0 or layers[-1] >= depth:
+            raise ValueError(
+                f"extract_layers must be increasing 0-based block indices in [0, {depth - 1}] for {config.arch!r}, "
+                f"got {layers}"
+            )
+        patch = visual.patch_size[0]
+        if visual.patch_size[0] != visual.patch_size[1] or config.input_size % patch:
+            raise ValueError(f"input_size must be a multiple of the patch size {visual.patch_size}, got {config.input_size}")
+        self.config = config
+        self.clip = clip_model
+        self.tokenizer = tokenizer
+        for parameter in self.clip.parameters():
+            parameter.requires_grad_(False)
+        self.clip.eval()
+        self.grid = (config.input_size // patch, config.input_size // patch)
+        self.decoder = HiFiCSDecoder(
+            vision_width=visual.transformer.width,
+            text_dim=int(config.open_clip_config["embed_dim"]),
+            num_layers=len(layers),
+            patch_size=patch,
+            reduce_dim=config.reduce_dim,
+            n_heads=config.n_heads,
+            ff_dim=config.ff_dim,
+            dropout=config.dropout,
+        )
+        self.register_buffer("mean", torch.tensor(config.mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(config.std).view(1, 3, 1, 1), persistent=False)
+
+    @classmethod
+    def from_open_clip(
+        cls,
+        arch: str,
+        pretrained: str | None = None,
+        extract_layers: Sequence[int] = (1, 3, 5, 7, 9),
+        reduce_dim: int = 64,
+        *,
+        model_cfg: dict | None = None,
+        input_size: int = 352,
+        n_heads: int = 4,
+        ff_dim: int = 2048,
+        dropout: float = 0.1,
+        seed: int = 0,
+        device: str = "cpu",
+    ) -> HiFiCS:
+        """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
+
+        ``pretrained``: an open_clip tag (e.g. ``"openai"``), a local checkpoint path, or None for a
+        random-init backbone. ``seed`` fixes the decoder's (and a random backbone's) initial weights.
+        For a local OpenAI checkpoint use a ``-quickgelu`` arch; with the ``openai`` tag QuickGELU is set
+        automatically.
+        """
+        if model_cfg is not None:
+            register_open_clip_config(arch, model_cfg)
+        quick_gelu = False
+        if pretrained is not None and not Path(pretrained).is_file():
+            quick_gelu = bool(open_clip.get_pretrained_cfg(arch, pretrained).get("quick_gelu", False))
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(seed)
+            clip_model = _create_clip(arch, pretrained, input_size, quick_gelu, device)
+            preprocess = open_clip.get_model_preprocess_cfg(clip_model)
+            config = HiFiCSConfig(
+                arch=arch,
+                open_clip_config=open_clip.get_model_config(arch),
+                pretrained=pretrained,
+                quick_gelu=quick_gelu,
+                extract_layers=tuple(int(i) for i in extract_layers),
+                reduce_dim=reduce_dim,
+                n_heads=n_heads,
+                ff_dim=ff_dim,
+                dropout=dropout,
+                input_size=input_size,
+                mean=tuple(float(v) for v in preprocess["mean"]),
+                std=tuple(float(v) for v in preprocess["std"]),
+            )
+            model = cls(clip_model, open_clip.get_tokenizer(arch), config)
+        return model.to(device)
+
+    @property
+    def device(self) -> torch.device:
+        return self.mean.device
+
+    def train(self, mode: bool = True) -> HiFiCS:
+        super().train(mode)
+        self.clip.eval()  # the backbone stays frozen, dropout-free
+        return self
+
+    def preprocess(self, rgbs: Sequence[np.ndarray]) -> torch.Tensor:
+        """(B, 3, S, S) normalised model input from (H, W, 3) uint8 images of any size (aspect not kept)."""
+        size = (self.config.input_size, self.config.input_size)
+        batch = []
+        for i, rgb in enumerate(rgbs):
+            image = torch.from_numpy(np.ascontiguousarray(check_rgb(rgb, f"rgbs[{i}]"))).to(self.device)
+            image = image.permute(2, 0, 1)[None].float() / 255.0
+            if image.shape[2:] != size:
+                image = F.interpolate(image, size=size, mode="bilinear", align_corners=False, antialias=True)
+            batch.append(image)
+        return (torch.cat(batch) - self.mean) / self.std
+
+    @torch.no_grad()
+    def encode_image(self, images: torch.Tensor) -> torch.Tensor:
+        """Activations (B, K, 1 + N, W) of the extract_layers blocks (class token first) for model input."""
+        out = self.clip.visual.forward_intermediates(
+            images,
+            indices=list(self.config.extract_layers),
+            stop_early=True,
+            intermediates_only=True,
+            output_fmt="NLC",
+            output_extra_tokens=True,
+        )
+        blocks = [
+            torch.cat([prefix, tokens], dim=1)
+            for prefix, tokens in zip(out["image_intermediates_prefix"], out["image_intermediates"], strict=True)
+        ]
+        return torch.stack(blocks, dim=1)
+
+    @torch.no_grad()
+    def encode_text(self, texts: Sequence[str]) -> torch.Tensor:
+        """Text embeddings (B, embed_dim), unnormalised as in the public code."""
+        if isinstance(texts, str):
+            raise ValueError("texts must be a sequence of strings, not one string")
+        for i, text in enumerate(texts):
+            check_query(text, f"texts[{i}]")
+        return self.clip.encode_text(self.tokenizer(list(texts)).to(self.device)).float()
+
+    def decode(self, activations: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
+        """Logits (B, 1, S, S) from ``encode_image`` activations and ``encode_text`` embeddings."""
+        return self.decoder(activations.float(), text.float(), self.grid)
+
+    def forward(self, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
+        return self.decode(self.encode_image(images), self.encode_text(texts))
+
+    def backbone_fingerprint(self) -> str:
+        """A digest of the frozen backbone's weights and of what is extracted (keys feature caches)."""
+        digest = hashlib.blake2b(digest_size=16)
+        digest.update(json.dumps([self.config.extract_layers, self.config.input_size]).encode())
+        for key, tensor in sorted(self.clip.state_dict().items()):
+            digest.update(key.encode())
+            digest.update(tensor.detach().cpu().contiguous().view(torch.uint8).numpy().tobytes())
+        return digest.hexdigest()
+
+    def save(self, path: str | Path, include_backbone: bool = False, half: bool = False) -> Path:
+        """Write a ``.safetensors`` checkpoint: decoder weights (+ backbone) and the config as metadata.
+
+        ``half`` stores float16 weights (loaded back as float32). Without ``include_backbone`` the file
+        refers to ``config.pretrained`` for the backbone, so a random-init backbone must be included.
+        """
+        path = Path(path)
+        if path.suffix != ".safetensors":
+            raise ValueError(f"checkpoint path must end in .safetensors, got {path}")
+        if not include_backbone and self.config.pretrained is None:
+            raise ValueError("this model's backbone is randomly initialised: save it with include_backbone=True")
+        tensors = {f"decoder.{k}": v for k, v in self.decoder.state_dict().items()}
+        if include_backbone:
+            tensors.update({f"clip.{k}": v for k, v in self.clip.state_dict().items()})
+        dtype = torch.float16 if half else torch.float32
+        tensors = {k: v.detach().to("cpu", dtype if v.is_floating_point() else v.dtype).contiguous() for k, v in tensors.items()}
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_suffix(".tmp")
+        save_file(tensors, str(temporary), metadata={_METADATA_KEY: self.config.to_json()})
+        os.replace(temporary, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path, pretrained: str | None = None, device: str = "cpu") -> HiFiCS:
+        """Rebuild a model saved by ``save``; ``pretrained`` overrides the recorded backbone source.
+
+        Needs no network when the backbone is in the file or ``pretrained`` is a local file.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no HiFiCS checkpoint at {path}")
+        with safe_open(str(path), framework="pt") as handle:
+            metadata = handle.metadata() or {}
+            if _METADATA_KEY not in metadata:
+                raise ValueError(f"{path} is not a HiFiCS checkpoint (no {_METADATA_KEY!r} metadata)")
+            tensors = {key: handle.get_tensor(key).float() for key in handle.keys()}
+        config = HiFiCSConfig.from_json(metadata[_METADATA_KEY])
+        register_open_clip_config(config.arch, config.open_clip_config)
+        backbone = {k.removeprefix("clip."): v for k, v in tensors.items() if k.startswith("clip.")}
+        source = None if backbone else (pretrained or config.pretrained)
+        if not backbone and source is None:
+            raise ValueError(f"{path} holds no backbone weights and records no source: pass pretrained=TAG_OR_PATH")
+        clip_model = _create_clip(config.arch, source, config.input_size, config.quick_gelu, "cpu")
+        if backbone:
+            clip_model.load_state_dict(backbone)
+        model = cls(clip_model, open_clip.get_tokenizer(config.arch), config)
+        model.decoder.load_state_dict({k.removeprefix("decoder."): v for k, v in tensors.items() if k.startswith("decoder.")})
+        return model.to(device)
+
+
+def _cap_torch_threads() -> None:
+    # torch sizes its pool from the host's cores; in a container or under taskset that oversubscribes the
+    # CPUs we may actually use, which slows every op. Cap at the usable count, never raise, never force 1.
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    if torch.get_num_threads() > usable:
+        torch.set_num_threads(usable)
+
+
+class HiFiCSGrounder(BaseGrounder):
+    """Grounder around a HiFiCS model: resize to the model input, CLIP-normalise, threshold the
+    probability at ``threshold``, and bring the mask back to each image's (H, W)."""
+
+    def __init__(self, model: HiFiCS, threshold: float = 0.5):
+        if not isinstance(model, HiFiCS):
+            raise ValueError(f"model must be a HiFiCS, got {type(model).__name__}")
+        if not 0.0 < threshold < 1.0:
+            raise ValueError(f"threshold must be in (0, 1), got {threshold}")
+        _cap_torch_threads()
+        self.model = model.eval()
+        self.threshold = threshold
+
+    @classmethod
+    def from_checkpoint(
+        cls, checkpoint: str | Path | None = None, pretrained: str | None = None, threshold: float = 0.5, device: str = "cpu"
+    ) -> HiFiCSGrounder:
+        """The registry's ``hifics``: a model saved by ``HiFiCS.save`` / ``train-grounder``."""
+        if checkpoint is None:
+            raise ValueError(
+                "the hifics grounder needs checkpoint=PATH to a .safetensors file written by "
+                "'hifics-sim train-grounder' or HiFiCS.save"
+            )
+        return cls(HiFiCS.load(checkpoint, pretrained=pretrained, device=device), threshold)
+
+    def predict_proba_batch(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[np.ndarray]:
+        """Per-pixel probabilities (H, W) float32 of each image belonging to its query's object."""
+        check_batch(rgbs, queries, None, None)
+        if not rgbs:
+            return []
+        with torch.inference_mode():
+            logits = self.model(self.model.preprocess(rgbs), queries)
+            probabilities = []
+            for rgb, logit in zip(rgbs, logits, strict=True):
+                logit = F.interpolate(logit[None], size=rgb.shape[:2], mode="bilinear", align_corners=False)
+                probabilities.append(torch.sigmoid(logit)[0, 0].cpu().numpy())
+        return probabilities
+
+    def predict(
+        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> np.ndarray:
+        return self.predict_batch([rgb], [query])[0]
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+    ) -> list[np.ndarray]:
+        check_batch(rgbs, queries, depths, cameras)
+        return [p > self.threshold for p in self.predict_proba_batch(rgbs, queries)]

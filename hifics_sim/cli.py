@@ -1,0 +1,124 @@
+"""The ``hifics-sim`` command line: pictures of the simulator, dataset export, grounder training."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _level(text: str) -> int:
+    value = int(text)
+    if value not in (1, 2, 3):
+        raise argparse.ArgumentTypeError(f"level must be 1, 2 or 3, got {text}")
+    return value
+
+
+def cmd_render(args: argparse.Namespace) -> None:
+    from hifics_sim.figures import hstack_images, label, save_png
+    from hifics_sim.rendering import CameraRenderer
+    from hifics_sim.robot import OVERVIEW_CAMERA
+    from hifics_sim.world import TabletopWorld
+    from scenes import sample_scene
+
+    world = TabletopWorld()
+    scene = sample_scene(args.level, args.seed, world=world)
+    with CameraRenderer(world.model, 640, 480, quality=args.quality) as renderer:
+        renderer.set_geom_objects(world.scene_index_of_geoms())
+        wrist = renderer.render(world.data, "wrist", depth=False, segmentation=False).rgb
+        overview = renderer.render(world.data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
+    image = hstack_images(
+        [label(wrist, f"wrist camera (observe), level {scene.level}, seed {scene.seed}"), label(overview, "overview")]
+    )
+    save_png(args.out, image)
+    world.close()
+    print(f"wrote {args.out} ({image.shape[1]}x{image.shape[0]})")
+
+
+def cmd_scene(args: argparse.Namespace) -> None:
+    from hifics_sim.scene_figure import scene_figure
+
+    scene_figure(args.level, args.seed, args.out, target_category=args.target_category)
+    print(f"wrote {args.out}")
+
+
+def cmd_assets(args: argparse.Namespace) -> None:
+    from assets.contact_sheet import render_contact_sheet
+
+    render_contact_sheet(args.out)
+    print(f"wrote {args.out}")
+
+
+def _add_render(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("render", help="render the wrist view and the overview of a scene side by side")
+    parser.add_argument("--out", required=True, help="output PNG path")
+    parser.add_argument("--level", type=_level, default=3, help="scene level 1-3 (default 3)")
+    parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    parser.add_argument("--quality", choices=("fast", "high"), default="high", help="render quality (default high)")
+    parser.set_defaults(func=cmd_render)
+
+
+def _add_scene(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("scene", help="top view of a scene with the target outlined and its query ladder")
+    parser.add_argument("--out", required=True, help="output PNG path")
+    parser.add_argument("--level", type=_level, default=3, help="scene level 1-3 (default 3)")
+    parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    parser.add_argument("--target-category", default=None, help="force the target's category")
+    parser.set_defaults(func=cmd_scene)
+
+
+def _add_assets(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser("assets", help="contact sheet of every catalog object with its name, colour and size")
+    parser.add_argument("--out", required=True, help="output PNG path")
+    parser.set_defaults(func=cmd_assets)
+
+
+def _add_module_command(
+    sub: argparse._SubParsersAction, name: str, help_text: str, module: str
+) -> None:
+    """A subcommand whose options and body live in ``module`` (``add_arguments`` / ``run``).
+
+    The module is imported only when the subcommand runs, so ``hifics-sim --help`` stays light.
+    """
+    import importlib
+
+    parser = sub.add_parser(name, help=help_text)
+    target = importlib.import_module(module)
+    target.add_arguments(parser)
+    parser.set_defaults(func=target.run)
+
+
+MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = ()
+
+BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render, _add_scene, _add_assets)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hifics-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in BUILTIN_COMMANDS:
+        add(sub)
+    for name, help_text, module in MODULE_COMMANDS:
+        _add_module_command(sub, name, help_text, module)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except (ValueError, OSError, RuntimeError) as error:
+        print(f"hifics-sim {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,37 @@
+"""The ``hifics-sim scene`` picture: the observe view, the target outlined, its query ladder below."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hifics_sim.figures import label, outline_mask, save_png, text_panel
+from hifics_sim.world import TabletopWorld
+from scenes import Scene, sample_scene
+
+
+def object_masks(segmentation: np.ndarray, count: int) -> list[np.ndarray]:
+    """Boolean mask of each of ``count`` scene objects in a segmentation image."""
+    return [segmentation == index for index in range(count)]
+
+
+def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.ndarray:
+    target_mask = segmentation == scene.target
+    image = outline_mask(rgb, target_mask, color=(0, 255, 0))
+    target = scene.objects[scene.target]
+    image = label(image, f"level {scene.level}  seed {scene.seed}  target: {target.asset.variant}")
+    lines = [f"A={q.count}  SA if grounded here: {100 - 25 * (q.count - scene.ladder[0].count)}   {q.text}"
+             for q in scene.ladder or []]
+    attributes = ", ".join(f"{k}={v}" for k, v in target.attributes.items())
+    return np.concatenate([image, text_panel([f"target attributes: {attributes}", *lines], image.shape[1])], axis=0)
+
+
+def scene_figure(level: int, seed: int, out: str, target_category: str | None = None) -> np.ndarray:
+    world = TabletopWorld()
+    try:
+        scene = sample_scene(level, seed, target_category=target_category, world=world)
+        frame = world.render_wrist(depth=False)
+        figure = draw_scene(scene, frame.rgb, frame.segmentation)
+    finally:
+        world.close()
+    save_png(out, figure)
+    return figure

@@ -1,0 +1,235 @@
+"""One compiled tabletop model holding every catalog object; each scene activates a subset.
+
+Compiling the Panda with its meshes takes about a second, so the model is compiled once per
+process. Objects not in the current scene are *parked*: below the floor (no camera sees them),
+with contacts disabled and gravity compensated so they stay put at no simulation cost worth
+measuring. A scene moves its objects by qpos and re-enables their contacts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
+
+import mujoco  # noqa: E402
+
+from assets import ObjectAsset, catalog  # noqa: E402
+from hifics_sim.rendering import CameraFrame, CameraRenderer  # noqa: E402
+from hifics_sim.robot import (  # noqa: E402
+    ARM_JOINTS,
+    TABLE_TOP_Z,
+    WORKSPACE_X,
+    WORKSPACE_Y,
+    WRIST_CAMERA,
+    PlacedObject,
+    SceneConfig,
+    build_scene_spec,
+    object_body_name,
+)
+
+PARK_Z = TABLE_TOP_Z - 2.0
+# Objects are released this far above the table and fall into contact while settling.
+DROP_HEIGHT = 0.002
+SETTLE_SPEED = 1e-3  # m/s: "settled" means every object slower than 1 mm/s
+SETTLE_MAX_TIME = 3.0  # s
+# Settled objects further than this from their placement, or tipped past this angle, are rejected.
+MAX_SETTLE_SHIFT = 0.02
+MAX_TILT_DEG = 20.0
+VISIBILITY_IMAGE = (160, 120)  # width, height of the occlusion check renders
+
+
+@dataclass(frozen=True)
+class SettledLayout:
+    positions: np.ndarray  # (n, 3)
+    quaternions: np.ndarray  # (n, 4) wxyz
+    visible_fraction: np.ndarray  # (n,) visible / unoccluded pixels from the observe view
+    stable: bool  # settled within the time limit, nothing moved or tipped too far
+    settle_time: float  # simulated seconds
+
+
+def _tilt_deg(quaternion: np.ndarray) -> float:
+    w, x, y, z = quaternion
+    # z-axis of the body in the world: third column of the rotation matrix
+    zz = 1.0 - 2.0 * (x * x + y * y)
+    return float(np.degrees(np.arccos(np.clip(zz, -1.0, 1.0))))
+
+
+class TabletopWorld:
+    """The robot, the table and every catalog object in one model, plus the wrist renderer."""
+
+    def __init__(self, config: SceneConfig | None = None, object_assets: Sequence[ObjectAsset] | None = None) -> None:
+        self.config = config or SceneConfig()
+        self.assets: list[ObjectAsset] = list(object_assets if object_assets is not None else catalog())
+        self._variant_index = {asset.variant: i for i, asset in enumerate(self.assets)}
+        parked = [PlacedObject(asset, self._park_position(i)) for i, asset in enumerate(self.assets)]
+        self.model = build_scene_spec(parked, self.config).compile()
+        self.data = mujoco.MjData(self.model)
+        model = self.model
+        self._observe_key = model.key("observe").id
+        self._body_ids = np.array([model.body(object_body_name(i)).id for i in range(len(self.assets))])
+        joint_ids = [model.body_jntadr[b] for b in self._body_ids]
+        self._qpos_adr = np.array([model.jnt_qposadr[j] for j in joint_ids])
+        self._dof_adr = np.array([model.jnt_dofadr[j] for j in joint_ids])
+        self._geoms = [np.nonzero(model.geom_bodyid == b)[0] for b in self._body_ids]
+        self._contype = model.geom_contype.copy()
+        self._conaffinity = model.geom_conaffinity.copy()
+        self._arm_qpos_adr = np.array([model.jnt_qposadr[model.joint(name).id] for name in ARM_JOINTS])
+        self.active: list[int] = []  # catalog indices of the scene's objects, in scene order
+        camera = self.config.camera
+        self.renderer = CameraRenderer(model, camera.width, camera.height)
+        self._visibility_renderer: CameraRenderer | None = None
+        self._park_all()
+
+    # -- layout -------------------------------------------------------------------------------
+
+    @property
+    def workspace(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        return WORKSPACE_X, WORKSPACE_Y
+
+    def _park_position(self, index: int) -> tuple[float, float, float]:
+        return (-1.0 + 0.4 * (index % 8), -1.5 + 0.4 * (index // 8), PARK_Z)
+
+    def _park_all(self) -> None:
+        self.model.geom_contype[:] = self._contype
+        self.model.geom_conaffinity[:] = self._conaffinity
+        for index in range(len(self.assets)):
+            self._set_active(index, False)
+        self.active = []
+
+    def _set_active(self, index: int, active: bool) -> None:
+        geoms = self._geoms[index]
+        self.model.geom_contype[geoms] = self._contype[geoms] if active else 0
+        self.model.geom_conaffinity[geoms] = self._conaffinity[geoms] if active else 0
+        self.model.body_gravcomp[self._body_ids[index]] = 0.0 if active else 1.0
+
+    def index_of(self, asset: ObjectAsset) -> int:
+        try:
+            return self._variant_index[asset.variant]
+        except KeyError:
+            raise ValueError(f"asset {asset.variant!r} is not part of this world's catalog") from None
+
+    def arrange(
+        self, assets: Sequence[ObjectAsset], positions: np.ndarray, quaternions: np.ndarray
+    ) -> None:
+        """Reset to ``observe`` and put ``assets`` (distinct variants) at the given poses; park the rest."""
+        indices = [self.index_of(asset) for asset in assets]
+        if len(set(indices)) != len(indices):
+            raise ValueError("a scene may use each catalog variant at most once")
+        mujoco.mj_resetDataKeyframe(self.model, self.data, self._observe_key)
+        self._park_all()
+        for index, position, quaternion in zip(indices, positions, quaternions, strict=True):
+            self._set_active(index, True)
+            adr = self._qpos_adr[index]
+            self.data.qpos[adr : adr + 3] = position
+            self.data.qpos[adr + 3 : adr + 7] = quaternion
+        self.active = indices
+        mujoco.mj_forward(self.model, self.data)
+
+    def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        adr = self._qpos_adr[self.active]
+        qpos = self.data.qpos
+        positions = np.array([qpos[a : a + 3] for a in adr]).reshape(-1, 3)
+        quaternions = np.array([qpos[a + 3 : a + 7] for a in adr]).reshape(-1, 4)
+        return positions, quaternions
+
+    def object_speeds(self) -> np.ndarray:
+        adr = self._dof_adr[self.active]
+        return np.array([np.linalg.norm(self.data.qvel[a : a + 3]) for a in adr])
+
+    def settle(self, max_time: float = SETTLE_MAX_TIME) -> tuple[bool, float]:
+        """Step until every active object is slower than 1 mm/s; the arm holds ``observe``."""
+        steps_per_check = 25
+        elapsed = 0.0
+        dt = self.model.opt.timestep
+        # Let contacts form before judging speeds: a body resting in the air reads 0 m/s at t=0.
+        mujoco.mj_step(self.model, self.data, nstep=steps_per_check)
+        elapsed += steps_per_check * dt
+        while elapsed < max_time:
+            mujoco.mj_step(self.model, self.data, nstep=steps_per_check)
+            elapsed += steps_per_check * dt
+            if not self.active or self.object_speeds().max() < SETTLE_SPEED:
+                return True, elapsed
+        return False, elapsed
+
+    def settle_layout(
+        self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray
+    ) -> SettledLayout:
+        """Drop ``assets`` at table height at ``xy``, settle, and measure visibility from ``observe``."""
+        positions = np.column_stack([xy, np.full(len(xy), TABLE_TOP_Z + DROP_HEIGHT)])
+        self.arrange(assets, positions, quaternions)
+        settled, elapsed = self.settle()
+        final_positions, final_quaternions = self.object_poses()
+        shift = np.linalg.norm(final_positions[:, :2] - positions[:, :2], axis=1)
+        tilts = np.array(
+            [_tilt_deg(q) if a.upright else 0.0 for a, q in zip(assets, final_quaternions, strict=True)]
+        )
+        tilt_changes = np.array(
+            [
+                abs(_tilt_deg(q) - _tilt_deg(q0))
+                for q, q0 in zip(final_quaternions, quaternions, strict=True)
+            ]
+        )
+        stable = bool(
+            settled
+            and shift.max(initial=0.0) <= MAX_SETTLE_SHIFT
+            and tilts.max(initial=0.0) <= MAX_TILT_DEG
+            and tilt_changes.max(initial=0.0) <= MAX_TILT_DEG
+            and np.all(final_positions[:, 2] > TABLE_TOP_Z - 0.01)
+        )
+        return SettledLayout(
+            positions=final_positions,
+            quaternions=final_quaternions,
+            visible_fraction=self.visible_fractions(),
+            stable=stable,
+            settle_time=elapsed,
+        )
+
+    # -- sensing ------------------------------------------------------------------------------
+
+    def scene_index_of_geoms(self) -> np.ndarray:
+        """Per geom, the index of its object in the current scene (-1 elsewhere)."""
+        catalog_to_scene = np.full(len(self.assets), -1, dtype=np.int32)
+        catalog_to_scene[self.active] = np.arange(len(self.active), dtype=np.int32)
+        body_to_scene = np.full(self.model.nbody, -1, dtype=np.int32)
+        body_to_scene[self._body_ids] = catalog_to_scene
+        return body_to_scene[self.model.geom_bodyid]
+
+    def render_wrist(self, rgb: bool = True, depth: bool = True, segmentation: bool = True) -> CameraFrame:
+        self.renderer.set_geom_objects(self.scene_index_of_geoms())
+        return self.renderer.render(self.data, WRIST_CAMERA, rgb=rgb, depth=depth, segmentation=segmentation)
+
+    def visible_fractions(self) -> np.ndarray:
+        """Per active object: visible pixels / pixels it covers when rendered alone (low resolution)."""
+        if self._visibility_renderer is None:
+            self._visibility_renderer = CameraRenderer(self.model, *VISIBILITY_IMAGE)
+        renderer = self._visibility_renderer
+        renderer.set_geom_objects(self.scene_index_of_geoms())
+        together = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
+        fractions = np.zeros(len(self.active))
+        saved_qpos = self.data.qpos.copy()
+        adr = self._qpos_adr[self.active]
+        for k in range(len(self.active)):
+            for j, a in enumerate(adr):
+                if j != k:
+                    self.data.qpos[a + 2] = PARK_Z
+            mujoco.mj_kinematics(self.model, self.data)
+            mujoco.mj_camlight(self.model, self.data)
+            alone = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
+            self.data.qpos[:] = saved_qpos
+            total = int((alone == k).sum())
+            fractions[k] = (together == k).sum() / total if total else 0.0
+        mujoco.mj_forward(self.model, self.data)
+        return fractions
+
+    def arm_qpos(self) -> np.ndarray:
+        return self.data.qpos[self._arm_qpos_adr].copy()
+
+    def close(self) -> None:
+        self.renderer.close()
+        if self._visibility_renderer is not None:
+            self._visibility_renderer.close()
+            self._visibility_renderer = None

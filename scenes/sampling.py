@@ -1,0 +1,104 @@
+"""``sample_scene``: choose the objects of a level, lay them out, settle them, and build the ladder."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import lru_cache
+from typing import Protocol
+
+import numpy as np
+
+from assets.object_asset import CATEGORIES, ObjectAsset
+from scenes.attributes import assign_attributes
+from scenes.ladder import AmbiguousTargetError, query_ladder
+from scenes.placement import LayoutError, sample_layout, yaw_quaternion
+from scenes.scene import Scene, SceneObject
+from scenes.selection import choose_instances
+
+LEVELS = (1, 2, 3)
+MAX_ATTEMPTS = 25
+MIN_TARGET_VISIBLE = 0.5  # the issue's requirement: the target at least half unoccluded
+MIN_OBJECT_VISIBLE = 0.25  # every object clearly visible, so distractors are real distractors
+
+
+class SettledLayoutLike(Protocol):
+    positions: np.ndarray
+    quaternions: np.ndarray
+    visible_fraction: np.ndarray
+    stable: bool
+
+
+class SceneWorld(Protocol):
+    """What scene sampling needs from a physics world (``hifics_sim.world.TabletopWorld``)."""
+
+    assets: list[ObjectAsset]
+
+    @property
+    def workspace(self) -> tuple[tuple[float, float], tuple[float, float]]: ...
+
+    def settle_layout(
+        self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray
+    ) -> SettledLayoutLike: ...
+
+
+class SceneSamplingError(RuntimeError):
+    """No valid scene was found for a seed within ``MAX_ATTEMPTS`` draws."""
+
+
+@lru_cache(maxsize=1)
+def default_world() -> SceneWorld:
+    """The process-wide default physics world (compiled once, ~1 s)."""
+    # Imported here, not at module level: scenes depends on no simulator code unless it settles.
+    from hifics_sim.world import TabletopWorld
+
+    return TabletopWorld()
+
+
+def _check_args(level: object, seed: object, target_category: object) -> None:
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or int(level) not in LEVELS:
+        raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
+        raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+    if target_category is not None and target_category not in CATEGORIES:
+        raise ValueError(f"target_category must be one of {CATEGORIES} or None, got {target_category!r}")
+
+
+def sample_scene(
+    level: int, seed: int, target_category: str | None = None, world: SceneWorld | None = None
+) -> Scene:
+    """A settled level-``level`` scene for ``seed``: ``level`` instances of each category.
+
+    Deterministic: the same (level, seed, target_category) gives the same scene. Layouts that do
+    not settle, leave the target less than half visible from ``observe``, or admit no unique
+    referring query are redrawn from the same seeded stream. On return ``world`` holds the
+    settled scene.
+    """
+    _check_args(level, seed, target_category)
+    world = world if world is not None else default_world()
+    category_code = -1 if target_category is None else CATEGORIES.index(target_category)
+    rng = np.random.default_rng([int(seed), int(level), category_code + 1])
+    x_range, y_range = world.workspace
+    for _ in range(MAX_ATTEMPTS):
+        instances, target = choose_instances(world.assets, int(level), rng, target_category)
+        try:
+            footprints = sample_layout(instances, rng, x_range, y_range)
+        except LayoutError:
+            continue
+        xy = np.array([[f.x, f.y] for f in footprints])
+        quaternions = np.array([yaw_quaternion(f.yaw) for f in footprints])
+        layout = world.settle_layout(instances, xy, quaternions)
+        visible = layout.visible_fraction
+        if not layout.stable or visible[target] < MIN_TARGET_VISIBLE or visible.min() < MIN_OBJECT_VISIBLE:
+            continue
+        attributes = assign_attributes(instances, layout.positions[:, :2])
+        objects = [
+            SceneObject(asset=asset, position=tuple(p), quaternion=tuple(q), attributes=attrs)
+            for asset, p, q, attrs in zip(instances, layout.positions, layout.quaternions, attributes, strict=True)
+        ]
+        scene = Scene(objects=objects, target=target, level=int(level), seed=int(seed))
+        try:
+            scene.ladder = query_ladder(scene)
+        except AmbiguousTargetError:
+            continue
+        return scene
+    raise SceneSamplingError(f"no valid level-{level} scene for seed {seed} after {MAX_ATTEMPTS} attempts")

@@ -1,0 +1,317 @@
+"""The attribute model, instance selection and the MRQ ladder, checked on synthetic scenes (no physics).
+
+Scenes take their variants from the real catalog via ``choose_instances`` and random x/y positions in
+the workspace. The brute-force checker below is written independently of ``scenes.ladder``: it
+enumerates every subset of the target's attributes and tests uniqueness against all objects directly.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from itertools import combinations
+
+import numpy as np
+import pytest
+
+import assets
+from assets.object_asset import CATEGORIES
+from scenes.attributes import assign_attributes
+from scenes.language import POSITION_PHRASES, TEMPLATES, Phrasing, render_query
+from scenes.ladder import AmbiguousTargetError, minimal_query_attributes, query_ladder
+from scenes.scene import Scene, SceneObject
+from scenes.selection import choose_instances
+
+SEEDS = range(500)
+LEVELS = (1, 2, 3)
+WORKSPACE_X = (0.26, 0.71)
+WORKSPACE_Y = (-0.30, 0.30)
+NOUNS = ("name", "category")
+MODIFIER_RANK = {"color": 0, "size": 1, "position": 2, "shape": 3}
+
+
+@pytest.fixture(scope="module")
+def catalog():
+    return assets.catalog()
+
+
+def synthetic_scene(catalog, level: int, seed: int) -> tuple[Scene, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    instances, target = choose_instances(catalog, level, rng)
+    xy = np.column_stack([rng.uniform(*WORKSPACE_X, len(instances)), rng.uniform(*WORKSPACE_Y, len(instances))])
+    attributes = assign_attributes(instances, xy)
+    objects = [SceneObject(a, (x, y, 0.0), (1.0, 0.0, 0.0, 0.0), d) for a, (x, y), d in zip(instances, xy, attributes)]
+    return Scene(objects=objects, target=target, level=level, seed=seed), xy
+
+
+# --- the independent checker -------------------------------------------------------------------
+
+
+def matches(query: dict[str, str], attrs: dict[str, str]) -> bool:
+    return all(key in attrs and attrs[key] == value for key, value in query.items())
+
+
+def is_unique(query: dict[str, str], all_attrs: list[dict[str, str]], target: int) -> bool:
+    return [i for i, attrs in enumerate(all_attrs) if matches(query, attrs)] == [target]
+
+
+def is_truthful(query: dict[str, str], all_attrs: list[dict[str, str]], target: int) -> bool:
+    """'middle' is only said with a noun that names every instance of the target's category."""
+    if query.get("position") != "middle":
+        return True
+    noun = "name" if "name" in query else "category"
+    category = all_attrs[target]["category"]
+    return all(a[noun] == query[noun] for a in all_attrs if a["category"] == category)
+
+
+def referring_sets(all_attrs: list[dict[str, str]], target: int) -> list[dict[str, str]]:
+    """Every unique, truthful subset of the target's attributes with exactly one noun."""
+    items = sorted(all_attrs[target].items())
+    found = []
+    for size in range(1, len(items) + 1):
+        for subset in combinations(items, size):
+            query = dict(subset)
+            if sum(noun in query for noun in NOUNS) != 1:
+                continue
+            if is_truthful(query, all_attrs, target) and is_unique(query, all_attrs, target):
+                found.append(query)
+    return found
+
+
+def preference_key(query: dict[str, str]) -> tuple:
+    noun_rank = 0 if "name" in query else 1
+    return len(query), noun_rank, tuple(sorted(MODIFIER_RANK[k] for k in query if k not in NOUNS))
+
+
+def check_ladder(scene: Scene) -> list | None:
+    """Assert every documented property of the scene's ladder; None when the target is ambiguous."""
+    all_attrs = [obj.attributes for obj in scene.objects]
+    target_attrs = all_attrs[scene.target]
+    candidates = referring_sets(all_attrs, scene.target)
+    try:
+        ladder = query_ladder(scene)
+    except AmbiguousTargetError:
+        assert candidates == [], f"ladder raised but {candidates[0]} is unique"
+        return None
+    assert candidates, "ladder returned although no subset is unique"
+    first = ladder[0].attributes
+    assert is_unique(first, all_attrs, scene.target)
+    assert min(len(c) for c in candidates) == len(first), "a smaller unique subset exists"
+    assert first == min(candidates, key=preference_key), "tie not broken by the documented preference"
+
+    noun = "name" if "name" in first else "category"
+    remaining = [k for k in target_attrs if k not in first and k not in NOUNS]
+    usable = [k for k in remaining if is_truthful({**first, k: target_attrs[k]}, all_attrs, scene.target)]
+    assert len(ladder) == 1 + min(3, len(usable))
+    for previous, step in zip(ladder, ladder[1:]):
+        added = set(step.attributes) - set(previous.attributes)
+        assert len(added) == 1 and set(previous.attributes) < set(step.attributes)
+        assert noun in step.attributes
+    nouns = scene.objects[scene.target].asset.nouns if noun == "name" else scene.objects[scene.target].asset.category_nouns
+    for step in ladder:
+        assert step.count == len(step.attributes)
+        assert all(target_attrs[k] == v for k, v in step.attributes.items())
+        assert is_unique(step.attributes, all_attrs, scene.target)
+        assert is_truthful(step.attributes, all_attrs, scene.target)
+        assert any(n in step.text for n in nouns)
+        for key, value in step.attributes.items():
+            if key not in NOUNS:
+                assert value in step.text, f"{key}={value!r} missing from {step.text!r}"
+    return ladder
+
+
+def check_attribute_truth(scene: Scene, xy: np.ndarray) -> None:
+    """Every relative value says something true about the raw positions and sizes."""
+    for i, obj in enumerate(scene.objects):
+        for key in ("category", "name", "color", "shape"):
+            assert obj.attributes[key] == getattr(obj.asset, key)
+        others = [j for j, o in enumerate(scene.objects) if j != i and o.asset.category == obj.asset.category]
+        if not others:
+            assert "position" not in obj.attributes and "size" not in obj.attributes
+            continue
+        dy, dx = xy[i, 1] - xy[others, 1], xy[i, 0] - xy[others, 0]
+        position_holds = {
+            "left": np.all(dy >= 0.06),
+            "right": np.all(dy <= -0.06),
+            "middle": len(others) == 2 and np.all(np.abs(dy) >= 0.06) and dy[0] * dy[1] < 0,
+            "front": np.all(dx <= -0.06),
+            "back": np.all(dx >= 0.06),
+        }
+        volume = np.prod(obj.asset.size_cm)
+        other_volumes = np.array([np.prod(scene.objects[j].asset.size_cm) for j in others])
+        size_holds = {"smaller": np.all(other_volumes >= 1.3 * volume), "larger": np.all(volume >= 1.3 * other_volumes)}
+        if "position" in obj.attributes:
+            assert position_holds[obj.attributes["position"]], (obj.attributes, xy[i], xy[others])
+        if "size" in obj.attributes:
+            assert size_holds[obj.attributes["size"]], (obj.attributes, volume, other_volumes)
+
+
+def ladder_or_none(scene: Scene):
+    try:
+        return query_ladder(scene)
+    except AmbiguousTargetError:
+        return None
+
+
+# --- tests ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_ladder_minimal_unique_and_stepwise(catalog, level):
+    counts, lengths, ambiguous = Counter(), Counter(), 0
+    for seed in SEEDS:
+        scene, xy = synthetic_scene(catalog, level, seed)
+        check_attribute_truth(scene, xy)
+        ladder = check_ladder(scene)
+        if ladder is None:
+            ambiguous += 1
+            continue
+        counts[ladder[0].count] += 1
+        lengths[len(ladder)] += 1
+    print(
+        f"\nlevel {level}: {len(SEEDS)} seeds, ladder[0].count {dict(sorted(counts.items()))}, "
+        f"ladder length {dict(sorted(lengths.items()))}, ambiguous {ambiguous}"
+    )
+    assert ambiguous == 0, "choose_instances should make the target referable without its position"
+    if level == 1:
+        assert set(counts) == {1}
+    else:
+        assert sum(n for count, n in counts.items() if count >= 2) >= 0.5 * len(SEEDS)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_choose_instances_composition(catalog, level):
+    shared, target_categories = 0, Counter()
+    for seed in range(200):
+        instances, target = choose_instances(catalog, level, np.random.default_rng(seed))
+        per_category = Counter(a.category for a in instances)
+        assert per_category == Counter({c: level for c in CATEGORIES})
+        assert len({a.variant for a in instances}) == len(instances)
+        group = [a for a in instances if a.category == instances[target].category]
+        shared += sum(a.name == instances[target].name for a in group) >= 2
+        target_categories[instances[target].category] += 1
+    assert set(target_categories) == set(CATEGORIES)
+    if level >= 2:
+        assert shared >= 100, f"only {shared}/200 scenes share the target's name"
+
+
+def test_choose_instances_given_category_and_errors(catalog):
+    for seed in range(20):
+        instances, target = choose_instances(catalog, 2, np.random.default_rng(seed), target_category="hardware")
+        assert instances[target].category == "hardware"
+    with pytest.raises(ValueError, match="target_category"):
+        choose_instances(catalog, 2, np.random.default_rng(0), target_category="vegetable")
+    with pytest.raises(ValueError, match="level"):
+        choose_instances(catalog, 0, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="variants per category"):
+        choose_instances(catalog, 1000, np.random.default_rng(0))
+
+
+def test_determinism(catalog):
+    for level in LEVELS:
+        for seed in range(30):
+            ladders = [ladder_or_none(synthetic_scene(catalog, level, seed)[0]) for _ in range(2)]
+            assert ladders[0] == ladders[1]
+    varied = {query_ladder(synthetic_scene(catalog, 1, seed)[0])[0].text for seed in range(30)}
+    assert len(varied) > 10
+
+
+def test_templates_and_noun_synonyms_all_used(catalog):
+    templates, nouns_seen = set(), {}
+    for seed in range(300):
+        scene, _ = synthetic_scene(catalog, 1, seed)
+        text = query_ladder(scene)[0].text
+        templates.update(t for t in TEMPLATES if text.startswith(t.split("{}")[0]))
+        asset = scene.objects[scene.target].asset
+        noun = max((n for n in asset.nouns if f" {n}" in text), key=len)
+        nouns_seen.setdefault(asset.variant, Counter())[noun] += 1
+    assert len(TEMPLATES) >= 10 and templates == set(TEMPLATES)
+    for variant, seen in nouns_seen.items():
+        asset = next(a for a in catalog if a.variant == variant)
+        if len(asset.nouns) > 1 and seen.total() >= 12:
+            assert len(seen) > 1, f"{variant}: only {seen} of {asset.nouns}"
+
+
+def _object(asset, x, y):
+    return SceneObject(asset, (x, y, 0.0), (1.0, 0.0, 0.0, 0.0))
+
+
+def test_assign_attributes_positions_and_sizes(catalog):
+    fruit = sorted((a for a in catalog if a.category == "fruit"), key=lambda a: np.prod(a.size_cm))
+    small, large = fruit[0], fruit[-1]
+    assert np.prod(large.size_cm) >= 1.3 * np.prod(small.size_cm)
+    lateral = assign_attributes([small, large], np.array([[0.5, 0.10], [0.5, -0.10]]))
+    assert (lateral[0]["position"], lateral[1]["position"]) == ("left", "right")
+    assert (lateral[0]["size"], lateral[1]["size"]) == ("smaller", "larger")
+    depth = assign_attributes([small, small, small], np.array([[0.3, 0.0], [0.5, 0.02], [0.7, 0.04]]))
+    assert [d.get("position") for d in depth] == ["front", None, "back"]
+    assert all("size" not in d for d in depth)
+    three = assign_attributes([small, large, small], np.array([[0.5, 0.0], [0.5, 0.2], [0.5, -0.2]]))
+    assert [d["position"] for d in three] == ["middle", "left", "right"]
+    close = assign_attributes([small, large], np.array([[0.50, 0.0], [0.53, 0.03]]))
+    assert all("position" not in d for d in close)
+    single = assign_attributes([small], np.array([[0.5, 0.0]]))
+    assert set(single[0]) == {"category", "name", "color", "shape"}
+    with pytest.raises(ValueError, match="positions_xy"):
+        assign_attributes([small, large], np.zeros((3, 2)))
+
+
+def test_search_sizes_and_preference_order():
+    apple = {"category": "fruit", "name": "apple", "color": "red", "shape": "round"}
+    lone = [apple, {"category": "soda can", "name": "coke can", "color": "red", "shape": "cylindrical"}]
+    assert minimal_query_attributes(lone, 0) == {"name": "apple"}  # name before category
+    color_or_size = [{**apple, "size": "larger"}, {**apple, "color": "green", "size": "smaller"}]
+    assert minimal_query_attributes(color_or_size, 0) == {"name": "apple", "color": "red"}
+    position_or_shape = [{**apple, "position": "left"}, {**apple, "shape": "oval", "position": "right"}]
+    assert minimal_query_attributes(position_or_shape, 0) == {"name": "apple", "position": "left"}
+    three = [apple, {**apple, "shape": "oval"}, {**apple, "color": "green"}]
+    assert minimal_query_attributes(three, 0) == {"name": "apple", "color": "red", "shape": "round"}
+    target = {**apple, "size": "larger"}
+    four = [target, {**target, "size": "smaller"}, {**target, "shape": "oval"}, {**target, "color": "green"}]
+    assert minimal_query_attributes(four, 0) == {"name": "apple", "color": "red", "size": "larger", "shape": "round"}
+    with pytest.raises(ValueError, match="attrs\\[1\\]"):
+        minimal_query_attributes([apple, {"color": "red"}], 0)
+
+
+def test_middle_only_with_a_noun_covering_the_category():
+    apple = {"category": "fruit", "name": "apple", "color": "red", "shape": "round"}
+    # Two red apples and a red plum: among the apples, the middle fruit is not "in the middle".
+    attrs = [
+        {**apple, "position": "middle"},
+        {**apple, "position": "left"},
+        {**apple, "name": "plum", "position": "right"},
+    ]
+    assert minimal_query_attributes(attrs, 0) == {"category": "fruit", "position": "middle"}
+    identical = [dict(apple), dict(apple)]
+    assert minimal_query_attributes(identical, 0) is None
+
+
+def test_ambiguous_target_raises(catalog):
+    asset = next(a for a in catalog if a.category == "fruit")
+    scene = Scene(objects=[_object(asset, 0.5, 0.0), _object(asset, 0.5, 0.01)], target=0, level=2, seed=0)
+    for obj, attrs in zip(scene.objects, assign_attributes([asset, asset], np.array([[0.5, 0.0], [0.5, 0.01]]))):
+        obj.attributes = attrs
+    with pytest.raises(AmbiguousTargetError):
+        query_ladder(scene)
+
+
+def test_render_query_word_order_and_errors():
+    phrasing = Phrasing(template="Grab the {}.", noun="apple")
+    attrs = {"name": "apple", "position": "left", "shape": "round", "color": "red", "size": "smaller"}
+    assert render_query(attrs, phrasing) == "Grab the smaller red round apple on the left."
+    assert all(phrase.split()[-1] in POSITION_PHRASES for phrase in POSITION_PHRASES.values())
+    with pytest.raises(ValueError, match="exactly one"):
+        render_query({"name": "apple", "category": "fruit"}, phrasing)
+    with pytest.raises(ValueError, match="position"):
+        render_query({"name": "apple", "position": "above"}, phrasing)
+
+
+def test_scene_records_validate():
+    asset = assets.catalog()[0]
+    obj = _object(asset, 0.5, 0.1)
+    assert obj.pose.shape == (7,) and obj.pose[0] == 0.5
+    with pytest.raises(ValueError, match="quaternion"):
+        SceneObject(asset, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="position"):
+        SceneObject(asset, (0.5, np.nan, 0.0), (1.0, 0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="target"):
+        Scene(objects=[obj], target=1, level=1, seed=0)
