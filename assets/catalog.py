@@ -26,7 +26,9 @@ ROLLING_FRICTION = 0.0001
 
 def _record_to_asset(record: dict) -> ObjectAsset:
     if record["category"] not in CATEGORIES:
-        raise ValueError(f"{CATALOG_FILE}: category {record['category']!r} of {record['variant']!r} not in {CATEGORIES}")
+        raise ValueError(
+            f"{CATALOG_FILE}: category {record['category']!r} of {record['variant']!r} not in {CATEGORIES}"
+        )
     return ObjectAsset(
         variant=record["variant"],
         name=record["name"],

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from assets.catalog import add_object_body, catalog  # noqa: E402
 from assets.object_asset import ObjectAsset  # noqa: E402
 
-SPACING = 0.5  # metres between objects, so that no neighbour enters a tile
+SPACING = 1.0  # metres between objects, so that no neighbour enters a tile
 CHECKER_CM = 2.0  # floor squares, a scale reference in every tile
 LABEL_HEIGHT = 44
 HEADER_HEIGHT = 30
@@ -23,8 +23,8 @@ HEADER_HEIGHT = 30
 
 def _scene(assets: list[ObjectAsset], columns: int) -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
-    spec.visual.headlight.ambient = (0.35, 0.35, 0.35)
-    spec.visual.headlight.diffuse = (0.45, 0.45, 0.45)
+    spec.visual.headlight.ambient = (0.4, 0.4, 0.4)
+    spec.visual.headlight.diffuse = (0.4, 0.4, 0.4)
     spec.add_texture(
         name="checker",
         type=mujoco.mjtTexture.mjTEXTURE_2D,
@@ -34,12 +34,11 @@ def _scene(assets: list[ObjectAsset], columns: int) -> mujoco.MjSpec:
         width=64,
         height=64,
     )
-    # A builtin checker texture holds 2 x 2 squares; texuniform repeats it per metre.
-    spec.add_material(name="floor", texrepeat=(50.0 / CHECKER_CM, 50.0 / CHECKER_CM), texuniform=True).textures[
-        mujoco.mjtTextureRole.mjTEXROLE_RGB
-    ] = "checker"
+    # With texuniform, a texrepeat of n gives n checker squares per metre (measured on a top view).
+    floor = spec.add_material(name="floor", texrepeat=(100.0 / CHECKER_CM,) * 2, texuniform=True, specular=0.1)
+    floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "checker"
     spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, size=(0.0, 0.0, 0.05), material="floor")
-    spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=(0.3, 0.5, -1.0), diffuse=(0.6,) * 3)
+    spec.worldbody.add_light(type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=(0.3, 0.5, -1.0), diffuse=(0.45,) * 3)
     for index, asset in enumerate(assets):
         row, column = divmod(index, columns)
         add_object_body(spec.worldbody, asset, asset.variant, (column * SPACING, -row * SPACING, 0.0))

@@ -191,7 +191,8 @@ def banana() -> Model:
         faces.append((last_cap, (rings - 1) * around + j, (rings - 1) * around + (j + 1) % around))
     tube = trimesh.Trimesh(vertices, np.asarray(faces), process=True)
     tube.fix_normals()
-    body = to_manifold(tube)
+    # A flat underside: a round tube on a curved arc rocks, a real banana settles on a face.
+    body = flatten_bottom(to_manifold(tube), 0.35)
     tangent_end = np.array([math.cos(angle[-1]), -math.sin(angle[-1]), 0.0])
     stalk_axis = math.degrees(math.atan2(tangent_end[1], tangent_end[0]))
     stalk = Manifold.cylinder(2.2, 0.45, 0.4, 16).rotate((0.0, 90.0, 0.0)).rotate((0.0, 0.0, stalk_axis))
@@ -241,7 +242,7 @@ def rectangular_container(color: str, width: float, length: float, height: float
     body = rounded_box(length - 1.2, width - 1.2, height - lid_height + 0.1, 0.9, top=(length - 0.4, width - 0.4))
     lid = rounded_box(length, width, lid_height - 0.25, 1.1).translate((0.0, 0.0, height - lid_height))
     panel = rounded_box(length - 1.4, width - 1.4, 0.25, 0.8).translate((0.0, 0.0, height - 0.25))
-    visual = ((body, PALETTE[color]), (lid + panel, shade(color, 0.75)))
+    visual = ((body, PALETTE[color]), (lid + panel, shade(color, 0.85)))
     return Model(visual, (Solid(body), Solid(lid + panel)))
 
 
@@ -250,7 +251,7 @@ def round_container(color: str, diameter: float, height: float) -> Model:
     body = cylinder(r - 0.45, height - lid_height + 0.1, 0.0, r - 0.15)
     lid = cylinder(r, lid_height - 0.25, height - lid_height)
     ring = cylinder(r - 0.7, 0.25, height - 0.25)
-    visual = ((body, PALETTE[color]), (lid + ring, shade(color, 0.75)))
+    visual = ((body, PALETTE[color]), (lid + ring, shade(color, 0.85)))
     return Model(visual, (Solid(body), Solid(lid + ring)))
 
 
@@ -300,7 +301,11 @@ def power_bank(color: str) -> Model:
     body = rounded_box(length, width, height, 0.8)
     leds = [cylinder(0.12, 0.05, height).translate((2.6 + 0.45 * k, 0.0, 0.0)) for k in range(4)]
     port = box((0.06, 1.1, 0.4), (length / 2, 0.0, height / 2))
-    visual = ((body, PALETTE[color]), (leds[0] + leds[1] + leds[2] + leds[3], PALETTE["white"]), (port, PALETTE["black"]))
+    visual = (
+        (body, PALETTE[color]),
+        (leds[0] + leds[1] + leds[2] + leds[3], PALETTE["white"]),
+        (port, PALETTE["black"]),
+    )
     return Model(visual, (Solid(body),))
 
 
@@ -326,7 +331,9 @@ def computer_mouse(color: str) -> Model:
     unscaled_height = shell.bounding_box()[5]
     shell = shell.scale((1.0, 1.0, height / unscaled_height))
     wheel_x = 2.3
-    ellipsoid_top = height * 1.35 * math.sqrt(1.0 - (wheel_x / (length / 2)) ** 2) * (1.0 - 0.22 * wheel_x / (length / 2))
+    ellipsoid_top = (
+        height * 1.35 * math.sqrt(1.0 - (wheel_x / (length / 2)) ** 2) * (1.0 - 0.22 * wheel_x / (length / 2))
+    )
     top_at_wheel = (ellipsoid_top - 0.55) * height / unscaled_height
     wheel = Manifold.cylinder(0.7, 0.45, 0.45, 20, center=True).rotate((90.0, 0.0, 0.0))
     wheel = wheel.translate((wheel_x, 0.0, top_at_wheel - 0.2))
@@ -396,7 +403,7 @@ def convex_parts(solid: Solid) -> list[trimesh.Trimesh]:
     if key not in _coacd_cache:
         parts = coacd.run_coacd(
             coacd.Mesh(mesh.vertices, mesh.faces),
-            threshold=0.04,
+            threshold=0.03,
             max_convex_hull=solid.max_hulls,
             mcts_iterations=100,
             seed=COACD_SEED,
@@ -407,7 +414,11 @@ def convex_parts(solid: Solid) -> list[trimesh.Trimesh]:
 
 def write_obj(path: Path, mesh: trimesh.Trimesh) -> None:
     """Plain OBJ in metres, 10 micrometre resolution: small files, identical bytes on every run."""
-    lines = [f"v {x:.5f} {y:.5f} {z:.5f}" for x, y, z in np.asarray(mesh.vertices) * CM]
+    # Snap to the written resolution first and merge what coincides, so the file stays watertight.
+    mesh = trimesh.Trimesh(np.round(np.asarray(mesh.vertices) * CM, 5), mesh.faces, process=True)
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.remove_unreferenced_vertices()
+    lines = [f"v {x:.5f} {y:.5f} {z:.5f}" for x, y, z in np.asarray(mesh.vertices)]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in np.asarray(mesh.faces)]
     path.write_text("\n".join(lines) + "\n")
 

@@ -75,8 +75,11 @@ def backproject(depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarr
     """World points (N, 3) of the selected pixels; ``pixels`` is a (H, W) bool selection of valid depth."""
     rows, cols = np.nonzero(pixels)
     z = depth[rows, cols]
-    homogeneous = np.stack([cols.astype(np.float64), rows.astype(np.float64), np.ones_like(z)])
-    camera_points = (np.linalg.solve(intrinsics, homogeneous) * z).T
+    fx, skew, cx = intrinsics[0]
+    fy, cy = intrinsics[1, 1:]
+    y = (rows - cy) / fy
+    x = (cols - cx - skew * y) / fx
+    camera_points = np.column_stack([x * z, y * z, z])
     return camera_points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
 
 
@@ -90,15 +93,21 @@ def _depth_discontinuities(depth: np.ndarray, region: np.ndarray, max_jump: floa
     Only neighbours inside the region count, so an object's silhouette against the table is kept
     while a mask that spills across an object boundary loses the pixels on both sides of the jump.
     """
-    height, width = depth.shape
-    filled = np.where(region, depth, np.nan)
-    padded = np.pad(filled, 1, constant_values=np.nan)
-    worst = np.zeros_like(depth)
+    rejected = np.zeros_like(region)
+    rows, cols = np.nonzero(region)
+    if rows.size == 0:
+        return rejected
+    # Work on the region's bounding box only: masks cover a small part of the frame.
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    window = np.where(region[r0:r1, c0:c1], depth[r0:r1, c0:c1], np.nan)
+    padded = np.pad(window, 1, constant_values=np.nan)
+    height, width = window.shape
+    worst = np.zeros_like(window)
     for dr, dc in _NEIGHBOURS:
-        neighbour = padded[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width]
-        jump = np.abs(filled - neighbour)
-        worst = np.fmax(worst, np.nan_to_num(jump, nan=0.0))
-    return region & (worst > max_jump)
+        jump = np.abs(window - padded[1 + dr : 1 + dr + height, 1 + dc : 1 + dc + width])
+        worst = np.fmax(worst, jump)  # fmax ignores the NaN of pixels outside the region
+    rejected[r0:r1, c0:c1] = worst > max_jump
+    return rejected & region
 
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:

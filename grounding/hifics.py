@@ -259,7 +259,7 @@ class HiFiCS(nn.Module):
         digest.update(json.dumps([self.config.extract_layers, self.config.input_size]).encode())
         for key, tensor in sorted(self.clip.state_dict().items()):
             digest.update(key.encode())
-            digest.update(tensor.detach().cpu().contiguous().view(torch.uint8).numpy().tobytes())
+            digest.update(tensor.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
         return digest.hexdigest()
 
     def save(self, path: str | Path, include_backbone: bool = False, half: bool = False) -> Path:
@@ -312,9 +312,14 @@ class HiFiCS(nn.Module):
         return model.to(device)
 
 
-def _cap_torch_threads() -> None:
+def _set_torch_threads(num_threads: int | None) -> None:
+    if num_threads is not None:
+        if num_threads < 1:
+            raise ValueError(f"num_threads must be >= 1 or None, got {num_threads}")
+        torch.set_num_threads(num_threads)
+        return
     # torch sizes its pool from the host's cores; in a container or under taskset that oversubscribes the
-    # CPUs we may actually use, which slows every op. Cap at the usable count, never raise, never force 1.
+    # CPUs we may actually use, which slows every op. Cap at the usable count; never raise it.
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     if torch.get_num_threads() > usable:
         torch.set_num_threads(usable)
@@ -322,20 +327,30 @@ def _cap_torch_threads() -> None:
 
 class HiFiCSGrounder(BaseGrounder):
     """Grounder around a HiFiCS model: resize to the model input, CLIP-normalise, threshold the
-    probability at ``threshold``, and bring the mask back to each image's (H, W)."""
+    probability at ``threshold``, and bring the mask back to each image's (H, W).
 
-    def __init__(self, model: HiFiCS, threshold: float = 0.5):
+    ``num_threads`` sets torch's intra-op threads (process-wide); None keeps torch's choice, capped at
+    the CPUs this process may use. On a CPU shared with other busy processes, 1 is often fastest for
+    small models (thread hand-offs stall when a sibling thread is descheduled).
+    """
+
+    def __init__(self, model: HiFiCS, threshold: float = 0.5, num_threads: int | None = None):
         if not isinstance(model, HiFiCS):
             raise ValueError(f"model must be a HiFiCS, got {type(model).__name__}")
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"threshold must be in (0, 1), got {threshold}")
-        _cap_torch_threads()
+        _set_torch_threads(num_threads)
         self.model = model.eval()
         self.threshold = threshold
 
     @classmethod
     def from_checkpoint(
-        cls, checkpoint: str | Path | None = None, pretrained: str | None = None, threshold: float = 0.5, device: str = "cpu"
+        cls,
+        checkpoint: str | Path | None = None,
+        pretrained: str | None = None,
+        threshold: float = 0.5,
+        device: str = "cpu",
+        num_threads: int | None = None,
     ) -> HiFiCSGrounder:
         """The registry's ``hifics``: a model saved by ``HiFiCS.save`` / ``train-grounder``."""
         if checkpoint is None:
@@ -343,7 +358,7 @@ class HiFiCSGrounder(BaseGrounder):
                 "the hifics grounder needs checkpoint=PATH to a .safetensors file written by "
                 "'hifics-sim train-grounder' or HiFiCS.save"
             )
-        return cls(HiFiCS.load(checkpoint, pretrained=pretrained, device=device), threshold)
+        return cls(HiFiCS.load(checkpoint, pretrained=pretrained, device=device), threshold, num_threads)
 
     def predict_proba_batch(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[np.ndarray]:
         """Per-pixel probabilities (H, W) float32 of each image belonging to its query's object."""

@@ -7,3 +7,8 @@ and registers the Gymnasium environment ``HiFiCS-Grasp-v0``. It never imports to
 from hifics_sim import _gl  # noqa: F401  (must precede any mujoco import)
 
 __version__ = "0.1.0"
+
+from gymnasium.envs.registration import register as _register  # noqa: E402
+
+ENV_ID = "HiFiCS-Grasp-v0"
+_register(id=ENV_ID, entry_point="hifics_sim.env:HiFiCSGraspEnv")

@@ -136,6 +136,10 @@ class TabletopWorld:
         quaternions = np.array([qpos[a + 3 : a + 7] for a in adr]).reshape(-1, 4)
         return positions, quaternions
 
+    def object_body_ids(self) -> list[int]:
+        """Body ids of the scene's objects, in scene order."""
+        return [int(self._body_ids[i]) for i in self.active]
+
     def object_speeds(self) -> np.ndarray:
         adr = self._dof_adr[self.active]
         return np.array([np.linalg.norm(self.data.qvel[a : a + 3]) for a in adr])

@@ -47,19 +47,17 @@ def assign_attributes(assets: Sequence[ObjectAsset], positions_xy: np.ndarray) -
     positions = np.asarray(positions_xy, dtype=np.float64)
     if positions.shape != (len(assets), 2) or not np.all(np.isfinite(positions)):
         raise ValueError(f"positions_xy must be finite with shape ({len(assets)}, 2), got shape {positions.shape}")
-    attributes = [
-        {"category": a.category, "name": a.name, "color": a.color, "shape": a.shape} for a in assets
-    ]
+    attributes = [{"category": a.category, "name": a.name, "color": a.color, "shape": a.shape} for a in assets]
     categories = sorted({a.category for a in assets})
     for category in categories:
         members = [i for i, a in enumerate(assets) if a.category == category]
         if len(members) < 2:
             continue
         volumes = np.array([volume_proxy(assets[i]) for i in members])
-        for index, size in zip(members, _relative_sizes(volumes)):
+        for index, size in zip(members, _relative_sizes(volumes), strict=True):
             if size is not None:
                 attributes[index]["size"] = size
-        for index, position in zip(members, _relative_positions(positions[members])):
+        for index, position in zip(members, _relative_positions(positions[members]), strict=True):
             if position is not None:
                 attributes[index]["position"] = position
     return attributes

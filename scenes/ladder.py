@@ -31,7 +31,7 @@ from itertools import combinations
 
 import numpy as np
 
-from scenes.attributes import MODIFIER_KEYS, NOUN_KEYS, NON_EXTREME_VALUES
+from scenes.attributes import MODIFIER_KEYS, NON_EXTREME_VALUES, NOUN_KEYS
 from scenes.language import choose_phrasing, render_query
 from scenes.scene import Query, Scene
 

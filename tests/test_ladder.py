@@ -8,7 +8,7 @@ enumerates every subset of the target's attributes and tests uniqueness against 
 from __future__ import annotations
 
 from collections import Counter
-from itertools import combinations
+from itertools import combinations, pairwise
 
 import numpy as np
 import pytest
@@ -16,8 +16,8 @@ import pytest
 import assets
 from assets.object_asset import CATEGORIES
 from scenes.attributes import assign_attributes
-from scenes.language import POSITION_PHRASES, TEMPLATES, Phrasing, render_query
 from scenes.ladder import AmbiguousTargetError, minimal_query_attributes, query_ladder
+from scenes.language import POSITION_PHRASES, TEMPLATES, Phrasing, render_query
 from scenes.scene import Scene, SceneObject
 from scenes.selection import choose_instances
 
@@ -39,7 +39,10 @@ def synthetic_scene(catalog, level: int, seed: int) -> tuple[Scene, np.ndarray]:
     instances, target = choose_instances(catalog, level, rng)
     xy = np.column_stack([rng.uniform(*WORKSPACE_X, len(instances)), rng.uniform(*WORKSPACE_Y, len(instances))])
     attributes = assign_attributes(instances, xy)
-    objects = [SceneObject(a, (x, y, 0.0), (1.0, 0.0, 0.0, 0.0), d) for a, (x, y), d in zip(instances, xy, attributes)]
+    objects = [
+        SceneObject(a, (x, y, 0.0), (1.0, 0.0, 0.0, 0.0), d)
+        for a, (x, y), d in zip(instances, xy, attributes, strict=True)
+    ]
     return Scene(objects=objects, target=target, level=level, seed=seed), xy
 
 
@@ -102,11 +105,12 @@ def check_ladder(scene: Scene) -> list | None:
     remaining = [k for k in target_attrs if k not in first and k not in NOUNS]
     usable = [k for k in remaining if is_truthful({**first, k: target_attrs[k]}, all_attrs, scene.target)]
     assert len(ladder) == 1 + min(3, len(usable))
-    for previous, step in zip(ladder, ladder[1:]):
+    for previous, step in pairwise(ladder):
         added = set(step.attributes) - set(previous.attributes)
         assert len(added) == 1 and set(previous.attributes) < set(step.attributes)
         assert noun in step.attributes
-    nouns = scene.objects[scene.target].asset.nouns if noun == "name" else scene.objects[scene.target].asset.category_nouns
+    asset = scene.objects[scene.target].asset
+    nouns = asset.nouns if noun == "name" else asset.category_nouns
     for step in ladder:
         assert step.count == len(step.attributes)
         assert all(target_attrs[k] == v for k, v in step.attributes.items())
@@ -288,7 +292,8 @@ def test_middle_only_with_a_noun_covering_the_category():
 def test_ambiguous_target_raises(catalog):
     asset = next(a for a in catalog if a.category == "fruit")
     scene = Scene(objects=[_object(asset, 0.5, 0.0), _object(asset, 0.5, 0.01)], target=0, level=2, seed=0)
-    for obj, attrs in zip(scene.objects, assign_attributes([asset, asset], np.array([[0.5, 0.0], [0.5, 0.01]]))):
+    xy = np.array([[0.5, 0.0], [0.5, 0.01]])
+    for obj, attrs in zip(scene.objects, assign_attributes([asset, asset], xy), strict=True):
         obj.attributes = attrs
     with pytest.raises(AmbiguousTargetError):
         query_ladder(scene)

@@ -1,0 +1,36 @@
+"""Grasp synthesis from a mask and one RGB-D view: point clouds, the antipodal sampler, grasp poses."""
+
+from grasping.pointcloud import backproject, mask_to_points, scene_points, validate_rgbd
+from grasping.pose import MAX_WIDTH, GraspPose
+from grasping.sampler import (
+    FAILURE_NO_GRASP,
+    FAILURE_NO_POINTS,
+    AntipodalGraspSampler,
+    GraspObservation,
+    GraspPlan,
+    GraspSampler,
+    compute_grasp_plan,
+    observe,
+    plan_grasp,
+)
+from grasping.visualize import draw_grasp, plot_grasp_3d
+
+__all__ = [
+    "FAILURE_NO_GRASP",
+    "FAILURE_NO_POINTS",
+    "MAX_WIDTH",
+    "AntipodalGraspSampler",
+    "GraspObservation",
+    "GraspPlan",
+    "GraspPose",
+    "GraspSampler",
+    "backproject",
+    "compute_grasp_plan",
+    "draw_grasp",
+    "mask_to_points",
+    "observe",
+    "plan_grasp",
+    "plot_grasp_3d",
+    "scene_points",
+    "validate_rgbd",
+]

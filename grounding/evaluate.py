@@ -1,0 +1,141 @@
+"""Evaluate any registered grounder on an exported split (``hifics-sim eval-grounder``).
+
+The grounder sees each record's RGB image (and depth, when the record has one) at its stored
+resolution and is scored against the stored mask there: IoU per sample, mIoU, P@50..P@90, IoU by
+attribute count A and by attribute name (``grounding.metrics``). Grounders that declare
+``uses_target_mask`` (the oracle) are handed the ground-truth mask.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from grounding.base import Grounder, load_grounder
+from grounding.dataset import GroundingRecord, load_depth, load_mask, load_rgb, read_split
+from grounding.metrics import GroundingScores, mask_iou, summarize
+
+
+@dataclass(frozen=True)
+class EvalReport:
+    split: str
+    scores: GroundingScores
+    ious: list[float]  # per record, in split order
+    records: list[GroundingRecord]
+    seconds_per_image: float  # wall time of the grounder's predict_batch calls per image
+
+    def to_json(self) -> dict:
+        return {
+            "split": self.split,
+            "scores": self.scores.to_json(),
+            "seconds_per_image": self.seconds_per_image,
+            "samples": [{"text": r.text, "rgb_path": r.rgb_path, "iou": iou} for r, iou in zip(self.records, self.ious, strict=True)],
+        }
+
+
+def evaluate_grounder(
+    grounder: Grounder,
+    data_dir: str | Path,
+    split: str,
+    batch_size: int = 8,
+    limit: int | None = None,
+    progress: bool = True,
+) -> EvalReport:
+    """Score ``grounder`` on the first ``limit`` (default all) records of ``data_dir/<split>.json``."""
+    if batch_size < 1:
+        raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+    data_dir = Path(data_dir)
+    records = read_split(data_dir, split)
+    if limit is not None:
+        if limit < 1:
+            raise ValueError(f"limit must be >= 1, got {limit}")
+        records = records[:limit]
+    oracle = getattr(grounder, "uses_target_mask", False)
+    ious: list[float] = []
+    predict_seconds = 0.0
+    bar = tqdm(total=len(records), desc=f"evaluating on {split}", disable=not progress)
+    for start in range(0, len(records), batch_size):
+        chunk = records[start : start + batch_size]
+        rgbs = [load_rgb(data_dir / r.rgb_path) for r in chunk]
+        masks = [load_mask(data_dir / r.mask_path) for r in chunk]
+        depths = [load_depth(data_dir / r.depth_path) if r.depth_path else None for r in chunk]
+        extra = {"target_masks": masks} if oracle else {}
+        began = time.perf_counter()
+        predictions = grounder.predict_batch(rgbs, [r.text for r in chunk], depths, None, **extra)
+        predict_seconds += time.perf_counter() - began
+        for record, prediction, mask in zip(chunk, predictions, masks, strict=True):
+            if prediction.shape != mask.shape:
+                raise ValueError(
+                    f"grounder returned a {prediction.shape} mask for the {mask.shape} image {record.rgb_path}"
+                )
+            ious.append(mask_iou(prediction, mask))
+        bar.update(len(chunk))
+    bar.close()
+    scores = summarize(ious, [r.count for r in records], [r.attributes for r in records])
+    return EvalReport(split, scores, ious, records, predict_seconds / len(records))
+
+
+def write_report(report: EvalReport, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(report.to_json(), indent=1) + "\n")
+    return path
+
+
+def _grounder_arg(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value  # a bare string such as a path
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``hifics-sim eval-grounder``."""
+    parser.add_argument("--data", required=True, type=Path, help="exported dataset directory")
+    parser.add_argument("--split", default="test", help="split to evaluate (default: test)")
+    parser.add_argument(
+        "--grounder", default="hifics", help="registered grounder name or plug-in 'package.module:ClassName'"
+    )
+    parser.add_argument(
+        "--arg",
+        dest="grounder_args",
+        action="append",
+        type=_grounder_arg,
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword argument for the grounder factory, repeatable (e.g. checkpoint=out/hifics.safetensors); "
+        "VALUE is parsed as JSON when it can be",
+    )
+    parser.add_argument("--batch-size", type=int, default=8, help="images per predict_batch call")
+    parser.add_argument("--limit", type=int, default=None, help="evaluate only the first N records")
+    parser.add_argument("--out", type=Path, default=None, help="write the report (scores + per-sample IoU) as JSON")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``eval-grounder`` with parsed ``args``; returns the exit status."""
+    grounder = load_grounder(args.grounder, **dict(args.grounder_args))
+    report = evaluate_grounder(grounder, args.data, args.split, args.batch_size, args.limit, not args.no_progress)
+    print(f"[{args.grounder} on {args.split}] {report.scores.format()}")
+    print(f"{1000 * report.seconds_per_image:.1f} ms per image")
+    if args.out is not None:
+        print(f"report written to {write_report(report, args.out)}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="eval-grounder", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,249 @@
+"""Train the HiFi-CS decoder on an exported dataset (``hifics-sim train-grounder``).
+
+As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
+decay. CPU-friendly: the frozen backbone's activations are cached once per image and the text
+embeddings once per unique text (``grounding.features``), and the decoder trains on the cache.
+
+Writes to ``--out``: ``train_state.pt`` (decoder, optimiser, RNG states, losses; every
+``--save-every`` steps, for ``--resume``), ``hifics.safetensors`` (the model, see ``HiFiCS.save``),
+``losses.json``, and ``eval_<split>.json`` for each evaluated split.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from grounding.dataset import available_splits
+from grounding.evaluate import evaluate_grounder, write_report
+from grounding.features import FeatureCache, build_feature_cache
+from grounding.hifics import HiFiCS, HiFiCSGrounder
+
+STATE_FILE = "train_state.pt"
+MODEL_FILE = "hifics.safetensors"
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    steps: int = 2000
+    batch_size: int = 16
+    lr: float = 1e-3
+    weight_decay: float = 1e-2
+    warmup: int = 100
+    seed: int = 0
+    save_every: int = 200
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "save_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0:
+            raise ValueError(f"need warmup >= 0, lr > 0, weight_decay >= 0; got {self.warmup}, {self.lr}, {self.weight_decay}")
+
+
+def learning_rate(step: int, settings: TrainSettings) -> float:
+    """Linear warm-up to ``lr`` over ``warmup`` steps, then cosine decay to 0 at ``steps``."""
+    if step < settings.warmup:
+        return settings.lr * (step + 1) / (settings.warmup + 1)
+    progress = (step - settings.warmup) / max(1, settings.steps - settings.warmup)
+    return settings.lr * 0.5 * (1.0 + math.cos(math.pi * min(1.0, progress)))
+
+
+def _save_state(path: Path, state: dict) -> None:
+    temporary = path.with_suffix(".tmp")
+    torch.save(state, temporary)
+    os.replace(temporary, path)
+
+
+def train_decoder(
+    model: HiFiCS,
+    cache: FeatureCache,
+    settings: TrainSettings,
+    state_path: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+) -> list[float]:
+    """Train ``model.decoder`` on ``cache`` up to ``settings.steps``; returns the loss of every step so far.
+
+    With ``resume`` the run continues from ``state_path`` (same model, backbone and settings, except
+    that ``steps`` may grow), reproducing the uninterrupted run exactly on the same machine.
+    """
+    state_path = Path(state_path)
+    fingerprint = model.backbone_fingerprint()
+    optimizer = torch.optim.AdamW(model.decoder.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    rng = np.random.default_rng(settings.seed)
+    step, losses = 0, []
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(settings.seed)
+        if resume:
+            state = torch.load(state_path, map_location="cpu", weights_only=True)
+            _check_resumable(state, model, fingerprint, settings)
+            model.decoder.load_state_dict(state["decoder"])
+            optimizer.load_state_dict(state["optimizer"])
+            rng.bit_generator.state = state["numpy_rng"]
+            torch.set_rng_state(state["torch_rng"])
+            step, losses = state["step"], list(state["losses"])
+        model.train()
+        bar = tqdm(total=settings.steps, initial=step, desc="training decoder", disable=not progress)
+        while step < settings.steps:
+            lr = learning_rate(step, settings)
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+            indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
+            activations, texts, targets = cache.batch(indices, model.device)
+            loss = F.binary_cross_entropy_with_logits(model.decode(activations, texts), targets)
+            if not torch.isfinite(loss):
+                raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            step += 1
+            losses.append(loss.item())
+            bar.set_postfix(loss=f"{losses[-1]:.4f}", lr=f"{lr:.2e}")
+            bar.update()
+            if step % settings.save_every == 0 or step == settings.steps:
+                state = {
+                    "step": step,
+                    "decoder": model.decoder.state_dict(),
+                    "optimizer": optimizer.state_dict(),
+                    "numpy_rng": rng.bit_generator.state,
+                    "torch_rng": torch.get_rng_state(),
+                    "losses": losses,
+                    "config": model.config.to_json(),
+                    "fingerprint": fingerprint,
+                    "settings": asdict(settings),
+                }
+                _save_state(state_path, state)
+        bar.close()
+    model.eval()
+    return losses
+
+
+def _check_resumable(state: dict, model: HiFiCS, fingerprint: str, settings: TrainSettings) -> None:
+    if state["config"] != model.config.to_json():
+        raise ValueError(f"cannot resume: the saved run's model config differs:\n{state['config']}\nvs\n{model.config.to_json()}")
+    if state["fingerprint"] != fingerprint:
+        raise ValueError("cannot resume: the backbone's weights differ from the saved run's")
+    saved = {k: v for k, v in state["settings"].items() if k not in ("steps", "save_every")}
+    given = {k: v for k, v in asdict(settings).items() if k not in ("steps", "save_every")}
+    if saved != given:
+        raise ValueError(f"cannot resume: training settings differ from the saved run's: {saved} vs {given}")
+    if settings.steps < state["step"]:
+        raise ValueError(f"cannot resume: --steps {settings.steps} is below the saved step {state['step']}")
+
+
+def _layers(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(part) for part in text.split(","))
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"expected comma-separated block indices like 1,3,5,7,9, got {text!r}") from error
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``hifics-sim train-grounder``."""
+    parser.add_argument("--data", required=True, type=Path, help="exported dataset directory (train.json, val.json, ...)")
+    parser.add_argument("--out", required=True, type=Path, help="output directory for checkpoints, model and reports")
+    parser.add_argument("--arch", default="ViT-B-16", help="open_clip architecture name (default: ViT-B-16)")
+    parser.add_argument(
+        "--pretrained",
+        default=None,
+        help="open_clip tag (e.g. openai; downloads when online) or local checkpoint path; omit for a random backbone",
+    )
+    parser.add_argument("--model-config", type=Path, default=None, help="open_clip config JSON registered as --arch")
+    parser.add_argument("--extract-layers", type=_layers, default=(1, 3, 5, 7, 9), help="0-based vision blocks (1,3,5,7,9)")
+    parser.add_argument("--reduce-dim", type=int, default=64, help="decoder width D (paper: 64 or 128)")
+    parser.add_argument("--input-size", type=int, default=352, help="square model input in pixels (paper: 352)")
+    parser.add_argument("--heads", type=int, default=4, help="attention heads per decoder block (default 4)")
+    parser.add_argument("--ff-dim", type=int, default=2048, help="decoder block MLP width (default 2048)")
+    parser.add_argument("--dropout", type=float, default=0.1, help="decoder dropout (default 0.1)")
+    parser.add_argument("--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total")
+    parser.add_argument("--batch-size", type=int, default=TrainSettings.batch_size, help="samples per step")
+    parser.add_argument("--lr", type=float, default=TrainSettings.lr, help="peak learning rate (AdamW)")
+    parser.add_argument("--weight-decay", type=float, default=TrainSettings.weight_decay, help="AdamW weight decay")
+    parser.add_argument("--warmup", type=int, default=TrainSettings.warmup, help="linear warm-up steps before the cosine")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the decoder init and the batch order")
+    parser.add_argument("--save-every", type=int, default=TrainSettings.save_every, help="steps between checkpoints")
+    parser.add_argument("--train-split", default="train", help="split to train on (default: train)")
+    parser.add_argument("--eval-splits", default="val,test", help="comma-separated splits evaluated after training")
+    parser.add_argument("--cache", type=Path, default=None, help="feature cache directory (default: OUT/cache/SPLIT)")
+    parser.add_argument("--resume", action="store_true", help="continue the run saved in OUT/train_state.pt")
+    parser.add_argument("--include-backbone", action="store_true", help="store the backbone in the model file too")
+    parser.add_argument("--half", action="store_true", help="store the model file's weights as float16")
+    parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
+    parser.add_argument("--batch-size-eval", type=int, default=8, help="images per forward pass when caching/evaluating")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``train-grounder`` with parsed ``args``; returns the exit status."""
+    out: Path = args.out
+    state_path = out / STATE_FILE
+    if args.resume and not state_path.is_file():
+        raise ValueError(f"--resume: no {STATE_FILE} in {out}")
+    if not args.resume and state_path.exists():
+        raise ValueError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
+    model_cfg = json.loads(args.model_config.read_text()) if args.model_config else None
+    settings = TrainSettings(
+        steps=args.steps,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        weight_decay=args.weight_decay,
+        warmup=args.warmup,
+        seed=args.seed,
+        save_every=args.save_every,
+    )
+    model = HiFiCS.from_open_clip(
+        args.arch,
+        args.pretrained,
+        args.extract_layers,
+        args.reduce_dim,
+        model_cfg=model_cfg,
+        input_size=args.input_size,
+        n_heads=args.heads,
+        ff_dim=args.ff_dim,
+        dropout=args.dropout,
+        seed=args.seed,
+        device=args.device,
+    )
+    progress = not args.no_progress
+    trainable = sum(p.numel() for p in model.decoder.parameters())
+    print(f"HiFi-CS on {args.arch} (pretrained={args.pretrained}): {trainable:,} trainable decoder parameters")
+    if args.pretrained is None:
+        print("note: no --pretrained given, the frozen backbone is randomly initialised")
+    out.mkdir(parents=True, exist_ok=True)
+    cache_dir = args.cache or out / "cache" / args.train_split
+    cache = build_feature_cache(model, args.data, args.train_split, cache_dir, args.batch_size_eval, progress)
+    losses = train_decoder(model, cache, settings, state_path, resume=args.resume, progress=progress)
+    (out / "losses.json").write_text(json.dumps(losses))
+    model_path = model.save(out / MODEL_FILE, include_backbone=args.include_backbone or args.pretrained is None, half=args.half)
+    print(f"step {len(losses)}: loss {losses[-1]:.4f}; model written to {model_path}")
+
+    grounder = HiFiCSGrounder(model)
+    present = set(available_splits(args.data))
+    for split in filter(None, args.eval_splits.split(",")):
+        if split not in present:
+            print(f"no split {split!r} in {args.data}; not evaluated")
+            continue
+        report = evaluate_grounder(grounder, args.data, split, args.batch_size_eval, progress=progress)
+        write_report(report, out / f"eval_{split}.json")
+        print(f"[{split}] {report.scores.format()}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="train-grounder", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

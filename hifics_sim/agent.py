@@ -1,0 +1,67 @@
+"""The reference referring-grasp pipeline: grounder -> mask -> grasp planner -> env action."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from grasping import GraspSampler, compute_grasp_plan
+from hifics_sim.env import NO_GRASP
+
+
+class RGSAgent:
+    """Drives ``HiFiCS-Grasp-v0`` with any ``Grounder`` and (optionally) a custom ``GraspSampler``.
+
+    Grounding phase: the grounder turns each view's image and the query into a mask. Grasp phase:
+    the top view's mask for the query the env reports (``obs["query"]``) goes with the top view's
+    depth to the grasp planner; the best grasp becomes the action, or ``NO_GRASP`` when the plan is
+    empty. Only an oracle grounder (class attribute ``uses_target_mask``) is given
+    ``info["target_mask"]``; every other grounder sees the observation alone.
+    """
+
+    def __init__(self, grounder: Any, sampler: GraspSampler | None = None, seed: int = 0) -> None:
+        self.grounder = grounder
+        self.sampler = sampler
+        self.seed = seed
+        self.last_plan = None  # the GraspPlan of the latest grasp phase, for figures and debugging
+        self._masks: dict[str, np.ndarray] = {}
+
+    def _ground(self, obs: dict[str, Any], info: dict[str, Any], view: int | None) -> np.ndarray:
+        rgb = obs["rgb"] if view is None else obs["rgb"][view]
+        depth = obs["depth"] if view is None else obs["depth"][view]
+        intrinsics = obs["intrinsics"] if view is None else obs["intrinsics"][view]
+        pose = obs["camera_pose"] if view is None else obs["camera_pose"][view]
+        camera = {"intrinsics": intrinsics, "pose": pose}
+        kwargs = {}
+        if getattr(self.grounder, "uses_target_mask", False):
+            target = info["target_mask"]
+            kwargs["target_mask"] = target if view is None else target[view]
+        mask = self.grounder.predict(rgb, obs["query"], depth=depth, camera=camera, **kwargs)
+        return np.asarray(mask, dtype=bool)
+
+    def act(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, np.ndarray]:
+        views = obs["rgb"].shape[0] if obs["rgb"].ndim == 4 else None
+        if obs["phase"] == 0 and obs["round"] == 0:
+            self._masks = {}
+        if obs["phase"] == 0:
+            if views is None:
+                mask = self._ground(obs, info, None)
+                top = mask
+            else:
+                mask = np.stack([self._ground(obs, info, v) for v in range(views)])
+                top = mask[0]
+            self._masks[obs["query"]] = top
+            return {"mask": mask.astype(np.uint8), "grasp": NO_GRASP.copy()}
+
+        top = self._masks.get(obs["query"])
+        if top is None:
+            top = self._ground(obs, info, None if views is None else 0)
+        depth = obs["depth"] if views is None else obs["depth"][0]
+        intrinsics = obs["intrinsics"] if views is None else obs["intrinsics"][0]
+        pose = obs["camera_pose"] if views is None else obs["camera_pose"][0]
+        plan = compute_grasp_plan(top, depth, intrinsics, pose, rng=self.seed, sampler=self.sampler)
+        self.last_plan = plan
+        grasp = plan.grasps[0].to_action().astype(np.float32) if plan.grasps else NO_GRASP.copy()
+        empty_mask = np.zeros(obs["depth"].shape, dtype=np.uint8)
+        return {"mask": empty_mask, "grasp": grasp}

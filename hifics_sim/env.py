@@ -1,0 +1,292 @@
+"""``HiFiCS-Grasp-v0``: referring grasp synthesis on a simulated Franka Panda, scored as in HiFi-CS."""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
+
+import mujoco  # noqa: E402
+
+from grasping.executor import GraspExecutor  # noqa: E402
+from grounding.metrics import mask_iou  # noqa: E402  (numpy only; no model is imported)
+from hifics_sim.rendering import CameraFrame, CameraRenderer  # noqa: E402
+from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig  # noqa: E402
+from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action  # noqa: E402
+from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations  # noqa: E402
+from hifics_sim.world import TabletopWorld  # noqa: E402
+from assets import CATEGORIES  # noqa: E402
+from scenes import LEVELS, Scene, sample_scene  # noqa: E402
+
+SA_STEP = 25.0  # points lost per attribute beyond the minimal query
+# The grasp action that says "no grasp": the env scores it as a failure with reason ``no_points``.
+NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+
+
+def segmentation_accuracy(correct_round: int | None) -> float:
+    """The paper's SA: 100 for the minimal query, -25 per extra attribute, 0 if never grounded."""
+    return 0.0 if correct_round is None else 100.0 - SA_STEP * correct_round
+
+
+class HiFiCSGraspEnv(gym.Env):
+    """Ground a referring query to a mask on the wrist RGB-D image, then grasp the object.
+
+    **Task description.** A level-L tabletop scene holds L instances of each of the paper's five
+    categories (fruit, soda can, food container, spray bottle, hardware). The wrist camera looks
+    down from the ``observe`` pose. Each grounding step shows a referring query for the target,
+    starting with the minimal referring query (MRQ); the agent answers with a mask. A correct mask
+    ends grounding; a wrong one brings the next, richer query (one more attribute). Then the agent
+    sends a 6-DoF grasp, which the simulated Panda executes (mink IK, physics): pre-grasp,
+    approach, close, lift 15 cm, hold 1 s.
+
+    **Randomizations.** Per seed: which catalog variants appear (same-name distractors in at least
+    half of the level-2/3 scenes), the target, object positions and yaws (collision-free, settled
+    by physics), the query templates and noun synonyms.
+
+    **Success conditions.** Grounding: IoU(mask, target mask) >= ``iou_threshold``. SA = 100 - 25 x
+    (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
+    views. Grasping: GA = 100 if after the hold the target is >= 5 cm above its rest height and
+    held by both fingers, else 0 with a failure reason (``unreachable``, ``collision``,
+    ``missed``, ``slipped``, ``no_points``).
+
+    **Observation** (dict): ``rgb`` (H,W,3) uint8; ``depth`` (H,W) float32 metres, planar z, 0 =
+    no return; ``query`` text; ``intrinsics`` (3,3); ``camera_pose`` (4,4) world-from-camera,
+    OpenCV axes (x right, y down, z forward); ``phase`` 0 grounding / 1 grasp; ``round`` index of
+    the query in the ladder. With ``views=5`` the image, intrinsics and pose entries gain a leading
+    view axis (top, front, back, left, right). In the grasp phase ``query`` is the query that
+    grounded the top view (or the last one tried).
+
+    **Action** (dict): ``mask`` (H,W) uint8 in {0,1} (per view with ``views=5``), read in the
+    grounding phase; ``grasp`` (8,) float: TCP xyz (world), hand quaternion wxyz (hand z =
+    approach, y = finger closing axis), opening width in [0, 0.08] m, read in the grasp phase.
+    An all-zero quaternion (``NO_GRASP``) means "no grasp found": a failed attempt, ``no_points``.
+
+    **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
+
+    ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
+    ``queries`` (text, count, attributes), ``level``, ``seed``, ``target_category``,
+    ``target_name``, ``target_variant``, ``failure``, ``timings`` and ``target_mask``: the
+    target's ground-truth mask — PRIVILEGED information for the oracle grounder and for scoring
+    scripts; an agent that claims to ground from the image must not read it.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        level: int = 1,
+        views: int = 1,
+        image_size: tuple[int, int] = (640, 480),
+        iou_threshold: float = 0.5,
+        render_mode: str | None = None,
+    ) -> None:
+        if level not in LEVELS:
+            raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
+        if views not in (1, 5):
+            raise ValueError(f"views must be 1 or 5, got {views!r}")
+        if (
+            not isinstance(image_size, (tuple, list))
+            or len(image_size) != 2
+            or not all(isinstance(v, (int, np.integer)) and 32 <= v <= 2048 for v in image_size)
+        ):
+            raise ValueError(f"image_size must be (width, height) ints in [32, 2048], got {image_size!r}")
+        if not 0.0 < float(iou_threshold) <= 1.0:
+            raise ValueError(f"iou_threshold must be in (0, 1], got {iou_threshold!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.level = int(level)
+        self.views = int(views)
+        self.width, self.height = int(image_size[0]), int(image_size[1])
+        self.iou_threshold = float(iou_threshold)
+        self.render_mode = render_mode
+        self.observation_space = observation_space(self.width, self.height, self.views)
+        self.action_space = action_space(self.width, self.height, self.views)
+
+        self.world = TabletopWorld(SceneConfig(camera=CameraConfig(width=self.width, height=self.height)))
+        self.executor = GraspExecutor(self.world.model, self.world.data)
+        self._view_arm_q: dict[str, np.ndarray] | None = None
+        self._overview: CameraRenderer | None = None
+        self.scene: Scene | None = None
+        self._frames: list[CameraFrame] = []
+        self._target_masks: np.ndarray | None = None
+        self._episode: dict[str, Any] = {}
+        self._terminated = True
+
+    # -- episode ------------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"level", "target_category"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category'")
+        level = options.get("level", self.level)
+        if level not in LEVELS:
+            raise ValueError(f"options['level'] must be one of {LEVELS}, got {level!r}")
+        category = options.get("target_category")
+        if category is not None and category not in CATEGORIES:
+            raise ValueError(f"options['target_category'] must be one of {CATEGORIES}, got {category!r}")
+        scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
+
+        start = time.perf_counter()
+        self.scene = sample_scene(level, scene_seed, target_category=category, world=self.world)
+        self._frames = self._render_views()
+        self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
+        ladder = self.scene.ladder or []
+        for query in ladder:
+            if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
+                raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
+        self._episode = {
+            "round": 0,
+            "phase": 0,
+            "correct_round": [None] * self.views,
+            "iou": [],
+            "sa": None,
+            "ga": None,
+            "failure": None,
+            "grasp_query_round": None,
+            "timings": {"reset_s": time.perf_counter() - start, "ground_s": 0.0, "grasp_s": 0.0},
+        }
+        self._terminated = False
+        return self._observation(), self._info()
+
+    def step(self, action: dict[str, Any]):
+        if self.scene is None:
+            raise RuntimeError("call reset() before step()")
+        if self._terminated:
+            raise RuntimeError("the episode has terminated (grasp executed); call reset() to start a new one")
+        mask, grasp = validate_action(action, self.action_space)
+        episode = self._episode
+        if episode["phase"] == 0:
+            return self._ground_step(mask)
+        return self._grasp_step(grasp)
+
+    def _ground_step(self, mask: np.ndarray):
+        episode = self._episode
+        start = time.perf_counter()
+        masks = mask if self.views > 1 else mask[None]
+        round_index = episode["round"]
+        ious = [mask_iou(masks[v], self._target_masks[v]) for v in range(self.views)]
+        episode["iou"].append(ious if self.views > 1 else ious[0])
+        for view, iou in enumerate(ious):
+            if episode["correct_round"][view] is None and iou >= self.iou_threshold:
+                episode["correct_round"][view] = round_index
+        ladder = self.scene.ladder or []
+        all_correct = all(r is not None for r in episode["correct_round"])
+        reward = 0.0
+        if all_correct or round_index + 1 >= len(ladder):
+            episode["sa"] = float(np.mean([segmentation_accuracy(r) for r in episode["correct_round"]]))
+            top_round = episode["correct_round"][0]
+            episode["grasp_query_round"] = top_round if top_round is not None else round_index
+            episode["phase"] = 1
+            reward = episode["sa"] / 100.0
+        else:
+            episode["round"] = round_index + 1
+        episode["timings"]["ground_s"] += time.perf_counter() - start
+        return self._observation(), reward, False, False, self._info()
+
+    def _grasp_step(self, grasp: np.ndarray):
+        episode = self._episode
+        start = time.perf_counter()
+        world = self.world
+        bodies = world.object_body_ids()
+        target_body = bodies[self.scene.target]
+        others = [b for i, b in enumerate(bodies) if i != self.scene.target]
+        if not np.any(grasp[3:7]):
+            # The agent's convention for "my planner found nothing to grasp" (see NO_GRASP).
+            success, reason, detail = False, "no_points", "no grasp proposed (all-zero quaternion)"
+        else:
+            outcome = self.executor.execute(grasp[:3], grasp[3:7], float(grasp[7]), target_body, others)
+            success, reason, detail = outcome.success, outcome.reason, outcome.detail
+        episode["ga"] = 100.0 if success else 0.0
+        episode["failure"] = reason
+        episode["grasp_detail"] = detail
+        episode["timings"]["grasp_s"] = time.perf_counter() - start
+        self._terminated = True
+        return self._observation(), episode["ga"] / 100.0, True, False, self._info()
+
+    # -- observation --------------------------------------------------------------------------
+
+    def _render_views(self) -> list[CameraFrame]:
+        world = self.world
+        frames = [world.render_wrist()]
+        if self.views == 1:
+            return frames
+        if self._view_arm_q is None:
+            self._view_arm_q = oblique_arm_configurations(world.model, world.data.qpos.copy())
+        saved = world.data.qpos.copy()
+        arm_adr = [world.model.jnt_qposadr[world.model.joint(name).id] for name in ARM_JOINTS]
+        for name in VIEW_NAMES[1:]:
+            # Rendering needs only kinematics: teleport the arm, render, restore the state.
+            world.data.qpos[arm_adr] = self._view_arm_q[name]
+            mujoco.mj_kinematics(world.model, world.data)
+            mujoco.mj_camlight(world.model, world.data)
+            frames.append(world.render_wrist())
+        world.data.qpos[:] = saved
+        mujoco.mj_forward(world.model, world.data)
+        return frames
+
+    def _observation(self) -> dict[str, Any]:
+        frames = self._frames
+        episode = self._episode
+        ladder = self.scene.ladder or []
+        query_round = episode["round"] if episode["phase"] == 0 else episode["grasp_query_round"]
+
+        def pick(values: list[np.ndarray]) -> np.ndarray:
+            return values[0] if self.views == 1 else np.stack(values)
+
+        return {
+            "rgb": pick([f.rgb for f in frames]),
+            "depth": pick([f.depth for f in frames]),
+            "query": ladder[query_round].text,
+            "intrinsics": pick([f.intrinsics for f in frames]),
+            "camera_pose": pick([f.camera_pose for f in frames]),
+            "phase": int(episode["phase"]),
+            "round": int(query_round),
+        }
+
+    def _info(self) -> dict[str, Any]:
+        scene, episode = self.scene, self._episode
+        target = scene.objects[scene.target]
+        ladder = scene.ladder or []
+        asked = ladder[: len(episode["iou"])] if episode["iou"] else ladder[:1]
+        return {
+            "sa": episode["sa"],
+            "ga": episode["ga"],
+            "iou": list(episode["iou"]),
+            "queries": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in asked],
+            "ladder": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in ladder],
+            "minimal_count": ladder[0].count if ladder else None,
+            "correct_round": list(episode["correct_round"]) if self.views > 1 else episode["correct_round"][0],
+            "level": scene.level,
+            "seed": scene.seed,
+            "target_category": target.asset.category,
+            "target_name": target.asset.name,
+            "target_variant": target.asset.variant,
+            "failure": episode["failure"],
+            "grasp_detail": episode.get("grasp_detail", ""),
+            "timings": dict(episode["timings"]),
+            "target_mask": self._target_masks[0].copy() if self.views == 1 else self._target_masks.copy(),
+        }
+
+    # -- rendering / cleanup ------------------------------------------------------------------
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._overview is None:
+            self._overview = CameraRenderer(self.world.model, 640, 480)
+        self._overview.set_geom_objects(self.world.scene_index_of_geoms())
+        return self._overview.render(self.world.data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
+
+    def close(self) -> None:
+        if self._overview is not None:
+            self._overview.close()
+            self._overview = None
+        if getattr(self, "world", None) is not None:
+            self.world.close()
+            self.world = None

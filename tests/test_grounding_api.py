@@ -1,0 +1,178 @@
+"""The light half of ``grounding``: registry, oracle, metrics, dataset format and eval-grounder (no torch model)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import grounding
+from grounding import dataset, evaluate, metrics
+from grounding.dataset import GroundingRecord
+
+
+def _write_toy_split(root, split="test", n=3):
+    """n 8x10 images, each with a 0/1 target mask, and their split file."""
+    records = []
+    for i in range(n):
+        rgb = np.full((8, 10, 3), 120, np.uint8)
+        mask = np.zeros((8, 10), bool)
+        mask[1 : 3 + i, 2:6] = True
+        rgb[mask] = (200, 30, 30)
+        dataset.save_rgb(root / f"{split}_{i}.png", rgb)
+        dataset.save_mask(root / f"{split}_{i}_mask.png", mask)
+        dataset.save_depth(root / f"{split}_{i}_depth.npy", np.full((8, 10), 0.5, np.float32))
+        attributes = {"name": "square", "color": "red"} if i else {"name": "square"}
+        records.append(
+            GroundingRecord(
+                rgb_path=f"{split}_{i}.png",
+                mask_path=f"{split}_{i}_mask.png",
+                text="the red square" if i else "the square",
+                depth_path=f"{split}_{i}_depth.npy",
+                attributes=attributes,
+                count=len(attributes),
+                level=1,
+                category="toy",
+                name="square",
+                seed=i,
+            )
+        )
+    dataset.write_split(records, root, split)
+    return records
+
+
+def test_import_stays_light():
+    code = "import sys, grounding; assert 'torch' not in sys.modules and 'open_clip' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
+
+
+def test_registry_names_plugins_and_errors():
+    assert {"oracle", "hifics"} <= set(grounding.available_grounders())
+    assert isinstance(grounding.load_grounder("oracle"), grounding.OracleGrounder)
+    assert isinstance(grounding.load_grounder("grounding.oracle:OracleGrounder"), grounding.OracleGrounder)
+    with pytest.raises(ValueError, match="unknown grounder 'nope'; known: .*hifics.*oracle"):
+        grounding.load_grounder("nope")
+    with pytest.raises(ValueError, match="cannot import module"):
+        grounding.load_grounder("no_such_package.module:Thing")
+    with pytest.raises(ValueError, match="has no attribute 'Missing'"):
+        grounding.load_grounder("grounding.oracle:Missing")
+    with pytest.raises(ValueError, match="lacks predict"):
+        grounding.load_grounder("builtins:dict")
+    with pytest.raises(ValueError, match="already registered"):
+        grounding.register_grounder("oracle", grounding.OracleGrounder)
+    with pytest.raises(ValueError, match="needs checkpoint=PATH"):
+        grounding.load_grounder("hifics")
+
+
+def test_register_grounder_callable():
+    name = "test-constant-empty"
+    grounding.register_grounder(name, lambda fill=False: _ConstantGrounder(fill), overwrite=True)
+    assert name in grounding.available_grounders()
+    mask = grounding.load_grounder(name, fill=True).predict(np.zeros((4, 5, 3), np.uint8), "anything")
+    assert mask.shape == (4, 5) and mask.dtype == bool and mask.all()
+
+
+class _ConstantGrounder(grounding.BaseGrounder):
+    def __init__(self, fill: bool):
+        self.fill = fill
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.full(rgb.shape[:2], self.fill)
+
+
+def test_oracle_returns_the_given_mask_and_needs_it():
+    oracle = grounding.OracleGrounder()
+    rgb = np.zeros((6, 7, 3), np.uint8)
+    target = np.zeros((6, 7), np.uint8)
+    target[2:4, 1:5] = 1
+    mask = oracle.predict(rgb, "the cup", target_mask=target)
+    assert mask.dtype == bool and mask.shape == (6, 7) and np.array_equal(mask, target.astype(bool))
+    target[0, 0] = 1
+    assert not mask[0, 0], "the oracle must return a copy"
+    with pytest.raises(ValueError, match="needs the ground-truth mask"):
+        oracle.predict(rgb, "the cup")
+    with pytest.raises(ValueError, match=r"image's shape \(6, 7\)"):
+        oracle.predict(rgb, "the cup", target_mask=np.zeros((7, 6), bool))
+    with pytest.raises(ValueError, match="rgb must be uint8"):
+        oracle.predict(rgb.astype(np.float32), "the cup", target_mask=target)
+    with pytest.raises(ValueError, match="query must be a non-empty string"):
+        oracle.predict(rgb, " ", target_mask=target)
+    batch = oracle.predict_batch([rgb, rgb], ["a", "b"], target_masks=[target, 1 - target])
+    assert [m.sum() for m in batch] == [target.sum(), 42 - target.sum()]
+    with pytest.raises(ValueError, match="one per image"):
+        oracle.predict_batch([rgb, rgb], ["a", "b"], target_masks=[target])
+
+
+def test_metrics_definitions():
+    a = np.zeros((4, 4), bool)
+    b = a.copy()
+    assert metrics.mask_iou(a, b) == 1.0  # both empty: exactly right
+    b[0, :2] = True
+    assert metrics.mask_iou(a, b) == 0.0
+    a[0, 1:3] = True  # overlap 1 pixel, union 3
+    assert metrics.mask_iou(a, b) == pytest.approx(1 / 3)
+    with pytest.raises(ValueError, match="same shape"):
+        metrics.mask_iou(a, b[:3])
+    with pytest.raises(ValueError, match="pred must be a bool mask"):
+        metrics.mask_iou(a * 2, b)
+    ious = [0.5, 0.65, 0.95, 0.1]
+    assert metrics.precision_at(ious) == {50: 0.75, 60: 0.5, 70: 0.25, 80: 0.25, 90: 0.25}
+    scores = metrics.summarize(ious, counts=[1, 2, 2, 0], attributes=[{"name": "x"}, ["name", "color"], ["color"], []])
+    assert scores.n == 4 and scores.miou == pytest.approx(0.55)
+    assert scores.iou_by_count == {1: 0.5, 2: pytest.approx(0.8)}
+    assert scores.iou_by_attribute == {"color": pytest.approx(0.8), "name": pytest.approx(0.575)}
+    assert json.loads(json.dumps(scores.to_json()))["precision"]["50"] == 0.75
+    assert "mIoU = 55.00" in scores.format()
+    with pytest.raises(ValueError, match="at least one"):
+        metrics.mean_iou([])
+    with pytest.raises(ValueError, match=r"in \[0, 1\]"):
+        metrics.mean_iou([1.5])
+
+
+def test_split_round_trip_and_validation(tmp_path):
+    records = _write_toy_split(tmp_path, "val")
+    assert dataset.read_split(tmp_path, "val") == records
+    assert dataset.available_splits(tmp_path) == ["val"]
+    raw = json.loads((tmp_path / "val.json").read_text())
+    assert {"rgb_path", "mask_path", "text", "depth_path", "attributes", "count", "level", "category", "name", "seed"} == set(raw[0])
+    item = dataset.GroundingDataset(tmp_path, "val", with_depth=True)[2]
+    assert item["rgb"].shape == (8, 10, 3) and item["mask"].sum() == 16 and item["depth"].dtype == np.float32
+    assert item["text"] == "the red square"
+
+    # The HiFi-CS repository's three-key records read as they are.
+    (tmp_path / "legacy.json").write_text(json.dumps([{k: raw[0][k] for k in ("rgb_path", "mask_path", "text")}]))
+    assert dataset.read_split(tmp_path, "legacy")[0].count == 0
+
+    with pytest.raises(FileNotFoundError, match=r"no split 'train' .*\['legacy', 'val'\]"):
+        dataset.read_split(tmp_path, "train")
+    with pytest.raises(ValueError, match="split must be a name"):
+        dataset.read_split(tmp_path, "../val")
+    for bad, message in (
+        ({**raw[0], "count": 3}, "count must equal len"),
+        ({**raw[0], "rgb_path": "/abs/x.png"}, "relative POSIX path"),
+        ({**raw[0], "rgb_path": "missing.png"}, "rgb_path 'missing.png' is not a file"),
+        ({**raw[0], "colour": "red"}, r"unknown keys \['colour'\]"),
+        ({k: v for k, v in raw[0].items() if k != "text"}, r"missing keys \['text'\]"),
+        ({**raw[0], "level": -1}, "level must be a non-negative int"),
+    ):
+        (tmp_path / "bad.json").write_text(json.dumps([bad]))
+        with pytest.raises(ValueError, match=message):
+            dataset.read_split(tmp_path, "bad")
+    with pytest.raises(ValueError, match="is not a file"):
+        dataset.write_split([GroundingRecord("nope.png", "nope_mask.png", "x")], tmp_path, "bad")
+    with pytest.raises(ValueError, match="at least one record"):
+        dataset.write_split([], tmp_path, "empty")
+
+
+def test_eval_grounder_cli_with_oracle(tmp_path, capsys):
+    _write_toy_split(tmp_path, "test")
+    out = tmp_path / "report.json"
+    assert evaluate.main(["--data", str(tmp_path), "--grounder", "oracle", "--out", str(out), "--no-progress"]) == 0
+    report = json.loads(out.read_text())
+    assert report["scores"]["miou"] == 1.0 and report["scores"]["precision"]["90"] == 1.0
+    assert report["scores"]["iou_by_count"] == {"1": 1.0, "2": 1.0}
+    assert len(report["samples"]) == 3
+    assert "mIoU = 100.00" in capsys.readouterr().out
