@@ -85,7 +85,7 @@ def columns_hit_box(
     single = np.ndim(box_centre) == 1
     centres = np.atleast_2d(box_centre)
     rotations = rotation[None] if single else rotation
-    top = np.einsum("cmi,cij->cmj", columns[None, :, :] - centres[:, None, :], rotations)
+    top = np.matmul(columns[None], rotations) - np.matmul(centres[:, None, :], rotations)  # (C, M, 3) box frame
     # The column runs from its top down along world -z; world z seen in box axes is row 2 of R.
     direction = (table_height - columns[:, 2])[None, :, None] * rotations[:, 2][:, None, :]
     t_low = np.zeros(top.shape[:2])
@@ -130,9 +130,18 @@ def collision_free(
         lowest = centre[:, 2] - np.abs(rotation[:, 2, :]) @ box.half_extents
         free &= lowest >= table_height + table_clearance
         inflated = box.half_extents + margin
+        idx = np.nonzero(free)[0]
+        if idx.size == 0:
+            break
+        # Exact tests only for columns under this part's bounding box over all remaining poses.
+        reach = np.abs(rotation[idx]) @ inflated  # (C, 3) world half-extents of each oriented part
+        low, high = (centre[idx] - reach).min(axis=0), (centre[idx] + reach).max(axis=0)
         for columns in (obstacles, target) if against_target else (obstacles,):
-            if len(columns) and free.any():
-                idx = np.nonzero(free)[0]
-                hits = columns_hit_box(columns, centre[idx], inflated, rotation[idx], table_height)
+            near = columns[np.all((columns[:, :2] >= low[:2]) & (columns[:, :2] <= high[:2]), axis=1) & (columns[:, 2] >= low[2])]
+            if len(near):
+                hits = columns_hit_box(near, centre[idx], inflated, rotation[idx], table_height)
                 free[idx[hits.any(axis=1)]] = False
+                idx = np.nonzero(free)[0]
+                if idx.size == 0:
+                    break
     return free

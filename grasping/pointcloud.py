@@ -79,8 +79,9 @@ def backproject(depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarr
     fy, cy = intrinsics[1, 1:]
     y = (rows - cy) / fy
     x = (cols - cx - skew * y) / fx
-    camera_points = np.column_stack([x * z, y * z, z])
-    return camera_points @ camera_pose[:3, :3].T + camera_pose[:3, 3]
+    # world = R (x z, y z, z) + t, written out per axis: much faster than a (N, 3) matmul here.
+    R, t = camera_pose[:3, :3], camera_pose[:3, 3]
+    return np.column_stack([z * (R[i, 0] * x + R[i, 1] * y + R[i, 2]) + t[i] for i in range(3)])
 
 
 def valid_depth(depth: np.ndarray) -> np.ndarray:
@@ -110,16 +111,25 @@ def _depth_discontinuities(depth: np.ndarray, region: np.ndarray, max_jump: floa
     return rejected & region
 
 
+def cell_index(points: np.ndarray, cell: float) -> tuple[np.ndarray, int]:
+    """Dense index (N,) of each point's grid cell (over the points' columns) and the number of cells, in key order."""
+    keys = np.floor(points / cell).astype(np.int64)
+    keys -= keys.min(axis=0)
+    spans = keys.max(axis=0) + 1
+    linear = np.zeros(len(points), dtype=np.int64)
+    for axis in range(points.shape[1]):  # one int64 key per cell: far faster to unique than rows
+        linear = linear * spans[axis] + keys[:, axis]
+    unique, index = np.unique(linear, return_inverse=True)
+    return index.ravel(), len(unique)
+
+
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     """Mean point per occupied voxel, ordered by voxel index (deterministic)."""
     if len(points) == 0:
         return points.reshape(0, 3)
-    keys = np.floor(points / voxel_size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse, points)
-    return sums / counts[:, None]
+    index, count = cell_index(points, voxel_size)
+    sums = np.stack([np.bincount(index, weights=points[:, axis], minlength=count) for axis in range(3)], axis=1)
+    return sums / np.bincount(index, minlength=count)[:, None]
 
 
 def _keep_main_clusters(points: np.ndarray, voxel_size: float, radius: float, min_fraction: float) -> np.ndarray:
@@ -128,18 +138,15 @@ def _keep_main_clusters(points: np.ndarray, voxel_size: float, radius: float, mi
     Removes flying pixels and blobs of a mask that spill onto something else; keeps e.g. a spray
     bottle's head even when its unseen neck separates it from the shoulder.
     """
-    keys = np.floor(points / voxel_size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.ravel()
-    centres = np.zeros((len(counts), 3))
-    np.add.at(centres, inverse, points)
-    centres /= counts[:, None]
+    index, count = cell_index(points, voxel_size)
+    sizes = np.bincount(index, minlength=count)
+    centres = voxel_downsample(points, voxel_size)
     pairs = cKDTree(centres).query_pairs(radius, output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(centres), len(centres)))
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(count, count))
     _, labels = connected_components(graph, directed=False)
-    cluster_points = np.bincount(labels, weights=counts)
+    cluster_points = np.bincount(labels, weights=sizes)
     kept_clusters = cluster_points >= min_fraction * cluster_points.max()
-    return kept_clusters[labels[inverse]]
+    return kept_clusters[labels[index]]
 
 
 def mask_to_points(

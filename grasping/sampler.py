@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from grasping import hand_model as hand
-from grasping.pointcloud import TABLE_HEIGHT, mask_to_points, scene_points, validate_rgbd, voxel_downsample
+from grasping.pointcloud import TABLE_HEIGHT, cell_index, mask_to_points, scene_points, validate_rgbd, voxel_downsample
 from grasping.pose import MAX_WIDTH, GraspPose
 
 MIN_TARGET_POINTS = 50  # fewer cleaned points than this is "no_points": too little to size a grasp
@@ -77,16 +77,12 @@ def _columns(points: np.ndarray, cell: float, centre_xy: np.ndarray) -> np.ndarr
     """
     if len(points) == 0:
         return points.reshape(0, 3)
-    keys = np.floor(points[:, :2] / cell).astype(np.int64)
-    _, cell_of = np.unique(keys, axis=0, return_inverse=True)
-    cell_of = cell_of.ravel()
+    cell_of, count = cell_index(points[:, :2], cell)
     radius = np.linalg.norm(points[:, :2] - centre_xy, axis=1)
-    outermost = np.lexsort((-radius, cell_of))
-    first = outermost[np.r_[True, np.diff(cell_of[outermost]) != 0]]
-    top = np.full(first.size, -np.inf)
-    np.maximum.at(top, cell_of, points[:, 2])
-    columns = points[first].copy()
-    columns[:, 2] = top[cell_of[first]]
+    outermost = np.lexsort((-radius, cell_of))  # grouped by cell, farthest point first
+    starts = np.flatnonzero(np.r_[True, np.diff(cell_of[outermost]) != 0])
+    columns = points[outermost[starts]].copy()
+    columns[:, 2] = np.maximum.reduceat(points[outermost, 2], starts)
     return columns
 
 
@@ -240,9 +236,9 @@ class AntipodalGraspSampler:
         for chunk in np.array_split(np.arange(len(tcp)), max(1, len(tcp) // 256)):
             R = rotation[chunk]
             hits = hand.columns_hit_box(columns, tcp[chunk] + R @ sweep_centre, sweep_half, R, self.table_height)
-            relative = columns[None, :, :] - tcp[chunk][:, None, :]
-            x = np.einsum("cmi,ci->cm", relative, R[:, :, 0])
-            y = np.einsum("cmi,ci->cm", relative, R[:, :, 1])  # constant down a column: hand y is horizontal
+            x = columns @ R[:, :, 0].T - np.einsum("ci,ci->c", tcp[chunk], R[:, :, 0])  # (M, C)
+            y = columns @ R[:, :, 1].T - np.einsum("ci,ci->c", tcp[chunk], R[:, :, 1])  # constant down a column
+            x, y = x.T, y.T
             y_max = np.where(hits, y, -np.inf).max(axis=1)
             y_min = np.where(hits, y, np.inf).min(axis=1)
             normal_along_y = normals2d @ R[:, :2, 1].T  # (M, C)

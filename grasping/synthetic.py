@@ -22,6 +22,7 @@ class Shape:
     size: tuple[float, float, float]
     yaw: float = 0.0
     colour: tuple[int, int, int] = (200, 60, 60)
+    category: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in ("box", "cylinder", "sphere"):
@@ -160,3 +161,70 @@ def surface_distance(shape: Shape, points: np.ndarray) -> np.ndarray:
         return np.abs(np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0))
     radius = shape.size[0] / 2
     return np.abs(np.linalg.norm(local - [0.0, 0.0, radius], axis=1) - radius)
+
+
+def _random_shape(category: str, xy: tuple[float, float], rng: np.random.Generator) -> Shape:
+    """A primitive with the catalog's sizes for ``category`` (fruit, soda can, food container, ...)."""
+    colour = tuple(int(c) for c in rng.integers(40, 230, size=3))
+    yaw = float(rng.uniform(-np.pi, np.pi))
+    if category == "fruit":
+        diameter = float(rng.uniform(0.065, 0.08))
+        return Shape("sphere", xy, (diameter,) * 3, 0.0, colour, category)
+    if category == "soda can":
+        return Shape("cylinder", xy, (0.066, 0.066, 0.122), 0.0, colour, category)
+    if category == "food container":
+        size = (0.076, float(rng.uniform(0.09, 0.15)), float(rng.uniform(0.05, 0.08)))
+        return Shape("box", xy, size, yaw, colour, category)
+    if category == "spray bottle":
+        return Shape("cylinder", xy, (0.053, 0.053, 0.20), 0.0, colour, category)
+    if category == "hardware":
+        size = (float(rng.uniform(0.03, 0.05)), float(rng.uniform(0.03, 0.06)), float(rng.uniform(0.025, 0.05)))
+        return Shape("box", xy, size, yaw, colour, category)
+    raise ValueError(f"category must be one of {TABLETOP_CATEGORIES}, got {category!r}")
+
+
+TABLETOP_CATEGORIES = ("fruit", "soda can", "food container", "spray bottle", "hardware")
+
+
+def _footprint_distance(shape: Shape, xy: np.ndarray) -> np.ndarray:
+    """Signed 2-D distance (N,) from points to the shape's footprint on the table (negative inside)."""
+    local = xy - np.asarray(shape.centre_xy)
+    if shape.kind != "box":
+        return np.linalg.norm(local, axis=1) - shape.size[0] / 2
+    c, s = np.cos(shape.yaw), np.sin(shape.yaw)
+    q = np.abs(local @ np.array([[c, -s], [s, c]])) - np.asarray(shape.size[:2]) / 2
+    return np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0)
+
+
+def _footprint_outline(shape: Shape, count: int = 48) -> np.ndarray:
+    angles = np.linspace(0, 2 * np.pi, count, endpoint=False)
+    directions = np.column_stack([np.cos(angles), np.sin(angles)])
+    if shape.kind != "box":
+        return np.asarray(shape.centre_xy) + directions * shape.size[0] / 2
+    # Push circle points onto the rectangle along the rays from its centre.
+    c, s = np.cos(shape.yaw), np.sin(shape.yaw)
+    half = np.asarray(shape.size[:2]) / 2
+    scale = 1 / np.max(np.abs(directions) / half, axis=1)
+    local = directions * scale[:, None]
+    return np.asarray(shape.centre_xy) + local @ np.array([[c, s], [-s, c]])
+
+
+def tabletop_scene(level: int, rng: np.random.Generator, gap: float = 0.02) -> list[Shape]:
+    """``level`` objects of each category at random places at least ``gap`` apart (footprints) in the
+    workspace x in [0.26, 0.71], y in [-0.30, 0.30]; a stand-in for the env's level 1-3 scenes."""
+    if level not in (1, 2, 3):
+        raise ValueError(f"level must be 1, 2 or 3, got {level}")
+    shapes: list[Shape] = []
+    for category in TABLETOP_CATEGORIES * level:
+        for _ in range(2000):
+            shape = _random_shape(category, (float(rng.uniform(0.3, 0.67)), float(rng.uniform(-0.26, 0.26))), rng)
+            outline = _footprint_outline(shape)
+            if all(
+                _footprint_distance(other, outline).min() >= gap and _footprint_distance(shape, _footprint_outline(other)).min() >= gap
+                for other in shapes
+            ):
+                shapes.append(shape)
+                break
+        else:
+            raise RuntimeError(f"could not place a {category} {gap} m clear of {len(shapes)} objects")
+    return shapes

@@ -29,11 +29,11 @@ def draw_grasp(
     colour: tuple[int, int, int] = (0, 255, 0),
     thickness: int = 2,
     label: str | None = None,
+    draw_palm: bool = False,
 ) -> np.ndarray:
-    """A copy of ``rgb`` with the hand (palm, fingers at the grasp width) drawn at the grasp pose.
-
-    The fingers are drawn in ``colour``, the palm dimmer; a dot marks the TCP and a line the approach.
-    """
+    """A copy of ``rgb`` with the grasp drawn at its pose: both finger boxes at the grasp width, the
+    line between them (the closing axis), a dot at the TCP and a line back along the approach;
+    ``draw_palm`` adds the palm box (large in a top view, as it is nearer the camera)."""
     image = np.asarray(rgb)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
         raise ValueError(f"rgb must be a (H, W, 3) uint8 image, got shape {image.shape} dtype {image.dtype}")
@@ -41,18 +41,23 @@ def draw_grasp(
     canvas = np.ascontiguousarray(image.copy())
     origin = hand.hand_origin(grasp.position, grasp.rotation)
     dim = tuple(int(c * 0.6) for c in colour)
-    for box in (hand.PALM, *hand.finger_boxes(grasp.width)):
+    boxes = (*hand.finger_boxes(grasp.width), *((hand.PALM,) if draw_palm else ()))
+    for box in boxes:
         corners = hand.box_corners_world(box, origin, grasp.rotation)
         pixels, in_front = _project(corners, K, pose)
         box_colour = colour if box.name.startswith("finger") else dim
         for a, b in _BOX_EDGES:
             if in_front[a] and in_front[b]:
-                cv2.line(canvas, tuple(np.round(pixels[a]).astype(int)), tuple(np.round(pixels[b]).astype(int)), box_colour, thickness, cv2.LINE_AA)
-    ends, in_front = _project(np.stack([grasp.position - 0.08 * grasp.approach, grasp.position]), K, pose)
+                start, end = (tuple(np.round(pixels[i]).astype(int)) for i in (a, b))
+                cv2.line(canvas, start, end, box_colour, thickness, cv2.LINE_AA)
+    half = grasp.width / 2 * grasp.finger_axis
+    key_points = np.stack([grasp.position - 0.08 * grasp.approach, grasp.position, grasp.position - half, grasp.position + half])
+    ends, in_front = _project(key_points, K, pose)
     if in_front.all():
-        start, tcp = (tuple(np.round(p).astype(int)) for p in ends)
-        cv2.line(canvas, start, tcp, (255, 255, 0), 1, cv2.LINE_AA)
-        cv2.circle(canvas, tcp, 4, (255, 0, 255), -1, cv2.LINE_AA)
+        back, tcp, finger_a, finger_b = (tuple(np.round(p).astype(int)) for p in ends)
+        cv2.line(canvas, finger_a, finger_b, colour, 1, cv2.LINE_AA)
+        cv2.line(canvas, back, tcp, (255, 255, 0), 1, cv2.LINE_AA)
+        cv2.circle(canvas, tcp, 3, (255, 0, 255), -1, cv2.LINE_AA)
         if label:
             cv2.putText(canvas, label, (tcp[0] + 6, tcp[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
     return canvas

@@ -89,7 +89,18 @@ class GroundingRecord:
     def from_json(cls, data: object, where: str = "record") -> GroundingRecord:
         if not isinstance(data, dict):
             raise ValueError(f"{where} must be a JSON object, got {type(data).__name__}")
-        known = {"rgb_path", "mask_path", "text", "depth_path", "attributes", "count", "level", "category", "name", "seed"}
+        known = {
+            "rgb_path",
+            "mask_path",
+            "text",
+            "depth_path",
+            "attributes",
+            "count",
+            "level",
+            "category",
+            "name",
+            "seed",
+        }
         unknown = sorted(set(data) - known)
         missing = sorted({"rgb_path", "mask_path", "text"} - set(data))
         if unknown or missing:
@@ -185,7 +196,7 @@ def save_depth(path: str | Path, depth: np.ndarray) -> None:
 
 def load_rgb(path: str | Path) -> np.ndarray:
     with Image.open(path) as image:
-        return np.asarray(image.convert("RGB"))
+        return np.array(image.convert("RGB"))  # writable, unlike np.asarray of a PIL image
 
 
 def load_mask(path: str | Path) -> np.ndarray:

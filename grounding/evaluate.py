@@ -34,7 +34,10 @@ class EvalReport:
             "split": self.split,
             "scores": self.scores.to_json(),
             "seconds_per_image": self.seconds_per_image,
-            "samples": [{"text": r.text, "rgb_path": r.rgb_path, "iou": iou} for r, iou in zip(self.records, self.ious, strict=True)],
+            "samples": [
+                {"text": r.text, "rgb_path": r.rgb_path, "iou": iou}
+                for r, iou in zip(self.records, self.ious, strict=True)
+            ],
         }
 
 

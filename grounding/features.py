@@ -9,7 +9,8 @@ beside them. A cache directory holds::
     masks.npy  (N_records, S, S) uint8            index.npz image_of, text_of (N_records,)
     meta.json  written last; names the backbone fingerprint and the split file's digest
 
-and is reused only when both match, rebuilt otherwise.
+and is reused only when both match, rebuilt otherwise. Size: K * (1 + N) * W * 2 bytes per image, e.g.
+3.7 MB for ViT-B/16 at 352 px with K = 5, 0.6 MB for a 256-wide ViT at 224 px.
 """
 
 from __future__ import annotations
@@ -115,7 +116,9 @@ def build_feature_cache(
     width = model.clip.visual.transformer.width
     shape = (len(image_paths), len(model.config.extract_layers), tokens, width)
     images = np.lib.format.open_memmap(cache_dir / "images.npy", mode="w+", dtype=np.float16, shape=shape)
-    masks = np.lib.format.open_memmap(cache_dir / "masks.npy", mode="w+", dtype=np.uint8, shape=(len(records), size, size))
+    masks = np.lib.format.open_memmap(
+        cache_dir / "masks.npy", mode="w+", dtype=np.uint8, shape=(len(records), size, size)
+    )
     model.eval()
     bar = tqdm(total=len(image_paths) + len(records), desc=f"caching {split} features", disable=not progress)
     for start in range(0, len(image_paths), batch_size):

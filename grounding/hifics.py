@@ -129,7 +129,9 @@ class HiFiCS(nn.Module):
             )
         patch = visual.patch_size[0]
         if visual.patch_size[0] != visual.patch_size[1] or config.input_size % patch:
-            raise ValueError(f"input_size must be a multiple of the patch size {visual.patch_size}, got {config.input_size}")
+            raise ValueError(
+                f"input_size must be a multiple of the patch size {visual.patch_size}, got {config.input_size}"
+            )
         self.config = config
         self.clip = clip_model
         self.tokenizer = tokenizer
@@ -213,7 +215,8 @@ class HiFiCS(nn.Module):
         size = (self.config.input_size, self.config.input_size)
         batch = []
         for i, rgb in enumerate(rgbs):
-            image = torch.from_numpy(np.ascontiguousarray(check_rgb(rgb, f"rgbs[{i}]"))).to(self.device)
+            # A copy: images read by PIL are read-only arrays, which torch.from_numpy warns about.
+            image = torch.from_numpy(np.array(check_rgb(rgb, f"rgbs[{i}]"))).to(self.device)
             image = image.permute(2, 0, 1)[None].float() / 255.0
             if image.shape[2:] != size:
                 image = F.interpolate(image, size=size, mode="bilinear", align_corners=False, antialias=True)
@@ -277,7 +280,10 @@ class HiFiCS(nn.Module):
         if include_backbone:
             tensors.update({f"clip.{k}": v for k, v in self.clip.state_dict().items()})
         dtype = torch.float16 if half else torch.float32
-        tensors = {k: v.detach().to("cpu", dtype if v.is_floating_point() else v.dtype).contiguous() for k, v in tensors.items()}
+        tensors = {
+            k: v.detach().to("cpu", dtype if v.is_floating_point() else v.dtype).contiguous()
+            for k, v in tensors.items()
+        }
         path.parent.mkdir(parents=True, exist_ok=True)
         temporary = path.with_suffix(".tmp")
         save_file(tensors, str(temporary), metadata={_METADATA_KEY: self.config.to_json()})
@@ -301,6 +307,8 @@ class HiFiCS(nn.Module):
         config = HiFiCSConfig.from_json(metadata[_METADATA_KEY])
         register_open_clip_config(config.arch, config.open_clip_config)
         backbone = {k.removeprefix("clip."): v for k, v in tensors.items() if k.startswith("clip.")}
+        if backbone and pretrained is not None:
+            raise ValueError(f"{path} holds its backbone weights; pretrained={pretrained!r} would be ignored")
         source = None if backbone else (pretrained or config.pretrained)
         if not backbone and source is None:
             raise ValueError(f"{path} holds no backbone weights and records no source: pass pretrained=TAG_OR_PATH")
@@ -308,7 +316,9 @@ class HiFiCS(nn.Module):
         if backbone:
             clip_model.load_state_dict(backbone)
         model = cls(clip_model, open_clip.get_tokenizer(config.arch), config)
-        model.decoder.load_state_dict({k.removeprefix("decoder."): v for k, v in tensors.items() if k.startswith("decoder.")})
+        model.decoder.load_state_dict(
+            {k.removeprefix("decoder."): v for k, v in tensors.items() if k.startswith("decoder.")}
+        )
         return model.to(device)
 
 

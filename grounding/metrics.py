@@ -108,7 +108,9 @@ class GroundingScores:
         if self.iou_by_count:
             lines.append("IoU by A: " + "  ".join(f"A={k}: {100 * v:.2f}" for k, v in self.iou_by_count.items()))
         if self.iou_by_attribute:
-            lines.append("IoU by attribute: " + "  ".join(f"{k}: {100 * v:.2f}" for k, v in self.iou_by_attribute.items()))
+            lines.append(
+                "IoU by attribute: " + "  ".join(f"{k}: {100 * v:.2f}" for k, v in self.iou_by_attribute.items())
+            )
         return "\n".join(lines)
 
 

@@ -47,7 +47,9 @@ class TrainSettings:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0:
-            raise ValueError(f"need warmup >= 0, lr > 0, weight_decay >= 0; got {self.warmup}, {self.lr}, {self.weight_decay}")
+            raise ValueError(
+                f"need warmup >= 0, lr > 0, weight_decay >= 0; got {self.warmup}, {self.lr}, {self.weight_decay}"
+            )
 
 
 def learning_rate(step: int, settings: TrainSettings) -> float:
@@ -130,7 +132,9 @@ def train_decoder(
 
 def _check_resumable(state: dict, model: HiFiCS, fingerprint: str, settings: TrainSettings) -> None:
     if state["config"] != model.config.to_json():
-        raise ValueError(f"cannot resume: the saved run's model config differs:\n{state['config']}\nvs\n{model.config.to_json()}")
+        raise ValueError(
+            f"cannot resume: the saved run's model config differs:\n{state['config']}\nvs\n{model.config.to_json()}"
+        )
     if state["fingerprint"] != fingerprint:
         raise ValueError("cannot resume: the backbone's weights differ from the saved run's")
     saved = {k: v for k, v in state["settings"].items() if k not in ("steps", "save_every")}
@@ -145,12 +149,16 @@ def _layers(text: str) -> tuple[int, ...]:
     try:
         return tuple(int(part) for part in text.split(","))
     except ValueError as error:
-        raise argparse.ArgumentTypeError(f"expected comma-separated block indices like 1,3,5,7,9, got {text!r}") from error
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated block indices like 1,3,5,7,9, got {text!r}"
+        ) from error
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``hifics-sim train-grounder``."""
-    parser.add_argument("--data", required=True, type=Path, help="exported dataset directory (train.json, val.json, ...)")
+    parser.add_argument(
+        "--data", required=True, type=Path, help="exported dataset directory (train.json, val.json, ...)"
+    )
     parser.add_argument("--out", required=True, type=Path, help="output directory for checkpoints, model and reports")
     parser.add_argument("--arch", default="ViT-B-16", help="open_clip architecture name (default: ViT-B-16)")
     parser.add_argument(
@@ -159,7 +167,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="open_clip tag (e.g. openai; downloads when online) or local checkpoint path; omit for a random backbone",
     )
     parser.add_argument("--model-config", type=Path, default=None, help="open_clip config JSON registered as --arch")
-    parser.add_argument("--extract-layers", type=_layers, default=(1, 3, 5, 7, 9), help="0-based vision blocks (1,3,5,7,9)")
+    parser.add_argument(
+        "--extract-layers", type=_layers, default=(1, 3, 5, 7, 9), help="0-based vision blocks (1,3,5,7,9)"
+    )
     parser.add_argument("--reduce-dim", type=int, default=64, help="decoder width D (paper: 64 or 128)")
     parser.add_argument("--input-size", type=int, default=352, help="square model input in pixels (paper: 352)")
     parser.add_argument("--heads", type=int, default=4, help="attention heads per decoder block (default 4)")
@@ -169,7 +179,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=TrainSettings.batch_size, help="samples per step")
     parser.add_argument("--lr", type=float, default=TrainSettings.lr, help="peak learning rate (AdamW)")
     parser.add_argument("--weight-decay", type=float, default=TrainSettings.weight_decay, help="AdamW weight decay")
-    parser.add_argument("--warmup", type=int, default=TrainSettings.warmup, help="linear warm-up steps before the cosine")
+    parser.add_argument(
+        "--warmup", type=int, default=TrainSettings.warmup, help="linear warm-up steps before the cosine"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the decoder init and the batch order")
     parser.add_argument("--save-every", type=int, default=TrainSettings.save_every, help="steps between checkpoints")
     parser.add_argument("--train-split", default="train", help="split to train on (default: train)")
@@ -179,7 +191,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--include-backbone", action="store_true", help="store the backbone in the model file too")
     parser.add_argument("--half", action="store_true", help="store the model file's weights as float16")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
-    parser.add_argument("--batch-size-eval", type=int, default=8, help="images per forward pass when caching/evaluating")
+    parser.add_argument(
+        "--batch-size-eval", type=int, default=8, help="images per forward pass when caching/evaluating"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
@@ -224,7 +238,9 @@ def run(args: argparse.Namespace) -> int:
     cache = build_feature_cache(model, args.data, args.train_split, cache_dir, args.batch_size_eval, progress)
     losses = train_decoder(model, cache, settings, state_path, resume=args.resume, progress=progress)
     (out / "losses.json").write_text(json.dumps(losses))
-    model_path = model.save(out / MODEL_FILE, include_backbone=args.include_backbone or args.pretrained is None, half=args.half)
+    model_path = model.save(
+        out / MODEL_FILE, include_backbone=args.include_backbone or args.pretrained is None, half=args.half
+    )
     print(f"step {len(losses)}: loss {losses[-1]:.4f}; model written to {model_path}")
 
     grounder = HiFiCSGrounder(model)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import gymnasium as gym
@@ -25,6 +26,27 @@ from scenes import LEVELS, Scene, sample_scene  # noqa: E402
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 # The grasp action that says "no grasp": the env scores it as a failure with reason ``no_points``.
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+
+
+@dataclass(eq=False)
+class Timings:
+    """Wall-clock seconds spent in ``reset``, the grounding steps and the grasp step.
+
+    Wall-clock time differs from run to run while the episode does not, so any two ``Timings``
+    compare equal: determinism checks (``check_env``, tests) compare episodes, not clocks.
+    """
+
+    reset_s: float = 0.0
+    ground_s: float = 0.0
+    grasp_s: float = 0.0
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Timings)
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
 
 
 def segmentation_accuracy(correct_round: int | None) -> float:
@@ -149,7 +171,7 @@ class HiFiCSGraspEnv(gym.Env):
             "ga": None,
             "failure": None,
             "grasp_query_round": None,
-            "timings": {"reset_s": time.perf_counter() - start, "ground_s": 0.0, "grasp_s": 0.0},
+            "timings": Timings(reset_s=time.perf_counter() - start),
         }
         self._terminated = False
         return self._observation(), self._info()
@@ -186,7 +208,7 @@ class HiFiCSGraspEnv(gym.Env):
             reward = episode["sa"] / 100.0
         else:
             episode["round"] = round_index + 1
-        episode["timings"]["ground_s"] += time.perf_counter() - start
+        episode["timings"].ground_s += time.perf_counter() - start
         return self._observation(), reward, False, False, self._info()
 
     def _grasp_step(self, grasp: np.ndarray):
@@ -205,7 +227,7 @@ class HiFiCSGraspEnv(gym.Env):
         episode["ga"] = 100.0 if success else 0.0
         episode["failure"] = reason
         episode["grasp_detail"] = detail
-        episode["timings"]["grasp_s"] = time.perf_counter() - start
+        episode["timings"].grasp_s = time.perf_counter() - start
         self._terminated = True
         return self._observation(), episode["ga"] / 100.0, True, False, self._info()
 
@@ -237,7 +259,8 @@ class HiFiCSGraspEnv(gym.Env):
         query_round = episode["round"] if episode["phase"] == 0 else episode["grasp_query_round"]
 
         def pick(values: list[np.ndarray]) -> np.ndarray:
-            return values[0] if self.views == 1 else np.stack(values)
+            # Fresh arrays every call: users keep observations, and must not see them change.
+            return values[0].copy() if self.views == 1 else np.stack(values)
 
         return {
             "rgb": pick([f.rgb for f in frames]),
@@ -269,7 +292,7 @@ class HiFiCSGraspEnv(gym.Env):
             "target_variant": target.asset.variant,
             "failure": episode["failure"],
             "grasp_detail": episode.get("grasp_detail", ""),
-            "timings": dict(episode["timings"]),
+            "timings": replace(episode["timings"]),
             "target_mask": self._target_masks[0].copy() if self.views == 1 else self._target_masks.copy(),
         }
 

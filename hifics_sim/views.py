@@ -22,17 +22,25 @@ from hifics_sim.robot import (  # noqa: E402
     WRIST_CAMERA,
 )
 
-OBLIQUE_TILT_DEG = 28.0
+OBLIQUE_TILT_DEG = 25.0
+# A wrist camera rolls with the hand: the first roll whose pose the arm reaches is used.
+ROLLS_DEG = (0.0, 90.0, -90.0, 180.0)
 OBLIQUE_DIRECTIONS = {"front": (-1.0, 0.0), "back": (1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
 VIEW_NAMES = ("top", *OBLIQUE_DIRECTIONS)
 
 
-def _look_at_hand_pose(model: mujoco.MjModel, camera_position: np.ndarray, look_at: np.ndarray) -> np.ndarray:
-    """World pose (4x4) of the hand that puts the wrist camera at ``camera_position`` looking at ``look_at``."""
+def _look_at_hand_pose(
+    model: mujoco.MjModel, camera_position: np.ndarray, look_at: np.ndarray, roll_deg: float
+) -> np.ndarray:
+    """World pose (4x4) of the hand that puts the wrist camera at ``camera_position`` looking at
+    ``look_at``, rolled by ``roll_deg`` about the optical axis from "image up = world up"."""
     forward = look_at - camera_position
     forward /= np.linalg.norm(forward)
     up = np.array([0.0, 0.0, 1.0]) - forward[2] * forward
     up /= np.linalg.norm(up)
+    side = np.cross(forward, up)
+    roll = np.deg2rad(roll_deg)
+    up = np.cos(roll) * up + np.sin(roll) * side
     right = np.cross(forward, up)
     # MuJoCo camera axes: x right, y up, z backwards.
     camera_rotation = np.column_stack([right, up, -forward])
@@ -53,28 +61,31 @@ def oblique_arm_configurations(model: mujoco.MjModel, observe_qpos: np.ndarray) 
     import mink
 
     center = np.array([WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], TABLE_TOP_Z])
-    distance = OBSERVE_CAMERA_HEIGHT + 0.04
+    distance = OBSERVE_CAMERA_HEIGHT - 0.04  # a little closer than observe: the back view is at the edge of reach
     tilt = np.deg2rad(OBLIQUE_TILT_DEG)
     configuration = mink.Configuration(model)
     arm_adr = np.array([model.jnt_qposadr[model.joint(name).id] for name in ARM_JOINTS])
     result = {}
+    task = mink.FrameTask(HAND_BODY, "body", position_cost=1.0, orientation_cost=1.0)
+    posture = mink.PostureTask(model, cost=1e-3)
+    posture.set_target(observe_qpos)
+    limits = [mink.ConfigurationLimit(model)]
     for name, (dx, dy) in OBLIQUE_DIRECTIONS.items():
         position = center + distance * np.array([dx * np.sin(tilt), dy * np.sin(tilt), np.cos(tilt)])
-        hand_pose = _look_at_hand_pose(model, position, center)
-        configuration.update(observe_qpos.copy())
-        task = mink.FrameTask(HAND_BODY, "body", position_cost=1.0, orientation_cost=1.0)
-        task.set_target(mink.SE3.from_matrix(hand_pose))
-        posture = mink.PostureTask(model, cost=1e-3)
-        posture.set_target(observe_qpos)
-        limits = [mink.ConfigurationLimit(model)]
-        for _ in range(300):
-            velocity = mink.solve_ik(configuration, [task, posture], 0.1, "daqp", limits=limits)
-            velocity[len(ARM_JOINTS) :] = 0.0
-            configuration.integrate_inplace(velocity, 0.1)
-            if np.linalg.norm(task.compute_error(configuration)) < 1e-5:
+        errors = []
+        for roll in ROLLS_DEG:
+            configuration.update(observe_qpos.copy())
+            task.set_target(mink.SE3.from_matrix(_look_at_hand_pose(model, position, center, roll)))
+            for _ in range(300):
+                velocity = mink.solve_ik(configuration, [task, posture], 0.1, "daqp", limits=limits)
+                velocity[len(ARM_JOINTS) :] = 0.0
+                configuration.integrate_inplace(velocity, 0.1)
+                if np.linalg.norm(task.compute_error(configuration)) < 1e-5:
+                    break
+            errors.append(float(np.linalg.norm(task.compute_error(configuration))))
+            if errors[-1] <= 1e-3:
+                result[name] = configuration.q[arm_adr].copy()
                 break
-        error = np.linalg.norm(task.compute_error(configuration))
-        if error > 1e-3:
-            raise RuntimeError(f"the {name} view is not reachable (IK error {error:.4f})")
-        result[name] = configuration.q[arm_adr].copy()
+        else:
+            raise RuntimeError(f"the {name} view is not reachable at any roll (IK errors {errors})")
     return result

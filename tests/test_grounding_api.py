@@ -137,7 +137,18 @@ def test_split_round_trip_and_validation(tmp_path):
     assert dataset.read_split(tmp_path, "val") == records
     assert dataset.available_splits(tmp_path) == ["val"]
     raw = json.loads((tmp_path / "val.json").read_text())
-    assert {"rgb_path", "mask_path", "text", "depth_path", "attributes", "count", "level", "category", "name", "seed"} == set(raw[0])
+    assert {
+        "rgb_path",
+        "mask_path",
+        "text",
+        "depth_path",
+        "attributes",
+        "count",
+        "level",
+        "category",
+        "name",
+        "seed",
+    } == set(raw[0])
     item = dataset.GroundingDataset(tmp_path, "val", with_depth=True)[2]
     assert item["rgb"].shape == (8, 10, 3) and item["mask"].sum() == 16 and item["depth"].dtype == np.float32
     assert item["text"] == "the red square"

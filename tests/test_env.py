@@ -1,0 +1,255 @@
+"""HiFiCS-Grasp-v0: registration, spaces, protocol and scoring, validation, determinism."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import hifics_sim  # noqa: F401  (registers the env)
+from grounding import load_grounder
+from hifics_sim.agent import RGSAgent
+from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
+
+SMALL = (160, 120)
+
+
+@pytest.fixture(scope="module")
+def env():
+    environment = HiFiCSGraspEnv(level=2, image_size=SMALL)
+    yield environment
+    environment.close()
+
+
+def ground_action(mask):
+    return {"mask": np.asarray(mask, dtype=np.uint8), "grasp": NO_GRASP.copy()}
+
+
+def test_registered_ids_make_the_env():
+    for env_id in ("HiFiCS-Grasp-v0", "hifics_sim:HiFiCS-Grasp-v0"):
+        environment = gym.make(env_id, level=1, image_size=SMALL)
+        assert isinstance(environment.unwrapped, HiFiCSGraspEnv)
+        environment.close()
+
+
+def test_check_env_passes():
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL)
+    check_env(environment, skip_render_check=True)
+    environment.close()
+
+
+def test_observation_matches_space_and_docs(env):
+    obs, info = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    assert obs["rgb"].shape == (120, 160, 3) and obs["depth"].dtype == np.float32
+    assert obs["phase"] == 0 and obs["round"] == 0
+    assert obs["query"] == info["ladder"][0]["text"]
+    assert info["target_mask"].shape == (120, 160) and info["target_mask"].any()
+    assert info["level"] == 2 and info["seed"] == 1
+    assert info["sa"] is None and info["ga"] is None
+
+
+def test_minimal_query_grounded_gives_sa_100(env):
+    obs, info = env.reset(seed=2)
+    obs, reward, terminated, truncated, info = env.step(ground_action(info["target_mask"]))
+    assert info["sa"] == 100.0 and reward == pytest.approx(1.0)
+    assert obs["phase"] == 1 and not terminated
+    assert info["iou"] == [1.0]
+
+
+def test_each_extra_attribute_costs_25_and_exhaustion_gives_0(env):
+    obs, info = env.reset(seed=3)
+    ladder = info["ladder"]
+    assert len(ladder) >= 2
+    empty = np.zeros_like(info["target_mask"])
+    obs, _, _, _, info = env.step(ground_action(empty))
+    assert obs["phase"] == 0 and obs["round"] == 1 and obs["query"] == ladder[1]["text"]
+    obs, reward, _, _, info = env.step(ground_action(info["target_mask"]))
+    assert info["sa"] == 75.0 and obs["phase"] == 1
+    # the grasp phase shows the query that grounded the top view
+    assert obs["query"] == ladder[1]["text"]
+
+    obs, info = env.reset(seed=3)
+    for _ in range(len(ladder)):
+        obs, reward, _, _, info = env.step(ground_action(empty))
+    assert info["sa"] == 0.0 and obs["phase"] == 1 and reward == 0.0
+
+
+def test_oracle_episode_grasps_and_terminates(env):
+    agent = RGSAgent(load_grounder("oracle"))
+    obs, info = env.reset(seed=0)
+    terminated = False
+    steps = 0
+    while not terminated:
+        obs, reward, terminated, truncated, info = env.step(agent.act(obs, info))
+        steps += 1
+    assert steps == 2
+    assert info["ga"] in (0.0, 100.0)
+    assert (info["ga"] == 100.0) == (info["failure"] is None)
+    with pytest.raises(RuntimeError, match="terminated"):
+        env.step(agent.act(obs, info))
+
+
+def test_no_grasp_is_a_no_points_failure(env):
+    obs, info = env.reset(seed=4)
+    env.step(ground_action(info["target_mask"]))
+    obs, reward, terminated, _, info = env.step(ground_action(np.zeros_like(info["target_mask"])))
+    assert terminated and info["ga"] == 0.0 and info["failure"] == "no_points"
+
+
+def test_same_seed_same_observation_and_info():
+    first = HiFiCSGraspEnv(level=3, image_size=SMALL)
+    second = HiFiCSGraspEnv(level=3, image_size=SMALL)
+    try:
+        obs_a, info_a = first.reset(seed=11)
+        first.reset(seed=5)  # state from a previous episode must not leak
+        obs_a2, info_a2 = first.reset(seed=11)
+        obs_b, info_b = second.reset(seed=11)
+        for obs in (obs_a2, obs_b):
+            for key in ("rgb", "depth", "intrinsics", "camera_pose"):
+                np.testing.assert_array_equal(obs_a[key], obs[key])
+            assert obs["query"] == obs_a["query"]
+        for info in (info_a2, info_b):
+            assert info["ladder"] == info_a["ladder"]
+            np.testing.assert_array_equal(info["target_mask"], info_a["target_mask"])
+    finally:
+        first.close()
+        second.close()
+
+
+@pytest.mark.parametrize(
+    "action, match",
+    [
+        ("not a dict", "must be a dict"),
+        ({"mask": np.zeros((120, 160), np.uint8)}, "missing"),
+        ({"mask": np.zeros((120, 161), np.uint8), "grasp": NO_GRASP}, r"mask'\] must have shape"),
+        ({"mask": np.zeros((120, 160), np.float32), "grasp": NO_GRASP}, "uint8"),
+        ({"mask": np.full((120, 160), 2, np.uint8), "grasp": NO_GRASP}, "0 or 1"),
+        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.zeros(7, np.float32)}, r"shape \(8,\)"),
+        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([np.nan, 0, 0.1, 1, 0, 0, 0, 0.05])}, "x must be finite"),
+        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([0.5, 0, 0.1, 1, 0, 0, 0, 0.09])}, "width"),
+        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([1.5, 0, 0.1, 1, 0, 0, 0, 0.05])}, "field x"),
+        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([0.5, 0, 0, 1, 0, 0, 0, 0], dtype=np.int64)}, "float"),
+    ],
+)
+def test_malformed_actions_raise_value_error(env, action, match):
+    env.reset(seed=6)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_impossible_grasps_are_failed_attempts(env):
+    obs, info = env.reset(seed=7)
+    env.step(ground_action(info["target_mask"]))
+    # far corner of the action box, hand pointing up: not reachable
+    unreachable = np.array([0.81, 0.40, 0.0, 0.0, 0.0, 0.0, 1.0, 0.08], dtype=np.float32)
+    _, _, terminated, _, info = env.step({"mask": np.zeros((120, 160), np.uint8), "grasp": unreachable})
+    assert terminated and info["ga"] == 0.0 and info["failure"] in ("unreachable", "collision")
+
+    obs, info = env.reset(seed=7)
+    env.step(ground_action(info["target_mask"]))
+    # straight down into the table
+    into_table = np.array([0.45, 0.0, -0.02, 0.0, 1.0, 0.0, 0.0, 0.08], dtype=np.float32)
+    _, _, terminated, _, info = env.step({"mask": np.zeros((120, 160), np.uint8), "grasp": into_table})
+    assert terminated and info["ga"] == 0.0 and info["failure"] in ("collision", "unreachable")
+
+
+def test_random_actions_never_crash():
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL)
+    environment.action_space.seed(0)
+    environment.reset(seed=0)
+    for _ in range(50):
+        _, _, terminated, _, _ = environment.step(environment.action_space.sample())
+        if terminated:
+            environment.reset()
+    environment.close()
+
+
+def test_five_views():
+    environment = HiFiCSGraspEnv(level=1, views=5, image_size=SMALL)
+    try:
+        obs, info = environment.reset(seed=0)
+        assert environment.observation_space.contains(obs)
+        assert obs["rgb"].shape == (5, 120, 160, 3) and obs["camera_pose"].shape == (5, 4, 4)
+        assert info["target_mask"].shape == (5, 120, 160) and all(m.any() for m in info["target_mask"])
+        # five distinct viewpoints; the oblique ones are tilted away from straight down
+        positions = obs["camera_pose"][:, :3, 3]
+        assert len({tuple(np.round(p, 3)) for p in positions}) == 5
+        assert all(obs["camera_pose"][v, 2, 2] > -0.95 for v in range(1, 5))
+        masks = info["target_mask"].copy()
+        masks[3] = False  # one view wrong in every round
+        ladder_length = len(info["ladder"])
+        for _ in range(ladder_length):
+            obs, _, _, _, info = environment.step({"mask": masks.astype(np.uint8), "grasp": NO_GRASP.copy()})
+            if obs["phase"] == 1:
+                break
+        assert info["sa"] == pytest.approx(4 * 100.0 / 5)
+    finally:
+        environment.close()
+
+
+def test_render_returns_overview_image():
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL, render_mode="rgb_array")
+    environment.reset(seed=0)
+    frame = environment.render()
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8 and frame.std() > 5
+    environment.close()
+
+
+def test_async_vector_env():
+    envs = gym.make_vec(
+        "HiFiCS-Grasp-v0", num_envs=2, vectorization_mode="async",
+        vector_kwargs={"context": "spawn"}, level=1, image_size=SMALL,
+    )
+    try:
+        obs, info = envs.reset(seed=[0, 1])
+        assert obs["rgb"].shape == (2, 120, 160, 3)
+        assert not np.array_equal(obs["rgb"][0], obs["rgb"][1])
+        masks = np.stack([info["target_mask"][0], info["target_mask"][1]]).astype(np.uint8)
+        grasps = np.stack([NO_GRASP, NO_GRASP])
+        obs, reward, terminated, truncated, info = envs.step({"mask": masks, "grasp": grasps})
+        np.testing.assert_allclose(reward, [1.0, 1.0])
+    finally:
+        envs.close()
+
+
+def test_bad_constructor_and_reset_arguments():
+    with pytest.raises(ValueError, match="level"):
+        HiFiCSGraspEnv(level=4)
+    with pytest.raises(ValueError, match="views"):
+        HiFiCSGraspEnv(views=3)
+    with pytest.raises(ValueError, match="image_size"):
+        HiFiCSGraspEnv(image_size=(10, 10))
+
+
+def test_bad_reset_options(env):
+    with pytest.raises(ValueError, match="level"):
+        env.reset(seed=0, options={"level": 7})
+    with pytest.raises(ValueError, match="target_category"):
+        env.reset(seed=0, options={"target_category": "vegetable"})
+    obs, info = env.reset(seed=0, options={"level": 1, "target_category": "spray bottle"})
+    assert info["level"] == 1 and info["target_category"] == "spray bottle"
+
+
+@pytest.mark.slow
+def test_resets_do_not_leak_memory():
+    import resource
+
+    def rss_mb():
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmRSS"):
+                    return int(line.split()[1]) / 1024
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL)
+    for seed in range(20):
+        environment.reset(seed=seed)
+    before = rss_mb()
+    for seed in range(200):
+        environment.reset(seed=seed)
+    environment.close()
+    for _ in range(5):
+        extra = HiFiCSGraspEnv(level=1, image_size=SMALL)
+        extra.reset(seed=0)
+        extra.close()
+    assert rss_mb() - before < 50

@@ -1,0 +1,263 @@
+"""HiFi-CS on a tiny random-init open_clip ViT: architecture, training, checkpoints and the Grounder wrapper."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from grounding import dataset, evaluate, load_grounder, train
+from grounding.features import build_feature_cache
+from grounding.hifics import HiFiCS, HiFiCSGrounder
+from grounding.train import TrainSettings, train_decoder
+
+ARCH = "hifics-test-tiny"
+TINY_CFG = {
+    "embed_dim": 32,
+    "vision_cfg": {"image_size": 64, "layers": 4, "width": 32, "patch_size": 8, "head_width": 16},
+    "text_cfg": {"context_length": 16, "vocab_size": 49408, "width": 32, "heads": 2, "layers": 2},
+}
+LAYERS = (1, 2, 3)
+DECODER = {"input_size": 64, "n_heads": 2, "ff_dim": 64}
+COLORS = {"red": (210, 40, 40), "green": (40, 170, 60), "blue": (50, 80, 220), "yellow": (220, 200, 40)}
+IMAGE_SHAPE = (48, 64)  # not the model's square input: exercises the resize both ways
+
+
+def _tiny_model(seed: int = 0) -> HiFiCS:
+    return HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=seed, **DECODER)
+
+
+def _draw_scene(rng: np.random.Generator):
+    """Two shapes (square or disc) on grey, one per half; returns the image and (mask, query, attributes) of each."""
+    height, width = IMAGE_SHAPE
+    rgb = np.full((height, width, 3), 128, np.uint8)
+    rows, cols = np.mgrid[:height, :width]
+    targets = []
+    for side, color in zip(("left", "right"), rng.choice(list(COLORS), size=2, replace=False), strict=True):
+        kind = str(rng.choice(["square", "disc"]))
+        cx = rng.integers(10, width // 2 - 10) + (width // 2 if side == "right" else 0)
+        cy, r = rng.integers(12, height - 12), rng.integers(6, 10)
+        if kind == "square":
+            mask = (np.abs(rows - cy) <= r) & (np.abs(cols - cx) <= r)
+        else:
+            mask = (rows - cy) ** 2 + (cols - cx) ** 2 <= r * r
+        rgb[mask] = COLORS[color]
+        targets.append(
+            (mask, f"the {color} {kind} on the {side}", {"name": kind, "color": str(color), "position": side})
+        )
+    return rgb, targets
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    """A synthetic export: 4 training scenes (2 queries each), 2 val and 2 test scenes."""
+    root = tmp_path_factory.mktemp("toy_export")
+    rng = np.random.default_rng(7)
+    for split, n_scenes, first_seed in (("train", 4, 0), ("val", 2, 100), ("test", 2, 200)):
+        records = []
+        (root / split).mkdir()
+        for seed in range(first_seed, first_seed + n_scenes):
+            rgb, targets = _draw_scene(rng)
+            dataset.save_rgb(root / f"{split}/{seed:05d}_rgb.png", rgb)
+            for index, (mask, text, attributes) in enumerate(targets[: 2 if split == "train" else 1]):
+                mask_path = f"{split}/{seed:05d}_{index}_mask.png"
+                dataset.save_mask(root / mask_path, mask)
+                records.append(
+                    dataset.GroundingRecord(
+                        f"{split}/{seed:05d}_rgb.png",
+                        mask_path,
+                        text,
+                        attributes=attributes,
+                        count=3,
+                        level=1,
+                        seed=seed,
+                    )
+                )
+        dataset.write_split(records, root, split)
+    return root
+
+
+def test_frozen_backbone_and_shapes():
+    model = _tiny_model()
+    assert not any(p.requires_grad for p in model.clip.parameters())
+    assert all(p.requires_grad for p in model.decoder.parameters())
+    model.train()
+    assert not model.clip.training and model.decoder.training
+    images = model.preprocess([np.zeros((*IMAGE_SHAPE, 3), np.uint8), np.full((64, 64, 3), 255, np.uint8)])
+    assert images.shape == (2, 3, 64, 64)
+    activations = model.encode_image(images)
+    assert activations.shape == (2, len(LAYERS), 1 + 8 * 8, 32)
+    assert model.encode_text(["a", "the red disc"]).shape == (2, 32)
+    assert model(images, ["a", "b"]).shape == (2, 1, 64, 64)
+
+
+def test_film_conditions_every_decoder_block():
+    """Block i's input is alpha_i(Q) * (P_i + T_{i-1}(D_{i-1})) + beta_i(Q), so the text reaches every block."""
+    model = _tiny_model().eval()
+    decoder = model.decoder
+    images = model.preprocess([np.random.default_rng(0).integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8)])
+    activations = model.encode_image(images)
+    captured: dict[str, list] = {}
+
+    def record(key):
+        def hook(module, inputs, output):
+            captured.setdefault(key, []).append((inputs[0].detach(), output.detach()))
+
+        return hook
+
+    handles = [block.register_forward_hook(record(f"block{i}")) for i, block in enumerate(decoder.blocks)]
+    with torch.no_grad():
+        for query in ("the red square on the left", "the blue disc on the right"):
+            text = model.encode_text([query])
+            model.decode(activations, text)
+            previous = None
+            for i, (reduce, film) in enumerate(zip(decoder.reduces, decoder.films, strict=True)):
+                projection = reduce(activations[:, len(LAYERS) - 1 - i])
+                fused = projection if previous is None else projection + previous
+                block_input, block_output = captured[f"block{i}"][-1]
+                torch.testing.assert_close(block_input, film.alpha(text)[:, None] * fused + film.beta(text)[:, None])
+                previous = block_output
+    for handle in handles:
+        handle.remove()
+    for i in range(len(LAYERS)):
+        (input_a, output_a), (input_b, output_b) = captured[f"block{i}"]
+        assert not torch.allclose(input_a, input_b) and not torch.allclose(output_a, output_b), f"block {i}"
+
+
+class _InterruptedCache:
+    """A feature cache whose ``calls``-th batch raises KeyboardInterrupt, as a user's Ctrl-C would."""
+
+    def __init__(self, cache, calls: int):
+        self.cache, self.calls = cache, calls
+
+    def __len__(self):
+        return len(self.cache)
+
+    def batch(self, indices, device="cpu"):
+        self.calls -= 1
+        if self.calls == 0:
+            raise KeyboardInterrupt
+        return self.cache.batch(indices, device)
+
+
+def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
+    model = _tiny_model()
+    backbone_before = {k: v.clone() for k, v in model.clip.state_dict().items()}
+    decoder_before = {k: v.clone() for k, v in model.decoder.state_dict().items()}
+    cache = build_feature_cache(model, data_dir, "train", tmp_path / "cache", progress=False)
+    assert len(cache) == 8 and cache.images.shape[0] == 4  # activations once per image, not per query
+    assert cache.texts.shape[0] == len({r.text for r in dataset.read_split(data_dir, "train")})
+    assert (
+        build_feature_cache(model, data_dir, "train", tmp_path / "cache", progress=False).images.filename
+        == cache.images.filename
+    )
+
+    settings = TrainSettings(steps=30, batch_size=4, lr=3e-3, warmup=3, save_every=10)
+    losses = train_decoder(model, cache, settings, tmp_path / "straight.pt", progress=False)
+    assert len(losses) == 30 and np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+    for key, value in model.clip.state_dict().items():
+        assert torch.equal(value, backbone_before[key]), f"backbone tensor {key} changed"
+    assert any(not torch.equal(v, decoder_before[k]) for k, v in model.decoder.state_dict().items())
+
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C at step 13; the last checkpoint is step 10's
+        train_decoder(_tiny_model(), _InterruptedCache(cache, 13), settings, tmp_path / "split.pt", progress=False)
+    resumed = _tiny_model()
+    resumed_losses = train_decoder(resumed, cache, settings, tmp_path / "split.pt", resume=True, progress=False)
+    assert resumed_losses == losses
+    for key, value in resumed.decoder.state_dict().items():
+        torch.testing.assert_close(value, model.decoder.state_dict()[key], rtol=0, atol=0)
+    with pytest.raises(ValueError, match="training settings differ"):
+        train_decoder(
+            _tiny_model(), cache, TrainSettings(steps=40, lr=1e-4), tmp_path / "split.pt", resume=True, progress=False
+        )
+
+
+def test_train_and_eval_cli_then_predict(data_dir, tmp_path):
+    config_file = tmp_path / f"{ARCH}.json"
+    config_file.write_text(json.dumps(TINY_CFG))
+    out = tmp_path / "run"
+    argv = ["--data", str(data_dir), "--out", str(out), "--arch", ARCH, "--model-config", str(config_file)]
+    argv += ["--extract-layers", "1,2,3", "--reduce-dim", "16", "--input-size", "64", "--heads", "2", "--ff-dim", "64"]
+    argv += [
+        "--steps",
+        "30",
+        "--batch-size",
+        "4",
+        "--lr",
+        "3e-3",
+        "--warmup",
+        "3",
+        "--save-every",
+        "10",
+        "--no-progress",
+    ]
+    assert train.main(argv) == 0
+    losses = json.loads((out / "losses.json").read_text())
+    assert len(losses) == 30 and np.mean(losses[-5:]) < np.mean(losses[:5])
+    for split in ("val", "test"):
+        scores = json.loads((out / f"eval_{split}.json").read_text())["scores"]
+        assert 0.0 <= scores["miou"] <= 1.0 and set(scores["precision"]) == {"50", "60", "70", "80", "90"}
+    with pytest.raises(ValueError, match="already holds a training run"):
+        train.main(argv)
+    longer = [("35" if a == "30" else a) for a in argv]  # --steps 30 -> 35
+    assert train.main(longer + ["--resume"]) == 0
+    assert len(json.loads((out / "losses.json").read_text())) == 35
+
+    grounder = load_grounder("hifics", checkpoint=str(out / train.MODEL_FILE))
+    rgb = dataset.load_rgb(data_dir / "test/00200_rgb.png")
+    mask = grounder.predict(rgb, "the red square on the left")
+    assert mask.dtype == bool and mask.shape == IMAGE_SHAPE
+    masks = grounder.predict_batch([rgb, rgb[:40, :50].copy()], ["a", "b"])
+    assert [m.shape for m in masks] == [IMAGE_SHAPE, (40, 50)]
+    probability = grounder.predict_proba_batch([rgb], ["a"])[0]
+    assert np.array_equal(masks[0], grounder.predict(rgb, "a")) and np.array_equal(probability > 0.5, masks[0])
+
+    report = tmp_path / "eval.json"
+    args = ["--data", str(data_dir), "--split", "val", "--arg", f"checkpoint={out / train.MODEL_FILE}"]
+    assert evaluate.main(args + ["--out", str(report), "--no-progress"]) == 0
+    assert json.loads(report.read_text())["scores"]["n"] == 2
+
+
+def test_save_load_round_trip(tmp_path):
+    model = _tiny_model(seed=3).eval()
+    images = model.preprocess([np.random.default_rng(1).integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8)])
+    with torch.no_grad():
+        expected = model(images, ["the green disc"])
+        path = model.save(tmp_path / "m.safetensors", include_backbone=True)
+        loaded = HiFiCS.load(path).eval()
+        assert loaded.config == model.config
+        torch.testing.assert_close(loaded(images, ["the green disc"]), expected, rtol=0, atol=0)
+        half = HiFiCS.load(model.save(tmp_path / "h.safetensors", include_backbone=True, half=True)).eval()
+        torch.testing.assert_close(half(images, ["the green disc"]), expected, rtol=0.05, atol=0.05)
+    assert (tmp_path / "h.safetensors").stat().st_size < 0.6 * path.stat().st_size
+    with pytest.raises(ValueError, match="include_backbone=True"):
+        model.save(tmp_path / "no_backbone.safetensors")
+    with pytest.raises(ValueError, match="must end in .safetensors"):
+        model.save(tmp_path / "m.pt", include_backbone=True)
+    assert isinstance(HiFiCSGrounder.from_checkpoint(path, num_threads=torch.get_num_threads()), HiFiCSGrounder)
+
+
+def test_weight_source_errors_name_arch_and_tag(tmp_path):
+    with pytest.raises(
+        ValueError, match=r"pretrained='no-such-tag' for arch 'ViT-B-16' is neither an open_clip tag \(known: .*openai"
+    ):
+        HiFiCS.from_open_clip("ViT-B-16", "no-such-tag")
+    with pytest.raises(ValueError, match="nor an existing checkpoint file"):
+        HiFiCS.from_open_clip(ARCH, str(tmp_path / "missing.safetensors"), LAYERS, model_cfg=TINY_CFG, **DECODER)
+    with pytest.raises(ValueError, match="open_clip has no architecture 'ViT-Nope'"):
+        HiFiCS.from_open_clip("ViT-Nope")
+    with pytest.raises(ValueError, match=r"extract_layers must be increasing 0-based block indices in \[0, 3\]"):
+        HiFiCS.from_open_clip(ARCH, None, (1, 3, 5), model_cfg=TINY_CFG, **DECODER)
+    with pytest.raises(ValueError, match="different config named"):
+        HiFiCS.from_open_clip(ARCH, None, LAYERS, model_cfg={**TINY_CFG, "embed_dim": 16}, **DECODER)
+    with pytest.raises(ValueError, match="multiple of the patch size"):
+        HiFiCS.from_open_clip(ARCH, None, LAYERS, model_cfg=TINY_CFG, input_size=60)
+
+
+def test_dataset_batches_with_torch_dataloader(data_dir):
+    loader = torch.utils.data.DataLoader(dataset.GroundingDataset(data_dir, "train"), batch_size=3)
+    batch = next(iter(loader))
+    assert batch["rgb"].shape == (3, *IMAGE_SHAPE, 3) and batch["mask"].dtype == torch.bool
+    assert len(batch["text"]) == 3
