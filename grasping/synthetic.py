@@ -186,7 +186,7 @@ def _random_shape(category: str, xy: tuple[float, float], rng: np.random.Generat
 TABLETOP_CATEGORIES = ("fruit", "soda can", "food container", "spray bottle", "hardware")
 
 
-def _footprint_distance(shape: Shape, xy: np.ndarray) -> np.ndarray:
+def footprint_distance(shape: Shape, xy: np.ndarray) -> np.ndarray:
     """Signed 2-D distance (N,) from points to the shape's footprint on the table (negative inside)."""
     local = xy - np.asarray(shape.centre_xy)
     if shape.kind != "box":
@@ -220,7 +220,7 @@ def tabletop_scene(level: int, rng: np.random.Generator, gap: float = 0.02) -> l
             shape = _random_shape(category, (float(rng.uniform(0.3, 0.67)), float(rng.uniform(-0.26, 0.26))), rng)
             outline = _footprint_outline(shape)
             if all(
-                _footprint_distance(other, outline).min() >= gap and _footprint_distance(shape, _footprint_outline(other)).min() >= gap
+                footprint_distance(other, outline).min() >= gap and footprint_distance(shape, _footprint_outline(other)).min() >= gap
                 for other in shapes
             ):
                 shapes.append(shape)

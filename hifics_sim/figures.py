@@ -9,9 +9,11 @@ import numpy as np
 
 
 def label(image: np.ndarray, text: str, origin: tuple[int, int] = (8, 22), scale: float = 0.6) -> np.ndarray:
-    """Draw ``text`` with a dark outline so it reads on any background; returns a copy."""
+    """Draw ``text`` on a dark box so it reads on any background; returns a copy."""
     out = np.ascontiguousarray(image.copy())
-    cv2.putText(out, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), 3, cv2.LINE_AA)
+    (width, height), baseline = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+    x, y = origin
+    cv2.rectangle(out, (x - 4, y - height - 4), (x + width + 4, y + baseline + 2), (20, 20, 20), -1)
     cv2.putText(out, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, (255, 255, 255), 1, cv2.LINE_AA)
     return out
 

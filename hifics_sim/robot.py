@@ -182,8 +182,8 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
                 material="leg_mat", contype=0, conaffinity=0,
             )
     # Overview: from the far side of the table, looking back at the robot and the workspace.
-    eye = np.array([1.55, -0.95, 1.25])
-    target = np.array([0.32, 0.0, 0.16])
+    eye = np.array([1.2, -0.75, 0.95])
+    target = np.array([0.38, 0.0, 0.12])
     forward = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
