@@ -7,8 +7,10 @@ The README marks each with an HTML comment on the line before its code block, e.
 import sys
 from pathlib import Path
 
+README = Path(__file__).resolve().parents[1] / "README.md"
 
-def readme_command(kind: str, readme: Path = Path(__file__).resolve().parents[1] / "README.md") -> str:
+
+def readme_command(kind: str, readme: Path = README) -> str:
     lines = readme.read_text().splitlines()
     marker = f"<!-- command:{kind} -->"
     for index, line in enumerate(lines):

@@ -1,5 +1,7 @@
 """Grasp synthesis from a mask and one RGB-D view: point clouds, the antipodal sampler, grasp poses."""
 
+from grasping.executor import FAILURE_REASONS, GraspExecutor, GraspOutcome, RobotHandles
+from grasping.ik import IKResult, TcpIK
 from grasping.pointcloud import backproject, mask_to_points, scene_points, validate_rgbd
 from grasping.pose import MAX_WIDTH, GraspPose
 from grasping.sampler import (
@@ -16,6 +18,12 @@ from grasping.sampler import (
 from grasping.visualize import draw_grasp, plot_grasp_3d
 
 __all__ = [
+    "FAILURE_REASONS",
+    "GraspExecutor",
+    "GraspOutcome",
+    "IKResult",
+    "RobotHandles",
+    "TcpIK",
     "FAILURE_NO_GRASP",
     "FAILURE_NO_POINTS",
     "MAX_WIDTH",

@@ -53,7 +53,9 @@ def finger_boxes(width: float) -> tuple[Box, Box]:
     half = width / 2
     return (
         _box("finger_left", (-FINGER_HALF_X, half, FINGER_BASE), (FINGER_HALF_X, half + FINGER_THICKNESS, FINGERTIP)),
-        _box("finger_right", (-FINGER_HALF_X, -half - FINGER_THICKNESS, FINGER_BASE), (FINGER_HALF_X, -half, FINGERTIP)),
+        _box(
+            "finger_right", (-FINGER_HALF_X, -half - FINGER_THICKNESS, FINGER_BASE), (FINGER_HALF_X, -half, FINGERTIP)
+        ),
     )
 
 
@@ -137,7 +139,9 @@ def collision_free(
         reach = np.abs(rotation[idx]) @ inflated  # (C, 3) world half-extents of each oriented part
         low, high = (centre[idx] - reach).min(axis=0), (centre[idx] + reach).max(axis=0)
         for columns in (obstacles, target) if against_target else (obstacles,):
-            near = columns[np.all((columns[:, :2] >= low[:2]) & (columns[:, :2] <= high[:2]), axis=1) & (columns[:, 2] >= low[2])]
+            near = columns[
+                np.all((columns[:, :2] >= low[:2]) & (columns[:, :2] <= high[:2]), axis=1) & (columns[:, 2] >= low[2])
+            ]
             if len(near):
                 hits = columns_hit_box(near, centre[idx], inflated, rotation[idx], table_height)
                 free[idx[hits.any(axis=1)]] = False

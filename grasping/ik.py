@@ -52,7 +52,7 @@ class TcpIK:
         self.task.set_target(target)
         self.posture.set_target(seed)
         iterations = 0
-        for iterations in range(1, max_iterations + 1):
+        for iterations in range(1, max_iterations + 1):  # noqa: B007 (the count is reported)
             velocity = mink.solve_ik(self.configuration, [self.task, self.posture], dt, "daqp", limits=self.limits)
             # Only the arm is ours to move: zero everything else (fingers, free objects).
             velocity[self.arm_dofs :] = 0.0

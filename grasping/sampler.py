@@ -86,6 +86,36 @@ def _columns(points: np.ndarray, cell: float, centre_xy: np.ndarray) -> np.ndarr
     return columns
 
 
+def _seen_through(points: np.ndarray, observation: GraspObservation, tolerance: float = 0.005) -> np.ndarray:
+    """(N,) bool: the camera saw past these world points (observed depth beyond them), so they are free space."""
+    pose, K, depth = observation.camera_pose, observation.intrinsics, observation.depth
+    camera = (points - pose[:3, 3]) @ pose[:3, :3]
+    in_front = camera[:, 2] > 1e-6
+    pixels = camera @ K.T
+    u = np.round(pixels[:, 0] / np.where(in_front, pixels[:, 2], 1.0)).astype(np.int64)
+    v = np.round(pixels[:, 1] / np.where(in_front, pixels[:, 2], 1.0)).astype(np.int64)
+    visible = in_front & (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (v < depth.shape[0])
+    observed = np.full(len(points), -np.inf)
+    observed[visible] = depth[v[visible], u[visible]]
+    return visible & np.isfinite(observed) & (observed > camera[:, 2] + tolerance)
+
+
+def complete_by_symmetry(columns: np.ndarray, points: np.ndarray, observation: GraspObservation) -> np.ndarray:
+    """Add the columns' mirror image through the top surface's centre, except where the camera saw free space.
+
+    A top view misses the far side of round objects (an apple's far flank lies beyond its limb); most
+    objects here are symmetric under a half turn about their vertical axis, whose xy the fully seen
+    top surface gives. Mirrored columns the camera looked past (an asymmetric spray head, a curved
+    banana) are carved away, so the completion only fills space the camera could not see.
+    """
+    top = points[points[:, 2] >= points[:, 2].max() - 0.01, :2].mean(axis=0)
+    mirrored = columns.copy()
+    mirrored[:, :2] = 2 * top - columns[:, :2]
+    probes = [mirrored * [1.0, 1.0, fraction] for fraction in (1.0, 0.5)]
+    free = np.any([_seen_through(probe, observation) for probe in probes], axis=0)
+    return np.concatenate([columns, mirrored[~free]])
+
+
 def _footprint_normals(columns_xy: np.ndarray, tree: cKDTree, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Outward 2-D normals of footprint columns and how much each is on the boundary (0 interior .. ~0.4 edge).
 
@@ -153,7 +183,9 @@ class AntipodalGraspSampler:
         if len(points) < 3:
             return []
         centroid = points[:, :2].mean(axis=0)
-        columns = _columns(points, self.column_cell, centroid)
+        observed = _columns(points, self.column_cell, centroid)
+        completed = complete_by_symmetry(observed, points, observation)
+        columns = _columns(completed, self.column_cell, completed[:, :2].mean(axis=0))
         centroid = columns[:, :2].mean(axis=0)  # area-weighted: one column per cell
         nearby = observation.scene_points[
             np.linalg.norm(observation.scene_points[:, :2] - centroid, axis=1) < self.obstacle_radius
@@ -211,13 +243,18 @@ class AntipodalGraspSampler:
     def _expand(self, centres: np.ndarray, axes: np.ndarray, columns: np.ndarray) -> dict[str, np.ndarray]:
         """Every proposal x tilt x grasp height -> candidate TCPs (C, 3) and rotations (C, 3, 3)."""
         top = columns[:, 2].max()
-        lowest = self.table_height + self.table_clearance + (hand.FINGERTIP - hand.TCP_OFFSET)
+        # (+0.1 mm so rounding cannot put the fingertips of the lowest grasp under the clearance)
+        lowest = self.table_height + self.table_clearance + (hand.FINGERTIP - hand.TCP_OFFSET) + 1e-4
         highest = top - hand.PAD_LENGTH / 2
         palm_clear = top - (hand.TCP_OFFSET - hand.PALM.centre[2] - hand.PALM.half_extents[2])
         palm_clear += self.collision_margin + 0.001
-        heights = np.unique(np.clip(np.r_[np.linspace(lowest, max(lowest, highest), self.height_levels), palm_clear], lowest, None))
+        heights = np.unique(
+            np.clip(np.r_[np.linspace(lowest, max(lowest, highest), self.height_levels), palm_clear], lowest, None)
+        )
         tilts = np.deg2rad(np.asarray(self.tilts_deg, dtype=np.float64))
-        proposal, tilt, height = (g.ravel() for g in np.meshgrid(np.arange(len(centres)), tilts, heights, indexing="ij"))
+        proposal, tilt, height = (
+            g.ravel() for g in np.meshgrid(np.arange(len(centres)), tilts, heights, indexing="ij")
+        )
         tcp = np.column_stack([centres[proposal], height])
         return {"tcp": tcp, "rotation": _tilt_rotations(axes[proposal], tilt), "tilt": tilt}
 
@@ -261,7 +298,9 @@ class AntipodalGraspSampler:
         feasible = np.isfinite(needed) & (needed <= self.max_object_width)
         # Centre the TCP between the two contacts so the closing fingers do not push the object.
         tcp = tcp + np.where(feasible, features["shift"], 0.0)[:, None] * rotation[:, :, 1]
-        reachable = (tcp[:, 0] >= self.reach_x[0]) & (tcp[:, 0] <= self.reach_x[1]) & (np.abs(tcp[:, 1]) <= self.reach_abs_y)
+        reachable = (
+            (tcp[:, 0] >= self.reach_x[0]) & (tcp[:, 0] <= self.reach_x[1]) & (np.abs(tcp[:, 1]) <= self.reach_abs_y)
+        )
         keep = feasible & reachable
         tcp, rotation, tilt, needed = tcp[keep], rotation[keep], tilt[keep], needed[keep]
         width = np.minimum(needed + self.width_margin, MAX_WIDTH)
@@ -282,9 +321,13 @@ class AntipodalGraspSampler:
         order = np.argsort(-score, kind="stable")
         return {"tcp": tcp[order], "rotation": rotation[order], "width": width[order], "score": score[order]}
 
-    def _collision_free(self, scored: dict[str, np.ndarray], obstacles: np.ndarray, columns: np.ndarray) -> list[GraspPose]:
+    def _collision_free(
+        self, scored: dict[str, np.ndarray], obstacles: np.ndarray, columns: np.ndarray
+    ) -> list[GraspPose]:
         """The best ``max_grasps`` candidates whose hand clears everything, checked in score order."""
         grasps: list[GraspPose] = []
+        if len(scored["score"]) == 0:
+            return grasps
         for chunk in np.array_split(np.arange(len(scored["score"])), max(1, len(scored["score"]) // 64)):
             tcp, rotation, width = scored["tcp"][chunk], scored["rotation"][chunk], scored["width"][chunk]
             # Only obstacles under the chunk's hands can be hit (hands reach ~0.2 m from the TCP).
@@ -294,7 +337,12 @@ class AntipodalGraspSampler:
                 tcp, rotation, width, near, columns, self.table_height, self.table_clearance, self.collision_margin
             )
             for index in chunk[free]:
-                pose = GraspPose.from_rotation(scored["tcp"][index], scored["rotation"][index], float(scored["width"][index]), float(scored["score"][index]))
+                pose = GraspPose.from_rotation(
+                    scored["tcp"][index],
+                    scored["rotation"][index],
+                    float(scored["width"][index]),
+                    float(scored["score"][index]),
+                )
                 grasps.append(pose)
                 if len(grasps) == self.max_grasps:
                     return grasps

@@ -44,7 +44,11 @@ class SyntheticView:
 
 
 def top_down_camera(
-    target_xy: tuple[float, float] = (0.485, 0.0), height: float = 0.5, width: int = 640, rows: int = 480, fovy_deg: float = 58.0
+    target_xy: tuple[float, float] = (0.485, 0.0),
+    height: float = 0.5,
+    width: int = 640,
+    rows: int = 480,
+    fovy_deg: float = 58.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(K, world-from-camera pose) of a camera ``height`` m above ``target_xy`` looking straight down.
 
@@ -93,7 +97,9 @@ def _hit_cylinder(shape: Shape, origin: np.ndarray, directions: np.ndarray) -> t
     t_side, t_cap = np.where(side_ok, t_side, np.inf), np.where(cap_ok, t_cap, np.inf)
     t = np.minimum(t_side, t_cap)
     point = o + t[:, None] * d
-    normal = np.where((t_cap <= t_side)[:, None], [0.0, 0.0, 1.0], np.column_stack([point[:, :2] / radius, np.zeros(len(d))]))
+    normal = np.where(
+        (t_cap <= t_side)[:, None], [0.0, 0.0, 1.0], np.column_stack([point[:, :2] / radius, np.zeros(len(d))])
+    )
     return t, np.nan_to_num(normal)
 
 
@@ -113,7 +119,12 @@ def _hit_sphere(shape: Shape, origin: np.ndarray, directions: np.ndarray) -> tup
 _HITTERS = {"box": _hit_box, "cylinder": _hit_cylinder, "sphere": _hit_sphere}
 
 
-def render(shapes: list[Shape] | tuple[Shape, ...], intrinsics: np.ndarray, camera_pose: np.ndarray, size: tuple[int, int] = (480, 640)) -> SyntheticView:
+def render(
+    shapes: list[Shape] | tuple[Shape, ...],
+    intrinsics: np.ndarray,
+    camera_pose: np.ndarray,
+    size: tuple[int, int] = (480, 640),
+) -> SyntheticView:
     """Ray-cast the shapes and the table; ``size`` = (rows, columns)."""
     rows, cols = size
     v, u = np.mgrid[0:rows, 0:cols]
@@ -157,7 +168,9 @@ def surface_distance(shape: Shape, points: np.ndarray) -> np.ndarray:
         return np.abs(outside + np.minimum(q.max(axis=1), 0))
     if shape.kind == "cylinder":
         radius, height = shape.size[0] / 2, shape.size[2]
-        q = np.column_stack([np.linalg.norm(local[:, :2], axis=1) - radius, np.abs(local[:, 2] - height / 2) - height / 2])
+        q = np.column_stack(
+            [np.linalg.norm(local[:, :2], axis=1) - radius, np.abs(local[:, 2] - height / 2) - height / 2]
+        )
         return np.abs(np.linalg.norm(np.maximum(q, 0), axis=1) + np.minimum(q.max(axis=1), 0))
     radius = shape.size[0] / 2
     return np.abs(np.linalg.norm(local - [0.0, 0.0, radius], axis=1) - radius)
@@ -220,7 +233,8 @@ def tabletop_scene(level: int, rng: np.random.Generator, gap: float = 0.02) -> l
             shape = _random_shape(category, (float(rng.uniform(0.3, 0.67)), float(rng.uniform(-0.26, 0.26))), rng)
             outline = _footprint_outline(shape)
             if all(
-                footprint_distance(other, outline).min() >= gap and footprint_distance(shape, _footprint_outline(other)).min() >= gap
+                footprint_distance(other, outline).min() >= gap
+                and footprint_distance(shape, _footprint_outline(other)).min() >= gap
                 for other in shapes
             ):
                 shapes.append(shape)

@@ -51,7 +51,9 @@ def draw_grasp(
                 start, end = (tuple(np.round(pixels[i]).astype(int)) for i in (a, b))
                 cv2.line(canvas, start, end, box_colour, thickness, cv2.LINE_AA)
     half = grasp.width / 2 * grasp.finger_axis
-    key_points = np.stack([grasp.position - 0.08 * grasp.approach, grasp.position, grasp.position - half, grasp.position + half])
+    key_points = np.stack(
+        [grasp.position - 0.08 * grasp.approach, grasp.position, grasp.position - half, grasp.position + half]
+    )
     ends, in_front = _project(key_points, K, pose)
     if in_front.all():
         back, tcp, finger_a, finger_b = (tuple(np.round(p).astype(int)) for p in ends)

@@ -72,6 +72,7 @@ def register_open_clip_config(arch: str, model_cfg: dict) -> None:
     """
     if not isinstance(model_cfg, dict) or not {"embed_dim", "vision_cfg", "text_cfg"} <= set(model_cfg):
         raise ValueError("model_cfg must be an open_clip config dict with embed_dim, vision_cfg and text_cfg")
+    model_cfg = json.loads(json.dumps(model_cfg))  # JSON-native (lists, not tuples), as open_clip reads it back
     existing = open_clip.get_model_config(arch)
     if existing is not None:
         if existing != model_cfg:

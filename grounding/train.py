@@ -175,15 +175,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--heads", type=int, default=4, help="attention heads per decoder block (default 4)")
     parser.add_argument("--ff-dim", type=int, default=2048, help="decoder block MLP width (default 2048)")
     parser.add_argument("--dropout", type=float, default=0.1, help="decoder dropout (default 0.1)")
-    parser.add_argument("--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total")
-    parser.add_argument("--batch-size", type=int, default=TrainSettings.batch_size, help="samples per step")
-    parser.add_argument("--lr", type=float, default=TrainSettings.lr, help="peak learning rate (AdamW)")
-    parser.add_argument("--weight-decay", type=float, default=TrainSettings.weight_decay, help="AdamW weight decay")
     parser.add_argument(
-        "--warmup", type=int, default=TrainSettings.warmup, help="linear warm-up steps before the cosine"
+        "--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total (default: %(default)s)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the decoder init and the batch order")
-    parser.add_argument("--save-every", type=int, default=TrainSettings.save_every, help="steps between checkpoints")
+    parser.add_argument(
+        "--batch-size", type=int, default=TrainSettings.batch_size, help="samples per step (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--lr", type=float, default=TrainSettings.lr, help="peak learning rate (AdamW) (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--weight-decay",
+        type=float,
+        default=TrainSettings.weight_decay,
+        help="AdamW weight decay (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--warmup",
+        type=int,
+        default=TrainSettings.warmup,
+        help="linear warm-up steps before the cosine (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed of the decoder init and the batch order (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--save-every",
+        type=int,
+        default=TrainSettings.save_every,
+        help="steps between checkpoints (default: %(default)s)",
+    )
     parser.add_argument("--train-split", default="train", help="split to train on (default: train)")
     parser.add_argument("--eval-splits", default="val,test", help="comma-separated splits evaluated after training")
     parser.add_argument("--cache", type=Path, default=None, help="feature cache directory (default: OUT/cache/SPLIT)")
@@ -192,7 +213,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--half", action="store_true", help="store the model file's weights as float16")
     parser.add_argument("--device", default="cpu", help="torch device (default: cpu)")
     parser.add_argument(
-        "--batch-size-eval", type=int, default=8, help="images per forward pass when caching/evaluating"
+        "--batch-size-eval",
+        type=int,
+        default=8,
+        help="images per forward pass when caching/evaluating (default: %(default)s)",
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 

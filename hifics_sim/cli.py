@@ -81,43 +81,55 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_module_command(
-    sub: argparse._SubParsersAction, name: str, help_text: str, module: str
+    sub: argparse._SubParsersAction, name: str, help_text: str, module: str, selected: bool
 ) -> None:
     """A subcommand whose options and body live in ``module`` (``add_arguments`` / ``run``).
 
-    The module is imported only when the subcommand runs, so ``hifics-sim --help`` stays light.
+    Only the selected subcommand's module is imported (some import torch), so ``hifics-sim --help``
+    and the light subcommands start fast.
     """
     import importlib
 
-    parser = sub.add_parser(name, help=help_text)
-    target = importlib.import_module(module)
-    target.add_arguments(parser)
-    parser.set_defaults(func=target.run)
+    parser = sub.add_parser(name, help=help_text, description=help_text)
+    if selected:
+        target = importlib.import_module(module)
+        target.add_arguments(parser)
+        parser.set_defaults(func=target.run)
 
 
-MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = ()
+MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = (
+    ("export-dataset", "render referring-segmentation data (RGB, depth, masks, queries) in the HiFi-CS format",
+     "hifics_sim.export"),
+    ("pretrain-clip", "contrastively pretrain the small CLIP backbone on exported renders (resumable)",
+     "grounding.pretrain_clip"),
+    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)", "grounding.train"),
+    ("eval-grounder", "evaluate any registered grounder on an exported split (mIoU, P@X, IoU by A)",
+     "grounding.evaluate"),
+)
 
 BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render, _add_scene, _add_assets)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hifics-sim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in BUILTIN_COMMANDS:
         add(sub)
+    chosen = next((token for token in argv if not token.startswith("-")), None)
     for name, help_text, module in MODULE_COMMANDS:
-        _add_module_command(sub, name, help_text, module)
+        _add_module_command(sub, name, help_text, module, selected=name == chosen)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser(argv).parse_args(argv)
     try:
-        args.func(args)
+        status = args.func(args)
     except (ValueError, OSError, RuntimeError) as error:
         print(f"hifics-sim {args.command}: error: {error}", file=sys.stderr)
         return 2
-    return 0
+    return int(status or 0)
 
 
 if __name__ == "__main__":

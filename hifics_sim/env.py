@@ -7,21 +7,18 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
-from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
-
-import mujoco  # noqa: E402
-
-from grasping.executor import GraspExecutor  # noqa: E402
-from grounding.metrics import mask_iou  # noqa: E402  (numpy only; no model is imported)
-from hifics_sim.rendering import CameraFrame, CameraRenderer  # noqa: E402
-from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig  # noqa: E402
-from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action  # noqa: E402
-from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations  # noqa: E402
-from hifics_sim.world import TabletopWorld  # noqa: E402
-from assets import CATEGORIES  # noqa: E402
-from scenes import LEVELS, Scene, sample_scene  # noqa: E402
+from assets import CATEGORIES
+from grasping.executor import GraspExecutor
+from grounding.metrics import mask_iou
+from hifics_sim.rendering import CameraFrame, CameraRenderer
+from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig
+from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
+from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
+from hifics_sim.world import TabletopWorld
+from scenes import LEVELS, Scene, sample_scene
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 # The grasp action that says "no grasp": the env scores it as a failure with reason ``no_points``.

@@ -8,16 +8,14 @@ with ``u`` the column, ``v`` the row and pixel centres at integer coordinates.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Literal
 
+import mujoco
 import numpy as np
 
-from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
-
-import mujoco  # noqa: E402
-
-from hifics_sim.robot import OBJECT_BODY_PREFIX  # noqa: E402
+from hifics_sim.robot import OBJECT_BODY_PREFIX
 
 EGL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
 # MuJoCo -> OpenCV camera axes: flip y (up -> down) and z (backward -> forward).
@@ -83,7 +81,7 @@ class CameraRenderer:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # mujoco raises several types when no GL context can be made
             raise RuntimeError(
-                f"Could not create a headless OpenGL context (MUJOCO_GL={_gl.os.environ.get('MUJOCO_GL')}): {error}. "
+                f"Could not create a headless OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {error}. "
                 f"On Debian/Ubuntu install the EGL stack: `apt-get install {EGL_PACKAGES}`, or set MUJOCO_GL=osmesa."
             ) from error
         flags = self._renderer.scene.flags

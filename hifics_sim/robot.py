@@ -10,13 +10,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+import mujoco
 import numpy as np
 
-from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
-
-import mujoco  # noqa: E402
-
-from assets import ObjectAsset, add_object_body, panda_dir  # noqa: E402
+from assets import ObjectAsset, add_object_body, panda_dir
 
 TABLE_TOP_Z = 0.0
 # Object workspace on the table (metres, world frame): 0.60 m wide x 0.45 m deep, inside the

@@ -7,13 +7,10 @@ and right, tilted ``OBLIQUE_TILT_DEG`` from vertical.
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
-from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
-
-import mujoco  # noqa: E402
-
-from hifics_sim.robot import (  # noqa: E402
+from hifics_sim.robot import (
     ARM_JOINTS,
     HAND_BODY,
     OBSERVE_CAMERA_HEIGHT,

@@ -11,15 +11,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
-from hifics_sim import _gl  # noqa: F401  (must precede mujoco)
-
-import mujoco  # noqa: E402
-
-from assets import ObjectAsset, catalog  # noqa: E402
-from hifics_sim.rendering import CameraFrame, CameraRenderer  # noqa: E402
-from hifics_sim.robot import (  # noqa: E402
+from assets import ObjectAsset, catalog
+from hifics_sim.rendering import CameraFrame, CameraRenderer
+from hifics_sim.robot import (
     ARM_JOINTS,
     TABLE_TOP_Z,
     WORKSPACE_X,

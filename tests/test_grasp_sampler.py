@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -25,7 +25,7 @@ K, POSE = top_down_camera()
 TOP_DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # wxyz: 180 deg about x, approach = world -z
 
 
-@lru_cache(maxsize=None)
+@cache
 def _view(*shapes: Shape) -> SyntheticView:
     return render(list(shapes), K, POSE)
 
@@ -37,6 +37,8 @@ def _solid_points(shape: Shape, spacing: float = 0.003) -> np.ndarray:
     local = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     if shape.kind == "cylinder":
         local = local[np.linalg.norm(local[:, :2], axis=1) <= half[0]]
+    elif shape.kind == "sphere":
+        local = local[np.linalg.norm(local, axis=1) <= half[0]]
     c, s = np.cos(shape.yaw), np.sin(shape.yaw)
     rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return local @ rotation.T + np.array([*shape.centre_xy, half[2]])
@@ -96,7 +98,9 @@ def test_no_part_of_the_hand_enters_a_neighbour_3cm_away() -> None:
     for grasp in grasps:
         assert not _parts_containing(grasp, obstacles, hand.hand_boxes(grasp.width))
         origin = hand.hand_origin(grasp.position, grasp.rotation)
-        lowest = min(hand.box_corners_world(b, origin, grasp.rotation)[:, 2].min() for b in hand.finger_boxes(grasp.width))
+        lowest = min(
+            hand.box_corners_world(b, origin, grasp.rotation)[:, 2].min() for b in hand.finger_boxes(grasp.width)
+        )
         assert lowest > 0.0
 
 
@@ -173,7 +177,10 @@ def _rotation_about_y(angle: float) -> np.ndarray:
 
 
 def test_same_seed_same_grasps() -> None:
-    shapes = (Shape("box", (0.47, 0.03), (0.04, 0.06, 0.05), yaw=0.5), Shape("cylinder", (0.55, 0.12), (0.066, 0.066, 0.122)))
+    shapes = (
+        Shape("box", (0.47, 0.03), (0.04, 0.06, 0.05), yaw=0.5),
+        Shape("cylinder", (0.55, 0.12), (0.066, 0.066, 0.122)),
+    )
     view = _view(*shapes)
     first = [g.to_action() for g in plan_grasp(view.mask(0), view.depth, K, POSE, rng=7)]
     second = [g.to_action() for g in plan_grasp(view.mask(0), view.depth, K, POSE, rng=np.random.default_rng(7))]

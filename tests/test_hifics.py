@@ -25,6 +25,15 @@ COLORS = {"red": (210, 40, 40), "green": (40, 170, 60), "blue": (50, 80, 220), "
 IMAGE_SHAPE = (48, 64)  # not the model's square input: exercises the resize both ways
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _one_torch_thread():
+    # The tiny model gains nothing from intra-op threads, and on a shared CPU they stall each other.
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(previous)
+
+
 def _tiny_model(seed: int = 0) -> HiFiCS:
     return HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=seed, **DECODER)
 

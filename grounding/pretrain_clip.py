@@ -1,0 +1,230 @@
+"""``hifics-sim pretrain-clip``: a small CLIP trained contrastively on the simulator's own renders.
+
+No pretrained CLIP can be downloaded on the project's machines, so the offline default grounder
+uses a backbone trained here. Pairs come from an exported data set (``hifics-sim
+export-dataset``): for every object of every training scene, the image is the full wrist view
+with everything but that object (a slightly dilated mask) painted the table's colour — the same
+framing, scale and resolution the grounder later sees — and the caption names the object's
+attributes (colour, shape, size, name or category, a coarse position on the table) in a random
+subset and order, so the text tower learns partial descriptions too. Loss: open_clip's
+``ClipLoss``; AdamW with warm-up and cosine decay; checkpoints for ``--resume``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+SIM_CLIP_ARCH = "hifics-sim-clip"
+# A 4-block ViT at 320 px (20 x 20 patches of 16 px) and a 4-block text tower: ~50 ms per
+# grounding on a 2-core CPU with the HiFi-CS decoder, small enough to train here.
+SIM_CLIP_CONFIG = {
+    "embed_dim": 128,
+    "vision_cfg": {"image_size": 320, "layers": 4, "width": 192, "head_width": 64, "patch_size": 16, "mlp_ratio": 4.0},
+    "text_cfg": {"context_length": 32, "vocab_size": 49408, "width": 128, "heads": 2, "layers": 4},
+}
+MASK_DILATION_PX = 4
+
+
+@dataclass(frozen=True)
+class ObjectView:
+    scene_dir: Path
+    index: int
+    attributes: dict[str, str]
+    bbox: tuple[int, int, int, int]
+
+
+def coarse_position(bbox: tuple[int, int, int, int], width: int, height: int) -> str | None:
+    """Where the object sits on the table as a person behind the robot says it (image left = left)."""
+    cx = 0.5 * (bbox[0] + bbox[2]) / width
+    cy = 0.5 * (bbox[1] + bbox[3]) / height
+    lateral = "on the left" if cx < 1 / 3 else "on the right" if cx > 2 / 3 else None
+    depth = "in the back" if cy < 1 / 3 else "in the front" if cy > 2 / 3 else None
+    choices = [p for p in (lateral, depth) if p]
+    return choices[0] if len(choices) == 1 else None
+
+
+def caption(view: ObjectView, position: str | None, rng: np.random.Generator) -> str:
+    """A random partial description of the object: a subset of its attributes in query word order."""
+    attrs = view.attributes
+    noun = attrs["name"] if rng.random() < 0.75 else attrs["category"]
+    words = []
+    for key in ("size", "color", "shape"):
+        if key in attrs and rng.random() < (0.8 if key == "color" else 0.5):
+            words.append(attrs[key])
+    text = " ".join([*words, noun])
+    if position and rng.random() < 0.5:
+        text = f"{text} {position}"
+    return f"a photo of the {text}"
+
+
+def load_views(data_dir: Path, split: str) -> list[ObjectView]:
+    """Every visible object of the scenes that the exported ``split`` uses."""
+    from grounding.dataset import read_split
+
+    scene_dirs = sorted({(data_dir / record.rgb_path).parent for record in read_split(data_dir, split)})
+    views = []
+    for scene_dir in scene_dirs:
+        scene_json = scene_dir / "scene.json"
+        if not scene_json.is_file():
+            raise ValueError(f"{scene_dir} has no scene.json: export it with hifics-sim export-dataset")
+        scene = json.loads(scene_json.read_text())
+        for obj in scene["objects"]:
+            views.append(ObjectView(scene_json.parent, obj["index"], obj["attributes"], tuple(obj["bbox"])))
+    return views
+
+
+def isolate(view: ObjectView, size: int) -> np.ndarray:
+    """The wrist view with everything but the object painted the table's median colour, resized."""
+    import cv2
+
+    from grounding.dataset import load_mask, load_rgb
+
+    rgb = load_rgb(view.scene_dir / "rgb.png")
+    mask = load_mask(view.scene_dir / f"mask_{view.index}.png")
+    kernel = np.ones((2 * MASK_DILATION_PX + 1,) * 2, np.uint8)
+    keep = cv2.dilate(mask.astype(np.uint8), kernel) > 0
+    background = np.median(rgb[::8, ::8].reshape(-1, 3), axis=0).astype(np.uint8)
+    image = np.where(keep[..., None], rgb, background)
+    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", required=True, type=Path, help="exported data set (hifics-sim export-dataset)")
+    parser.add_argument("--out", required=True, type=Path, help="output folder: clip.safetensors, state, log")
+    parser.add_argument("--steps", type=int, default=300, help="optimiser steps (default 300)")
+    parser.add_argument("--batch-size", type=int, default=48, help="pairs per step (default 48)")
+    parser.add_argument("--lr", type=float, default=5e-4, help="peak AdamW learning rate (default 5e-4)")
+    parser.add_argument("--warmup", type=int, default=20, help="warm-up steps (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--checkpoint-every", type=int, default=25, help="steps between checkpoints (default 25)")
+    parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import open_clip
+    import torch
+    from open_clip.loss import ClipLoss
+    from safetensors.torch import save_file
+    from tqdm import tqdm
+
+    from grounding.hifics import register_open_clip_config
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    args.out.mkdir(parents=True, exist_ok=True)
+    state_path = args.out / "pretrain_state.pt"
+    if state_path.exists() and not args.resume:
+        raise ValueError(f"{state_path} exists: pass --resume to continue, or choose a new --out")
+    train_views = load_views(args.data, "train")
+    val_views = load_views(args.data, "val")
+    if len(train_views) < args.batch_size:
+        raise ValueError(f"{args.data} has {len(train_views)} training objects, fewer than --batch-size")
+    size = SIM_CLIP_CONFIG["vision_cfg"]["image_size"]
+    print(f"pretrain-clip: {len(train_views)} training and {len(val_views)} validation objects; rendering inputs ...")
+    train_images = np.stack([isolate(v, size) for v in tqdm(train_views, desc="isolate", unit="obj")])
+    val_images = np.stack([isolate(v, size) for v in val_views[:256]])
+    from grounding.dataset import load_rgb
+
+    height, width = load_rgb(train_views[0].scene_dir / "rgb.png").shape[:2]
+    positions = [coarse_position(v.bbox, width, height) for v in train_views]
+
+    register_open_clip_config(SIM_CLIP_ARCH, SIM_CLIP_CONFIG)
+    torch.manual_seed(args.seed)
+    model = open_clip.create_model(SIM_CLIP_ARCH)
+    tokenizer = open_clip.get_tokenizer(SIM_CLIP_ARCH)
+    preprocess = open_clip.get_model_preprocess_cfg(model)
+    mean = torch.tensor(preprocess["mean"]).view(1, 3, 1, 1)
+    std = torch.tensor(preprocess["std"]).view(1, 3, 1, 1)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=0.1)
+    loss_fn = ClipLoss()
+    rng = np.random.default_rng(args.seed)
+    step, log = 0, []
+    if args.resume and state_path.exists():
+        state = torch.load(state_path, weights_only=False)
+        model.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        step, log = state["step"], state["log"]
+        rng.bit_generator.state = state["rng"]
+
+    def to_input(images: np.ndarray) -> torch.Tensor:
+        return (torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0 - mean) / std
+
+    def learning_rate(k: int) -> float:
+        if k < args.warmup:
+            return args.lr * (k + 1) / args.warmup
+        progress = (k - args.warmup) / max(1, args.steps - args.warmup)
+        return args.lr * 0.5 * (1 + math.cos(math.pi * progress))
+
+    def save_state() -> None:
+        state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": log,
+                 "rng": rng.bit_generator.state}
+        torch.save(state, state_path.with_suffix(".tmp"))
+        state_path.with_suffix(".tmp").replace(state_path)
+
+    start = time.perf_counter()
+    model.train()
+    bar = tqdm(total=args.steps, initial=step, desc="pretrain-clip", unit="step")
+    while step < args.steps:
+        batch = rng.choice(len(train_views), size=args.batch_size, replace=False)
+        texts = [caption(train_views[i], positions[i], rng) for i in batch]
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate(step)
+        image_features, text_features, logit_scale = model(to_input(train_images[batch]), tokenizer(texts))
+        loss = loss_fn(image_features, text_features, logit_scale)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        step += 1
+        log.append({"step": step, "loss": float(loss)})
+        bar.set_postfix(loss=f"{float(loss):.3f}")
+        bar.update(1)
+        if step % args.checkpoint_every == 0 or step == args.steps:
+            save_state()
+    bar.close()
+
+    model.eval()
+    accuracy = retrieval_accuracy(model, tokenizer, to_input(val_images), val_views[: len(val_images)])
+    weights = {name: tensor.detach().contiguous() for name, tensor in model.state_dict().items()}
+    save_file(weights, str(args.out / "clip.safetensors"))
+    report = {
+        "arch": SIM_CLIP_ARCH,
+        "config": SIM_CLIP_CONFIG,
+        "steps": step,
+        "batch_size": args.batch_size,
+        "train_objects": len(train_views),
+        "final_loss": log[-1]["loss"] if log else None,
+        "val_image_to_text_top1": accuracy,
+        "wall_time_s_this_run": time.perf_counter() - start,
+    }
+    (args.out / "pretrain_report.json").write_text(json.dumps(report, indent=1))
+    (args.out / "pretrain_losses.json").write_text(json.dumps(log))
+    print(json.dumps(report, indent=1))
+    return 0
+
+
+def retrieval_accuracy(model, tokenizer, images, views: list[ObjectView], chunk: int = 64) -> float:
+    """Image -> text top-1 among the chunk's full captions (colour, shape, name): a sanity figure."""
+    import torch
+
+    correct = total = 0
+    with torch.no_grad():
+        for start in range(0, len(views), chunk):
+            part = views[start : start + chunk]
+            texts = [
+                f"a photo of the {v.attributes['color']} {v.attributes['shape']} {v.attributes['name']}" for v in part
+            ]
+            unique = sorted(set(texts))
+            image_features = model.encode_image(images[start : start + len(part)], normalize=True)
+            text_features = model.encode_text(tokenizer(unique), normalize=True)
+            best = (image_features @ text_features.T).argmax(dim=1)
+            correct += sum(unique[int(b)] == t for b, t in zip(best, texts, strict=True))
+            total += len(part)
+    return correct / max(1, total)

@@ -1,0 +1,118 @@
+"""What a benchmark run is: its config, the episodes it consists of, and their seeds.
+
+A cell is (level, target category). Every grounder gets the same episodes: an episode's seed
+depends only on the run seed, the level, the category and the episode's index in its cell, so
+grounders are compared on identical scenes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from assets import CATEGORIES
+from scenes import LEVELS
+
+# The grounders a run without --grounder uses, those of them that are registered and load here.
+DEFAULT_GROUNDERS: tuple[str, ...] = ("oracle", "hifics-sim")
+# 4 x 15 cells = 60 episodes per grounder: ~1-2 min per grounder on 2 cores with 2 workers at
+# 640x480, leaving room for slower learned grounders within the 10-minute budget.
+DEFAULT_EPISODES_PER_CELL = 4
+PAPER_IMAGE_SIZE = (640, 480)
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    """Everything that decides a run's episodes and outcomes (not how they are executed)."""
+
+    grounders: tuple[str, ...]
+    levels: tuple[int, ...] = LEVELS
+    categories: tuple[str, ...] = CATEGORIES
+    episodes_per_cell: int = DEFAULT_EPISODES_PER_CELL
+    seed: int = 0
+    views: int = 1
+    image_size: tuple[int, int] = PAPER_IMAGE_SIZE
+
+    def __post_init__(self) -> None:
+        for name in ("grounders", "levels", "categories", "image_size"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
+            raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
+        _check_unique("grounders", self.grounders)
+        if not self.levels or any(level not in LEVELS for level in self.levels):
+            raise ValueError(f"levels must be one or more of {LEVELS}, got {self.levels!r}")
+        _check_unique("levels", self.levels)
+        if not self.categories or any(c not in CATEGORIES for c in self.categories):
+            raise ValueError(f"categories must be one or more of {CATEGORIES}, got {self.categories!r}")
+        _check_unique("categories", self.categories)
+        if not isinstance(self.episodes_per_cell, int) or self.episodes_per_cell < 1:
+            raise ValueError(f"episodes_per_cell must be a positive integer, got {self.episodes_per_cell!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.views not in (1, 5):
+            raise ValueError(f"views must be 1 or 5, got {self.views!r}")
+        if len(self.image_size) != 2 or not all(isinstance(v, int) and 32 <= v <= 2048 for v in self.image_size):
+            raise ValueError(f"image_size must be (width, height) ints in [32, 2048], got {self.image_size!r}")
+
+    def to_json(self) -> dict[str, Any]:
+        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> BenchConfig:
+        names = {f.name for f in fields(cls)}
+        if not isinstance(data, dict) or set(data) != names:
+            raise ValueError(f"a benchmark config must have exactly the keys {sorted(names)}, got {data!r}")
+        return cls(**data)
+
+
+def config_differences(old: BenchConfig, new: BenchConfig) -> list[str]:
+    """One 'key: old -> new' line per setting that differs."""
+    a, b = old.to_json(), new.to_json()
+    return [f"{key}: {a[key]!r} -> {b[key]!r}" for key in a if a[key] != b[key]]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One episode of a run; ``key`` identifies it in results.jsonl."""
+
+    grounder: str
+    level: int
+    category: str
+    index: int
+    seed: int
+
+    @property
+    def key(self) -> tuple[str, int, str, int]:
+        return (self.grounder, self.level, self.category, self.index)
+
+
+def record_key(record: dict[str, Any]) -> tuple[str, int, str, int]:
+    return (record["grounder"], record["level"], record["category"], record["index"])
+
+
+def episode_seed(seed: int, level: int, category: str, index: int) -> int:
+    """A scene seed in [0, 2**31) from the run seed and the episode's place in the protocol.
+
+    The category enters by its index in ``CATEGORIES`` (not in the run's subset), so a run over a
+    few categories replays exactly the episodes of the full protocol.
+    """
+    sequence = np.random.SeedSequence([seed, level, CATEGORIES.index(category), index])
+    return int(sequence.generate_state(1, dtype=np.uint32)[0] & 0x7FFFFFFF)
+
+
+def plan_episodes(config: BenchConfig) -> list[Episode]:
+    """All episodes of a run; per grounder, index-major so a partial run covers every cell evenly."""
+    return [
+        Episode(grounder, level, category, index, episode_seed(config.seed, level, category, index))
+        for grounder in config.grounders
+        for index in range(config.episodes_per_cell)
+        for level in config.levels
+        for category in config.categories
+    ]
+
+
+def _check_unique(name: str, values: tuple) -> None:
+    if len(set(values)) != len(values):
+        raise ValueError(f"{name} must not repeat, got {values!r}")

@@ -1,0 +1,148 @@
+"""``hifics-sim export-dataset``: referring-segmentation data rendered from simulated scenes.
+
+Layout of ``--out``::
+
+    scenes/L{level}_S{seed}/rgb.png, depth.npy, mask_{k}.png, scene.json   (one folder per scene)
+    train.json, val.json, test.json   (HiFi-CS format: rgb_path, mask_path, text + extras)
+
+Splits by seed range, so held-out scenes are never seen in training: train seeds start at
+``SPLIT_SEED_BASE["train"]``, val and test at their own bases. Every object of a scene is asked
+about with every query of its ladder (templates and synonyms drawn per object). A scene folder
+is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+SPLIT_FRACTIONS = {"train": 0.8, "val": 0.1, "test": 0.1}
+
+
+def split_sizes(scenes: int) -> dict[str, int]:
+    """Scenes per split for ``scenes`` per level (at least one each in val and test)."""
+    val = max(1, round(scenes * SPLIT_FRACTIONS["val"]))
+    test = max(1, round(scenes * SPLIT_FRACTIONS["test"]))
+    return {"train": max(1, scenes - val - test), "val": val, "test": test}
+
+
+def _write_scene(world, scene, folder: Path) -> dict:
+    """Render one settled scene into ``folder``; returns its scene.json content."""
+    from grounding.dataset import save_depth, save_mask, save_rgb
+    from scenes import AmbiguousTargetError, query_ladder
+
+    frame = world.render_wrist()
+    folder.mkdir(parents=True, exist_ok=True)
+    save_rgb(folder / "rgb.png", frame.rgb)
+    save_depth(folder / "depth.npy", frame.depth)
+    objects = []
+    for index, obj in enumerate(scene.objects):
+        mask = frame.segmentation == index
+        if not mask.any():
+            continue
+        save_mask(folder / f"mask_{index}.png", mask)
+        rows, cols = np.nonzero(mask)
+        try:
+            # A distinct text seed per object: templates and synonyms vary across the data set.
+            ladder = query_ladder(dataclasses.replace(scene, target=index), seed=scene.seed * 100 + index)
+        except AmbiguousTargetError:
+            ladder = []
+        objects.append(
+            {
+                "index": index,
+                "variant": obj.asset.variant,
+                "category": obj.asset.category,
+                "name": obj.asset.name,
+                "attributes": dict(obj.attributes),
+                "bbox": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
+                "queries": [{"text": q.text, "attributes": dict(q.attributes), "count": q.count} for q in ladder],
+            }
+        )
+    record = {"level": scene.level, "seed": scene.seed, "target": scene.target, "objects": objects}
+    temporary = folder / "scene.json.tmp"
+    temporary.write_text(json.dumps(record, indent=1))
+    os.replace(temporary, folder / "scene.json")
+    return record
+
+
+def _records(folder_name: str, scene: dict):
+    from grounding.dataset import GroundingRecord
+
+    for obj in scene["objects"]:
+        for query in obj["queries"]:
+            yield GroundingRecord(
+                rgb_path=f"scenes/{folder_name}/rgb.png",
+                mask_path=f"scenes/{folder_name}/mask_{obj['index']}.png",
+                depth_path=f"scenes/{folder_name}/depth.npy",
+                text=query["text"],
+                attributes=query["attributes"],
+                count=query["count"],
+                level=scene["level"],
+                category=obj["category"],
+                name=obj["name"],
+                seed=scene["seed"],
+            )
+
+
+def export_dataset(out: Path, levels: list[int], scenes: int, image_size: tuple[int, int] = (640, 480)) -> dict[str, int]:
+    """Render ``scenes`` scenes per level and split; returns the number of records per split."""
+    from tqdm import tqdm
+
+    from grounding.dataset import write_split
+    from hifics_sim.robot import CameraConfig, SceneConfig
+    from hifics_sim.world import TabletopWorld
+    from scenes import sample_scene
+
+    out.mkdir(parents=True, exist_ok=True)
+    if not os.access(out, os.W_OK):
+        raise OSError(f"output folder {out} is not writable")
+    sizes = split_sizes(scenes)
+    jobs = [
+        (split, level, SPLIT_SEED_BASE[split] + index)
+        for split, count in sizes.items()
+        for level in levels
+        for index in range(count)
+    ]
+    world = None
+    by_split: dict[str, list] = {split: [] for split in sizes}
+    try:
+        for split, level, seed in tqdm(jobs, desc="export-dataset", unit="scene"):
+            folder_name = f"L{level}_S{seed}"
+            folder = out / "scenes" / folder_name
+            done = folder / "scene.json"
+            if done.is_file():
+                record = json.loads(done.read_text())
+            else:
+                if world is None:
+                    width, height = image_size
+                    world = TabletopWorld(SceneConfig(camera=CameraConfig(width=width, height=height)))
+                scene = sample_scene(level, seed, world=world)
+                record = _write_scene(world, scene, folder)
+            by_split[split].extend(_records(folder_name, record))
+    finally:
+        if world is not None:
+            world.close()
+    for split, records in by_split.items():
+        write_split(records, out, split)
+    return {split: len(records) for split, records in by_split.items()}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, type=Path, help="output folder (created; reruns resume)")
+    parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
+    parser.add_argument("--scenes", type=int, default=100, help="scenes per level, split 80/10/10 (default 100)")
+    parser.add_argument("--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.scenes < 3:
+        raise ValueError(f"--scenes must be >= 3 (one each for train, val and test), got {args.scenes}")
+    counts = export_dataset(args.out, list(args.levels), args.scenes, tuple(args.image_size))
+    print(" ".join(f"{split}: {n} queries" for split, n in counts.items()), f"-> {args.out}")
+    return 0
