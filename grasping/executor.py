@@ -92,13 +92,17 @@ class GraspExecutor:
         self._table = model.geom(h.table_geom).id
         self.frame_callback: Callable[[mujoco.MjData, str], None] | None = None
         self.frame_every = 25  # physics steps between frame callbacks
+        self._steps = 0
+        self._last_frame = -(10**9)
 
     # -- motion -------------------------------------------------------------------------------
 
     def _run(self, steps: int, phase: str) -> None:
         for _ in range(steps // CONTROL_STEPS):
             mujoco.mj_step(self.model, self.data, nstep=CONTROL_STEPS)
-            if self.frame_callback is not None and (self.data.time / self.model.opt.timestep) % self.frame_every < CONTROL_STEPS:
+            self._steps += CONTROL_STEPS
+            if self.frame_callback is not None and self._steps - self._last_frame >= self.frame_every:
+                self._last_frame = self._steps
                 self.frame_callback(self.data, phase)
 
     def _track(self, joint_path: list[np.ndarray], duration: float, phase: str, watch: Callable[[], str | None] | None = None) -> str | None:

@@ -1,6 +1,10 @@
 """Select a headless OpenGL backend before anything imports mujoco."""
 
 import os
+import sys
+
+# When mujoco was imported first, its GL backend is already fixed; the renderer says so on failure.
+MUJOCO_IMPORTED_FIRST = "mujoco" in sys.modules and "MUJOCO_GL" not in os.environ
 
 # EGL renders without a display (Mesa llvmpipe on a CPU-only machine). A user's own choice wins.
 os.environ.setdefault("MUJOCO_GL", "egl")

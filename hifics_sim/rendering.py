@@ -80,6 +80,13 @@ class CameraRenderer:
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # mujoco raises several types when no GL context can be made
+            from hifics_sim import _gl
+
+            if _gl.MUJOCO_IMPORTED_FIRST:
+                raise RuntimeError(
+                    f"Could not create an OpenGL context: {error}. mujoco was imported before hifics_sim could "
+                    "select headless EGL; `import hifics_sim` before mujoco, or `export MUJOCO_GL=egl`."
+                ) from error
             raise RuntimeError(
                 f"Could not create a headless OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {error}. "
                 f"On Debian/Ubuntu install the EGL stack: `apt-get install {EGL_PACKAGES}`, or set MUJOCO_GL=osmesa."
@@ -132,7 +139,7 @@ class CameraRenderer:
             renderer.disable_segmentation_rendering()
             geom_ids, obj_types = ids[..., 0], ids[..., 1]
             seg_image = np.full(geom_ids.shape, -1, dtype=np.int32)
-            is_geom = (obj_types == mujoco.mjtObj.mjOBJ_GEOM) & (geom_ids >= 0)
+            is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)  # int: enum compares per element
             seg_image[is_geom] = self._geom_object[geom_ids[is_geom]]
         return CameraFrame(
             rgb=rgb_image,

@@ -1,0 +1,138 @@
+"""GA with ground-truth masks: the grasp pipeline's upper bound (issue: grasping).
+
+Runs the user's code path — ``HiFiCS-Grasp-v0`` + ``RGSAgent(oracle)`` (mask -> point cloud ->
+antipodal planner -> mink IK executor) — over levels 1-3 x the five categories and prints GA
+per category and level, the failure reasons and the median time per grasp attempt.
+
+    python benchmarks/grasp_oracle.py --per-cell 7 --out grasp_oracle.json [--picture docs/grasp.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from assets import CATEGORIES
+from grounding import load_grounder
+from hifics_sim.agent import RGSAgent
+from hifics_sim.env import HiFiCSGraspEnv
+
+
+def run_episode(env: HiFiCSGraspEnv, agent: RGSAgent, level: int, category: str, seed: int) -> dict:
+    obs, info = env.reset(seed=seed, options={"level": level, "target_category": category})
+    done = False
+    while not done:
+        obs, _, done, _, info = env.step(agent.act(obs, info))
+    return {
+        "level": level,
+        "category": category,
+        "seed": seed,
+        "variant": info["target_variant"],
+        "ga": info["ga"],
+        "failure": info["failure"],
+        "detail": info["grasp_detail"],
+        "grasp_s": info["timings"].grasp_s,
+        "plan_failure": agent.last_plan.failure if agent.last_plan else None,
+    }
+
+
+def picture(path: Path, level: int, category: str, seed: int) -> None:
+    """The chosen grasp drawn over the wrist view, then a strip of the execution (overview camera)."""
+    from grasping import draw_grasp
+    from hifics_sim.figures import hstack_images, label, save_png
+    from hifics_sim.rendering import CameraRenderer
+
+    env = HiFiCSGraspEnv(level=level)
+    agent = RGSAgent(load_grounder("oracle"))
+    obs, info = env.reset(seed=seed, options={"level": level, "target_category": category})
+    obs, _, _, _, info = env.step(agent.act(obs, info))
+    action = agent.act(obs, info)
+    grasp = agent.last_plan.grasps[0]
+    wrist = draw_grasp(obs["rgb"], grasp, obs["intrinsics"], obs["camera_pose"], label=info["target_variant"])
+    frames: list[tuple[str, np.ndarray]] = []
+    renderer = CameraRenderer(env.world.model, 320, 240)
+    renderer.set_geom_objects(env.world.scene_index_of_geoms())
+    seen: set[str] = set()
+
+    def capture(data, phase: str) -> None:
+        # the first frame of each phase, and the end of the hold
+        if phase not in seen or phase == "hold":
+            seen.add(phase)
+            image = renderer.render(data, "overview", depth=False, segmentation=False).rgb
+            if phase == "hold" and frames and frames[-1][0] == "hold":
+                frames[-1] = (phase, image)
+            else:
+                frames.append((phase, image))
+
+    env.executor.frame_callback = capture
+    _, _, _, _, info = env.step(action)
+    strip = hstack_images([label(image, name) for name, image in frames], height=240)
+    top = label(wrist, f"GA={info['ga']:.0f}  {info['failure'] or 'lifted and held'}")
+    top = hstack_images([top], height=240)
+    width = max(top.shape[1], strip.shape[1])
+    canvas = np.full((480, width, 3), 30, dtype=np.uint8)
+    canvas[:240, : top.shape[1]] = top
+    canvas[240:, : strip.shape[1]] = strip
+    save_png(str(path), canvas)
+    renderer.close()
+    env.close()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--per-cell", type=int, default=7, help="episodes per (level, category) cell (default 7)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
+    parser.add_argument("--out", type=Path, default=None, help="write every episode and the summary as JSON")
+    parser.add_argument("--picture", type=Path, default=None, help="also save a grasp picture + execution strip")
+    args = parser.parse_args()
+
+    env = HiFiCSGraspEnv(level=1)
+    agent = RGSAgent(load_grounder("oracle"))
+    jobs = [(lvl, cat, 10_000 * args.seed + 100 * lvl + 10 * c + k)
+            for lvl in (1, 2, 3) for c, cat in enumerate(CATEGORIES) for k in range(args.per_cell)]
+    results = []
+    start = time.perf_counter()
+    with tqdm(jobs, unit="episode") as bar:
+        for level, category, seed in bar:
+            results.append(run_episode(env, agent, level, category, seed))
+            ga = np.mean([r["ga"] for r in results])
+            bar.set_postfix(GA=f"{ga:.1f}")
+    env.close()
+
+    def ga_of(rows):
+        return 100.0 * np.mean([r["ga"] == 100.0 for r in rows]) if rows else float("nan")
+
+    summary = {
+        "episodes": len(results),
+        "ga_overall": ga_of(results),
+        "ga_by_category": {c: ga_of([r for r in results if r["category"] == c]) for c in CATEGORIES},
+        "ga_by_level": {str(lv): ga_of([r for r in results if r["level"] == lv]) for lv in (1, 2, 3)},
+        "failures": dict(collections.Counter(r["failure"] for r in results if r["failure"])),
+        "median_grasp_s": statistics.median(r["grasp_s"] for r in results),
+        "wall_s": time.perf_counter() - start,
+    }
+    print(f"episodes: {summary['episodes']}   GA overall: {summary['ga_overall']:.1f}")
+    print("GA by category: " + ", ".join(f"{c} {v:.1f}" for c, v in summary["ga_by_category"].items()))
+    print("GA by level:    " + ", ".join(f"L{lv} {v:.1f}" for lv, v in summary["ga_by_level"].items()))
+    print(f"failures: {summary['failures']}")
+    print(f"median time per grasp attempt: {summary['median_grasp_s']:.2f} s   total wall time: {summary['wall_s']:.0f} s")
+    if args.out:
+        args.out.write_text(json.dumps({"summary": summary, "episodes": results}, indent=1))
+    if args.picture:
+        failed = [r for r in results if r["failure"]]
+        example = results[0]
+        picture(args.picture, example["level"], example["category"], example["seed"])
+        if failed:
+            f = failed[0]
+            picture(args.picture.with_name(args.picture.stem + "_failure.png"), f["level"], f["category"], f["seed"])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""summary.json -> plots/*.png: SA and GA per category and level, IoU by attribute count (matplotlib, Agg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from assets import CATEGORIES  # noqa: E402
+from hifics_sim.bench.summary import MAX_ATTRIBUTE_BIN, grounder_sections  # noqa: E402
+from hifics_sim.bench.tables import CATEGORY_HEADINGS  # noqa: E402
+
+LEVEL_COLORS = {"1": "#9ecae1", "2": "#4292c6", "3": "#08519c", "Ov": "#636363"}
+
+
+def plot_sa_ga(summary: dict[str, Any], path: Path) -> None:
+    """One column per grounder, rows SA and GA; bars per category, one per level and overall."""
+    sections = grounder_sections(summary)
+    config = summary["meta"]["config"]
+    categories = [c for c in CATEGORIES if c in config["categories"]]
+    groups = [str(level) for level in config["levels"]] + ["Ov"]
+    figure, axes = plt.subplots(2, len(sections), figsize=(1.0 + 4.2 * len(sections), 6.0), squeeze=False, sharey=True)
+    x = np.arange(len(categories) + 1)
+    width = 0.8 / len(groups)
+    for column, (name, section) in enumerate(sections.items()):
+        for row, metric in enumerate(("sa", "ga")):
+            axis = axes[row, column]
+            for offset, group in enumerate(groups):
+                per_category = section["by_category"] if group == "Ov" else section["by_cell"].get(group, {})
+                total = section["overall"] if group == "Ov" else section["by_level"].get(group)
+                values = [per_category[c][metric] if c in per_category else np.nan for c in categories]
+                values.append(total[metric] if total else np.nan)
+                axis.bar(x + (offset - (len(groups) - 1) / 2) * width, values, width, color=LEVEL_COLORS[group],
+                         label="all levels" if group == "Ov" else f"level {group}")
+            axis.set_xticks(x, [CATEGORY_HEADINGS[c] for c in categories] + ["Ov"], fontsize=8)
+            axis.set_ylim(0, 105)
+            axis.grid(axis="y", alpha=0.3)
+            axis.set_title(f"{name}: {metric.upper()}", fontsize=10)
+            if column == 0:
+                axis.set_ylabel(f"{metric.upper()} (%)")
+    axes[0, 0].legend(fontsize=7, loc="lower left")
+    figure.suptitle(f"SA and GA per category and level ({config['episodes_per_cell']} episode(s) per cell)", fontsize=11)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def plot_iou_by_count(summary: dict[str, Any], path: Path) -> None:
+    """mIoU of the asked queries by their attribute count A, one bar per grounder, n above each bar."""
+    sections = grounder_sections(summary)
+    counts = [str(a) for a in range(1, MAX_ATTRIBUTE_BIN + 1)]
+    figure, axis = plt.subplots(figsize=(6.5, 3.8))
+    x = np.arange(len(counts))
+    width = 0.8 / max(1, len(sections))
+    for offset, (name, section) in enumerate(sections.items()):
+        groups = section["by_attribute_count"]
+        values = [100 * groups[a]["miou"] if a in groups else np.nan for a in counts]
+        bars = axis.bar(x + (offset - (len(sections) - 1) / 2) * width, values, width, label=name)
+        for bar, a in zip(bars, counts, strict=True):
+            if a in groups:
+                axis.annotate(f"n={groups[a]['n']}", (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+                              ha="center", va="bottom", fontsize=7)
+    axis.set_xticks(x, [f"A={a}" + ("+" if a == counts[-1] else "") for a in counts])
+    axis.set_ylim(0, 110)
+    axis.set_ylabel("mIoU (%)")
+    axis.set_title("IoU by the asked query's attribute count", fontsize=10)
+    axis.grid(axis="y", alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
+def write_plots(summary: dict[str, Any], folder: Path) -> list[Path]:
+    """Both figures into ``folder`` (created); returns their paths."""
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / "sa_ga.png", folder / "iou_by_count.png"]
+    plot_sa_ga(summary, paths[0])
+    plot_iou_by_count(summary, paths[1])
+    return paths

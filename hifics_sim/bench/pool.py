@@ -1,0 +1,201 @@
+"""Run episodes on a pool of long-lived workers that a supervisor can kill and replace.
+
+``concurrent.futures`` cannot stop a task that hangs, so the supervisor here hands one episode at
+a time to each worker, watches a deadline per episode, and replaces a worker that dies or runs
+past it; that episode is recorded as failed (``error`` set) and the run goes on. Two kinds of
+worker: a spawned local process (``LocalWorker``) and a Ray actor (``RayWorker``).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import queue
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from hifics_sim.bench.plan import Episode
+from hifics_sim.bench.worker import EpisodeServer, error_record
+
+# Building the env (and, with 5 views, the views' IK) and loading a grounder precede a worker's
+# first episode; they get their own, longer allowance than the per-episode timeout.
+SETUP_TIMEOUT_S = 600.0
+POLL_INTERVAL_S = 0.02
+
+
+@dataclass(frozen=True)
+class Event:
+    """What a worker reports: ``started`` (setup done), ``done`` (record, clip) or ``dead`` (message)."""
+
+    kind: str
+    record: dict[str, Any] | None = None
+    clip: bytes | None = None
+    message: str = ""
+
+
+class Worker(Protocol):
+    def submit(self, episode: Episode, video: bool) -> None: ...
+
+    def poll(self) -> Event | None: ...
+
+    def kill(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def supervise(
+    episodes: Iterable[Episode],
+    start_worker: Callable[[], Worker],
+    workers: int,
+    views: int,
+    timeout_s: float,
+    on_result: Callable[[dict[str, Any], bytes | None], None],
+    video_keys: frozenset = frozenset(),
+) -> None:
+    """Run every episode once, calling ``on_result(record, clip)`` as each finishes (in the caller's process)."""
+    pending = deque(episodes)
+    handles: list[Worker] = [start_worker() for _ in range(min(workers, len(pending)))]
+    busy: dict[int, tuple[Episode, float, bool]] = {}  # slot -> (episode, deadline, started)
+    try:
+        while pending or busy:
+            for slot, handle in enumerate(handles):
+                if slot not in busy and pending:
+                    episode = pending.popleft()
+                    handle.submit(episode, episode.key in video_keys)
+                    busy[slot] = (episode, time.monotonic() + SETUP_TIMEOUT_S, False)
+            progressed = False
+            for slot, (episode, deadline, started) in list(busy.items()):
+                event = handles[slot].poll()
+                if event is not None and event.kind == "started":
+                    busy[slot] = (episode, time.monotonic() + timeout_s, True)
+                    progressed = True
+                elif event is not None and event.kind == "done":
+                    del busy[slot]
+                    on_result(event.record, event.clip)
+                    progressed = True
+                elif event is not None or time.monotonic() > deadline:
+                    if event is not None:
+                        message = event.message
+                    elif started:
+                        message = f"timed out after {timeout_s:g} s; worker killed"
+                    else:
+                        message = f"worker setup (env + grounder) took over {SETUP_TIMEOUT_S:g} s; worker killed"
+                    handles[slot].kill()
+                    handles[slot] = start_worker()
+                    del busy[slot]
+                    on_result(error_record(episode, views, message), None)
+                    progressed = True
+            if not progressed:
+                time.sleep(POLL_INTERVAL_S)
+    finally:
+        for handle in handles:
+            handle.close()
+
+
+# -- local processes --------------------------------------------------------------------------
+
+
+def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, views: int, size: tuple, threads: int) -> None:
+    server = EpisodeServer(views, size, threads)
+    try:
+        while (task := tasks.get()) is not None:
+            episode, video = task
+            record, clip = server.run(episode, video, started=lambda: events.put(("started",)))
+            events.put(("done", record, clip))
+    finally:
+        server.close()
+
+
+class LocalWorker:
+    """A spawned process holding its own env and grounders (spawn: no GL or torch state inherited)."""
+
+    def __init__(self, views: int, image_size: tuple[int, int], threads: int) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._tasks = context.Queue()
+        self._events = context.Queue()
+        self._process = context.Process(
+            target=_serve, args=(self._tasks, self._events, views, tuple(image_size), threads), daemon=True
+        )
+        self._process.start()
+
+    def submit(self, episode: Episode, video: bool) -> None:
+        self._tasks.put((episode, video))
+
+    def poll(self) -> Event | None:
+        try:
+            message = self._events.get_nowait()
+        except queue.Empty:
+            if self._process.is_alive():
+                return None
+            try:  # a message may have been in flight when the process ended
+                message = self._events.get(timeout=0.5)
+            except queue.Empty:
+                return Event("dead", message=f"worker process died (exit code {self._process.exitcode})")
+        if message[0] == "started":
+            return Event("started")
+        return Event("done", record=message[1], clip=message[2])
+
+    def kill(self) -> None:
+        self._process.kill()
+        self._process.join(timeout=10)
+        self._close_queues()
+
+    def close(self) -> None:
+        if self._process.is_alive():
+            self._tasks.put(None)
+            self._process.join(timeout=10)
+        if self._process.is_alive():
+            self.kill()
+        self._close_queues()
+
+    def _close_queues(self) -> None:
+        for channel in (self._tasks, self._events):
+            channel.close()
+            channel.cancel_join_thread()
+
+
+# -- Ray actors --------------------------------------------------------------------------------
+
+
+class RayWorker:
+    """An ``EpisodeServer`` as a Ray actor (1 CPU), on any node of the cluster ``ray.init`` joined."""
+
+    def __init__(self, views: int, image_size: tuple[int, int], threads: int) -> None:
+        import ray
+
+        self._ray = ray
+        actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeServer)
+        self._actor = actor_class.remote(views, tuple(image_size), threads)
+        self._prepare = self._run = None
+
+    def submit(self, episode: Episode, video: bool) -> None:
+        # Actor calls run in order: ``prepare`` finishing marks the end of setup.
+        self._prepare = self._actor.prepare.remote(episode.grounder)
+        self._run = self._actor.run.remote(episode, video)
+
+    def poll(self) -> Event | None:
+        ray = self._ray
+        if self._prepare is not None:
+            if not ray.wait([self._prepare], timeout=0)[0]:
+                return None
+            prepare, self._prepare = self._prepare, None
+            try:
+                ray.get(prepare)
+            except ray.exceptions.RayError as error:
+                return Event("dead", message=f"Ray actor failed during setup: {error}")
+            return Event("started")
+        if not ray.wait([self._run], timeout=0)[0]:
+            return None
+        try:
+            record, clip = ray.get(self._run)
+        except ray.exceptions.RayError as error:
+            return Event("dead", message=f"Ray actor died: {type(error).__name__}: {error}")
+        return Event("done", record=record, clip=clip)
+
+    def kill(self) -> None:
+        self._ray.kill(self._actor, no_restart=True)
+
+    def close(self) -> None:
+        self.kill()

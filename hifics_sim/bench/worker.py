@@ -1,0 +1,163 @@
+"""Worker side of a run: one env and one grounder per name per process, an episode in, a record out.
+
+A record is the JSON-ready line results.jsonl holds for one finished episode. ``EpisodeServer`` is
+what a local worker process or a Ray actor runs; an exception inside an episode becomes an error
+record and the server stays usable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from typing import Any
+
+from hifics_sim.bench.plan import Episode
+
+ERROR_FAILURE = "error"
+
+
+def error_record(episode: Episode, views: int, message: str) -> dict[str, Any]:
+    """The record of an episode that did not finish: scored SA = GA = 0, with the reason in ``error``."""
+    return {
+        **_episode_fields(episode, views),
+        "target_name": None,
+        "target_variant": None,
+        "queries": [],
+        "minimal_count": None,
+        "iou": [],
+        "correct_round": None,
+        "sa": 0.0,
+        "ga": 0.0,
+        "failure": ERROR_FAILURE,
+        "grasp_detail": "",
+        "error": message,
+        "timings": {},
+    }
+
+
+def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
+    return {
+        "grounder": episode.grounder,
+        "level": episode.level,
+        "category": episode.category,
+        "index": episode.index,
+        "seed": episode.seed,
+        "views": views,
+    }
+
+
+class EpisodeServer:
+    """Runs episodes in this process, reusing the env (compiled model, renderer) and loaded grounders.
+
+    ``threads`` caps the math libraries' threads (torch, and Mesa's llvmpipe renderer) so that N
+    workers on N cores do not oversubscribe them.
+    """
+
+    def __init__(self, views: int, image_size: tuple[int, int], threads: int = 1) -> None:
+        self.views = views
+        self.image_size = tuple(image_size)
+        self.threads = threads
+        # llvmpipe reads this when the first GL context is made, i.e. when the env is built.
+        os.environ.setdefault("LP_NUM_THREADS", str(threads))
+        self._env = None
+        self._grounders: dict[str, Any] = {}
+        self._load_errors: dict[str, str] = {}
+
+    def prepare(self, grounder: str) -> None:
+        """Build the env and load ``grounder`` if not done yet; a load failure is kept for ``run`` to report."""
+        if grounder in self._grounders or grounder in self._load_errors:
+            return
+        try:
+            self._load(grounder)
+        except Exception as error:
+            traceback.print_exc()
+            self._load_errors[grounder] = f"{type(error).__name__}: {error}"
+
+    def run(self, episode: Episode, video: bool = False, started: Callable[[], None] | None = None):
+        """(record, clip) for ``episode``; ``clip`` is GIF bytes when ``video``, else None.
+
+        ``started`` is called once setup is over and the episode proper begins (the supervisor's
+        per-episode timeout starts there).
+        """
+        self.prepare(episode.grounder)
+        if episode.grounder in self._load_errors:
+            message = f"grounder {episode.grounder!r} failed to load: {self._load_errors[episode.grounder]}"
+            return error_record(episode, self.views, message), None
+        if started is not None:
+            started()
+        try:
+            return self._episode(episode, video)
+        except Exception as error:
+            traceback.print_exc()
+            return error_record(episode, self.views, f"{type(error).__name__}: {error}"), None
+
+    def close(self) -> None:
+        if self._env is not None:
+            self._env.close()
+            self._env = None
+
+    def _load(self, grounder: str) -> None:
+        from grounding import load_grounder
+        from hifics_sim.env import HiFiCSGraspEnv
+
+        if self._env is None:
+            self._env = HiFiCSGraspEnv(level=1, views=self.views, image_size=self.image_size)
+        self._grounders[grounder] = load_grounder(grounder)
+        if "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(self.threads)
+
+    def _episode(self, episode: Episode, video: bool):
+        from hifics_sim.agent import RGSAgent
+        from hifics_sim.bench.video import EpisodeVideo
+
+        env = self._env
+        # The planner's seed is the episode's, so the grasp does not depend on what ran before.
+        agent = RGSAgent(self._grounders[episode.grounder], seed=episode.seed)
+        start = time.perf_counter()
+        clip = None
+        predict_s = plan_s = 0.0
+        recorder = EpisodeVideo(env) if video else None
+        with recorder if recorder is not None else contextlib.nullcontext():
+            obs, info = env.reset(seed=episode.seed, options={"level": episode.level, "target_category": episode.category})
+            done = False
+            while not done:
+                tick = time.perf_counter()
+                action = agent.act(obs, info)
+                if obs["phase"] == 0:
+                    predict_s += time.perf_counter() - tick
+                else:
+                    plan_s += time.perf_counter() - tick
+                grounding_obs, target_mask = obs, info["target_mask"]
+                obs, _, done, _, info = env.step(action)
+                if recorder is not None and grounding_obs["phase"] == 0:
+                    top_iou = info["iou"][-1] if self.views == 1 else info["iou"][-1][0]
+                    recorder.grounding_round(grounding_obs, action["mask"], target_mask, top_iou)
+            if recorder is not None:
+                clip = recorder.finish(info)
+        timings = {
+            **info["timings"].as_dict(),
+            "predict_s": predict_s,
+            "plan_s": plan_s,
+            "episode_s": time.perf_counter() - start,
+        }
+        record = {
+            **_episode_fields(episode, self.views),
+            "target_name": info["target_name"],
+            "target_variant": info["target_variant"],
+            "queries": info["queries"],
+            "minimal_count": info["minimal_count"],
+            "iou": info["iou"],
+            "correct_round": info["correct_round"],
+            "sa": info["sa"],
+            "ga": info["ga"],
+            "failure": info["failure"],
+            "grasp_detail": info["grasp_detail"],
+            "error": None,
+            "timings": timings,
+        }
+        return record, clip
+
