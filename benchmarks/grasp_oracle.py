@@ -54,8 +54,10 @@ def picture(path: Path, level: int, category: str, seed: int) -> None:
     obs, info = env.reset(seed=seed, options={"level": level, "target_category": category})
     obs, _, _, _, info = env.step(agent.act(obs, info))
     action = agent.act(obs, info)
-    grasp = agent.last_plan.grasps[0]
-    wrist = draw_grasp(obs["rgb"], grasp, obs["intrinsics"], obs["camera_pose"], label=info["target_variant"])
+    wrist = obs["rgb"]
+    if agent.last_plan.grasps:
+        grasp = agent.last_plan.grasps[0]
+        wrist = draw_grasp(wrist, grasp, obs["intrinsics"], obs["camera_pose"], label=info["target_variant"])
     frames: list[tuple[str, np.ndarray]] = []
     renderer = CameraRenderer(env.world.model, 320, 240)
     renderer.set_geom_objects(env.world.scene_index_of_geoms())
@@ -73,8 +75,10 @@ def picture(path: Path, level: int, category: str, seed: int) -> None:
 
     env.executor.frame_callback = capture
     _, _, _, _, info = env.step(action)
+    if not frames:  # nothing was executed (unreachable, no points): show the final state
+        frames.append(("not executed", renderer.render(env.world.data, "overview", depth=False, segmentation=False).rgb))
     strip = hstack_images([label(image, name) for name, image in frames], height=240)
-    top = label(wrist, f"GA={info['ga']:.0f}  {info['failure'] or 'lifted and held'}")
+    top = label(wrist, f"GA={info['ga']:.0f}  {info['failure'] or 'lifted and held'}  {info['grasp_detail']}")
     top = hstack_images([top], height=240)
     width = max(top.shape[1], strip.shape[1])
     canvas = np.full((480, width, 3), 30, dtype=np.uint8)
@@ -126,7 +130,8 @@ def main() -> None:
     if args.out:
         args.out.write_text(json.dumps({"summary": summary, "episodes": results}, indent=1))
     if args.picture:
-        failed = [r for r in results if r["failure"]]
+        executed = ("missed", "slipped", "collision")
+        failed = sorted((r for r in results if r["failure"]), key=lambda r: r["failure"] not in executed)
         example = results[0]
         picture(args.picture, example["level"], example["category"], example["seed"])
         if failed:

@@ -288,8 +288,9 @@ class AntipodalGraspSampler:
                 alignment = (side * normal_along_y.T * contact).sum(axis=1) / count
                 depth = np.where(contact, columns[:, 2], -np.inf).max(axis=1) - tip_z
                 sides.append((spread, alignment, depth))
-            features["needed"][chunk] = y_max - y_min
-            features["shift"][chunk] = (y_max + y_min) / 2
+            with np.errstate(invalid="ignore"):  # candidates that touch nothing: inf - inf, rejected below
+                features["needed"][chunk] = y_max - y_min
+                features["shift"][chunk] = (y_max + y_min) / 2
             features["spread"][chunk] = np.minimum(sides[0][0], sides[1][0]) / (2 * hand.FINGER_HALF_X)
             features["antipodal"][chunk] = np.minimum(sides[0][1], sides[1][1])
             pad = hand.PAD_LENGTH * np.abs(R[:, 2, 2])

@@ -97,6 +97,7 @@ def check_batch(
 _REGISTRY: dict[str, Callable[..., Grounder] | str] = {
     "oracle": "grounding.oracle:OracleGrounder",
     "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
+    "hifics-sim": "grounding.hifics:load_sim_grounder",
 }
 
 

@@ -44,6 +44,7 @@ class HiFiCSDecoder(nn.Module):
         n_heads: int = 4,
         ff_dim: int = 2048,
         dropout: float = 0.1,
+        film_all_blocks: bool = True,
     ):
         super().__init__()
         for name, value in (
@@ -62,7 +63,10 @@ class HiFiCSDecoder(nn.Module):
         if not 0.0 <= dropout < 1.0:
             raise ValueError(f"dropout must be in [0, 1), got {dropout}")
         self.reduces = nn.ModuleList(nn.Linear(vision_width, reduce_dim) for _ in range(num_layers))
-        self.films = nn.ModuleList(FiLM(text_dim, reduce_dim) for _ in range(num_layers))
+        # film_all_blocks=False is the ablation "FiLM once, before the first block" (the paper's
+        # central claim is that fusing before *every* block is better).
+        self.film_all_blocks = film_all_blocks
+        self.films = nn.ModuleList(FiLM(text_dim, reduce_dim) for _ in range(num_layers if film_all_blocks else 1))
         # The public code uses torch's default encoder layer (post-norm, ReLU, 2048-wide MLP).
         self.blocks = nn.ModuleList(
             nn.TransformerEncoderLayer(reduce_dim, n_heads, ff_dim, dropout, batch_first=True)
@@ -84,9 +88,11 @@ class HiFiCSDecoder(nn.Module):
         if text.shape[0] != batch:
             raise ValueError(f"text must have one embedding per image ({batch}), got {tuple(text.shape)}")
         x = None
-        for i, (reduce, film, block) in enumerate(zip(self.reduces, self.films, self.blocks, strict=True)):
+        for i, (reduce, block) in enumerate(zip(self.reduces, self.blocks, strict=True)):
             projection = reduce(activations[:, num_layers - 1 - i])  # deepest first, as the public code
-            x = film(projection if x is None else projection + x, text)
+            x = projection if x is None else projection + x
+            if self.film_all_blocks or i == 0:
+                x = self.films[i](x, text)
             x = block(x)
         patches = x[:, 1:].transpose(1, 2).reshape(batch, -1, grid[0], grid[1])
         return self.upsample(patches)

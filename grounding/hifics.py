@@ -50,6 +50,7 @@ class HiFiCSConfig:
     input_size: int  # square model input, a multiple of the patch size
     mean: tuple[float, float, float]  # CLIP normalisation
     std: tuple[float, float, float]
+    film_all_blocks: bool = True  # False: the ablation with FiLM before the first block only
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -58,6 +59,7 @@ class HiFiCSConfig:
     def from_json(cls, text: str) -> HiFiCSConfig:
         data = json.loads(text)
         expected = {f.name for f in fields(cls)}
+        data.setdefault("film_all_blocks", True)  # checkpoints written before the ablation flag existed
         if set(data) != expected:
             raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
         for key in ("extract_layers", "mean", "std"):
@@ -149,6 +151,7 @@ class HiFiCS(nn.Module):
             n_heads=config.n_heads,
             ff_dim=config.ff_dim,
             dropout=config.dropout,
+            film_all_blocks=config.film_all_blocks,
         )
         self.register_buffer("mean", torch.tensor(config.mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(config.std).view(1, 3, 1, 1), persistent=False)
@@ -168,6 +171,7 @@ class HiFiCS(nn.Module):
         dropout: float = 0.1,
         seed: int = 0,
         device: str = "cpu",
+        film_all_blocks: bool = True,
     ) -> HiFiCS:
         """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
 
@@ -198,6 +202,7 @@ class HiFiCS(nn.Module):
                 input_size=input_size,
                 mean=tuple(float(v) for v in preprocess["mean"]),
                 std=tuple(float(v) for v in preprocess["std"]),
+                film_all_blocks=film_all_blocks,
             )
             model = cls(clip_model, open_clip.get_tokenizer(arch), config)
         return model.to(device)
@@ -398,3 +403,24 @@ class HiFiCSGrounder(BaseGrounder):
     ) -> list[np.ndarray]:
         check_batch(rgbs, queries, depths, cameras)
         return [p > self.threshold for p in self.predict_proba_batch(rgbs, queries)]
+
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
+
+
+def load_sim_grounder(
+    checkpoint: str | Path | None = None, threshold: float = 0.5, num_threads: int | None = None
+) -> HiFiCSGrounder:
+    """The registry's ``hifics-sim``: the committed offline checkpoint (sim-pretrained CLIP + decoder).
+
+    No network: the backbone's weights are inside the file. ``grounding/checkpoints/README.md``
+    says how it was trained and how to reproduce it.
+    """
+    path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no HiFi-CS checkpoint at {path}; build one with the commands in grounding/checkpoints/README.md "
+            "(hifics-sim export-dataset, pretrain-clip, train-grounder --include-backbone --half)"
+        )
+    return HiFiCSGrounder(HiFiCS.load(path), threshold, num_threads)
+

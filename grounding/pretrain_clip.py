@@ -30,6 +30,9 @@ SIM_CLIP_CONFIG = {
     "text_cfg": {"context_length": 32, "vocab_size": 49408, "width": 128, "heads": 2, "layers": 4},
 }
 MASK_DILATION_PX = 4
+# Pretraining runs at half the deployed resolution (4x fewer tokens: it fits a 2-core CPU); open_clip
+# interpolates the position embeddings when the weights are loaded at 320 px.
+PRETRAIN_IMAGE_SIZE = 160
 
 
 @dataclass(frozen=True)
@@ -106,6 +109,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint-every", type=int, default=25, help="steps between checkpoints (default 25)")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument(
+        "--image-size", type=int, default=PRETRAIN_IMAGE_SIZE, help=f"training resolution (default {PRETRAIN_IMAGE_SIZE})"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -127,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
     val_views = load_views(args.data, "val")
     if len(train_views) < args.batch_size:
         raise ValueError(f"{args.data} has {len(train_views)} training objects, fewer than --batch-size")
-    size = SIM_CLIP_CONFIG["vision_cfg"]["image_size"]
+    size = args.image_size
     print(f"pretrain-clip: {len(train_views)} training and {len(val_views)} validation objects; rendering inputs ...")
     train_images = np.stack([isolate(v, size) for v in tqdm(train_views, desc="isolate", unit="obj")])
     val_images = np.stack([isolate(v, size) for v in val_views[:256]])
@@ -138,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
 
     register_open_clip_config(SIM_CLIP_ARCH, SIM_CLIP_CONFIG)
     torch.manual_seed(args.seed)
-    model = open_clip.create_model(SIM_CLIP_ARCH)
+    model = open_clip.create_model(SIM_CLIP_ARCH, force_image_size=size)
     tokenizer = open_clip.get_tokenizer(SIM_CLIP_ARCH)
     preprocess = open_clip.get_model_preprocess_cfg(model)
     mean = torch.tensor(preprocess["mean"]).view(1, 3, 1, 1)
@@ -183,8 +189,8 @@ def run(args: argparse.Namespace) -> int:
         loss.backward()
         optimizer.step()
         step += 1
-        log.append({"step": step, "loss": float(loss)})
-        bar.set_postfix(loss=f"{float(loss):.3f}")
+        log.append({"step": step, "loss": float(loss.detach())})
+        bar.set_postfix(loss=f"{log[-1]['loss']:.3f}")
         bar.update(1)
         if step % args.checkpoint_every == 0 or step == args.steps:
             save_state()
@@ -197,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
     report = {
         "arch": SIM_CLIP_ARCH,
         "config": SIM_CLIP_CONFIG,
+        "pretrain_image_size": size,
         "steps": step,
         "batch_size": args.batch_size,
         "train_objects": len(train_views),

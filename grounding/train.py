@@ -176,6 +176,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ff-dim", type=int, default=2048, help="decoder block MLP width (default 2048)")
     parser.add_argument("--dropout", type=float, default=0.1, help="decoder dropout (default 0.1)")
     parser.add_argument(
+        "--film",
+        choices=("every", "first"),
+        default="every",
+        help="FiLM before every decoder block (HiFi-CS, default) or only the first (ablation)",
+    )
+    parser.add_argument(
         "--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total (default: %(default)s)"
     )
     parser.add_argument(
@@ -251,6 +257,7 @@ def run(args: argparse.Namespace) -> int:
         dropout=args.dropout,
         seed=args.seed,
         device=args.device,
+        film_all_blocks=args.film == "every",
     )
     progress = not args.no_progress
     trainable = sum(p.numel() for p in model.decoder.parameters())

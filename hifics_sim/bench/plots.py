@@ -36,17 +36,24 @@ def plot_sa_ga(summary: dict[str, Any], path: Path) -> None:
                 total = section["overall"] if group == "Ov" else section["by_level"].get(group)
                 values = [per_category[c][metric] if c in per_category else np.nan for c in categories]
                 values.append(total[metric] if total else np.nan)
-                axis.bar(x + (offset - (len(groups) - 1) / 2) * width, values, width, color=LEVEL_COLORS[group],
-                         label="all levels" if group == "Ov" else f"level {group}")
+                axis.bar(
+                    x + (offset - (len(groups) - 1) / 2) * width,
+                    values,
+                    width,
+                    color=LEVEL_COLORS[group],
+                    label="all levels" if group == "Ov" else f"level {group}",
+                )
             axis.set_xticks(x, [CATEGORY_HEADINGS[c] for c in categories] + ["Ov"], fontsize=8)
             axis.set_ylim(0, 105)
             axis.grid(axis="y", alpha=0.3)
             axis.set_title(f"{name}: {metric.upper()}", fontsize=10)
             if column == 0:
                 axis.set_ylabel(f"{metric.upper()} (%)")
-    axes[0, 0].legend(fontsize=7, loc="lower left")
-    figure.suptitle(f"SA and GA per category and level ({config['episodes_per_cell']} episode(s) per cell)", fontsize=11)
-    figure.tight_layout()
+    figure.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=len(groups), fontsize=8)
+    figure.suptitle(
+        f"SA and GA per category and level ({config['episodes_per_cell']} episode(s) per cell)", fontsize=11
+    )
+    figure.tight_layout(rect=(0, 0.05, 1, 1))
     figure.savefig(path, dpi=110)
     plt.close(figure)
 
@@ -63,9 +70,9 @@ def plot_iou_by_count(summary: dict[str, Any], path: Path) -> None:
         values = [100 * groups[a]["miou"] if a in groups else np.nan for a in counts]
         bars = axis.bar(x + (offset - (len(sections) - 1) / 2) * width, values, width, label=name)
         for bar, a in zip(bars, counts, strict=True):
-            if a in groups:
-                axis.annotate(f"n={groups[a]['n']}", (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-                              ha="center", va="bottom", fontsize=7)
+            # n above each bar; "n=0" on the axis where no asked query had that many attributes
+            n, height = (groups[a]["n"], bar.get_height()) if a in groups else (0, 0.0)
+            axis.annotate(f"n={n}", (bar.get_x() + bar.get_width() / 2, height), ha="center", va="bottom", fontsize=7)
     axis.set_xticks(x, [f"A={a}" + ("+" if a == counts[-1] else "") for a in counts])
     axis.set_ylim(0, 110)
     axis.set_ylabel("mIoU (%)")

@@ -99,8 +99,17 @@ def supervise(
 
 def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, views: int, size: tuple, threads: int) -> None:
     server = EpisodeServer(views, size, threads)
+    parent = multiprocessing.parent_process()
     try:
-        while (task := tasks.get()) is not None:
+        while True:
+            try:
+                task = tasks.get(timeout=1.0)
+            except queue.Empty:
+                if parent.is_alive():
+                    continue
+                return  # the supervisor was killed (e.g. kill -9): do not linger as an orphan
+            if task is None:
+                return
             episode, video = task
             record, clip = server.run(episode, video, started=lambda: events.put(("started",)))
             events.put(("done", record, clip))

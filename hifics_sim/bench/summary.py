@@ -24,6 +24,7 @@ from hifics_sim.bench.plan import BenchConfig, record_key
 MAX_ATTRIBUTE_BIN = 4  # queries with 4 or more attributes share the paper's "A = 4" column
 
 DEFINITIONS = {
+    "units": "sa and ga in percent (0-100); miou and precision as fractions (0-1)",
     "sa": "segmentation accuracy: 100 for the minimal referring query, -25 per extra attribute, 0 if never "
     "grounded (mean over views with 5 views); mean over episodes",
     "ga": "grasping accuracy: 100 if the target is lifted and held, else 0; mean over episodes",

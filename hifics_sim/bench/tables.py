@@ -36,7 +36,10 @@ def table5(summary: dict[str, Any]) -> str:
     header += ["Ov-SA", "Ov-GA"]
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in sections.items():
-        rows = [(str(level), section["by_cell"].get(str(level), {}), section["by_level"].get(str(level))) for level in config["levels"]]
+        rows = [
+            (str(level), section["by_cell"].get(str(level), {}), section["by_level"].get(str(level)))
+            for level in config["levels"]
+        ]
         rows.append(("Ov", section["by_category"], section["overall"]))
         for level_label, per_category, row_total in rows:
             cells = [f"`{name}`", level_label]
@@ -56,7 +59,9 @@ def table5(summary: dict[str, Any]) -> str:
 def table3(summary: dict[str, Any]) -> str:
     """Rows grounder; mIoU, mIoU by attribute count A = 1..4 (n in parentheses), P@50..P@90 (percent)."""
     sections = grounder_sections(summary)
-    thresholds = sorted({key for section in sections.values() for key in section["precision"]}, key=lambda k: int(k[2:]))
+    thresholds = sorted(
+        {key for section in sections.values() for key in section["precision"]}, key=lambda k: int(k[2:])
+    )
     counts = [str(a) for a in range(1, MAX_ATTRIBUTE_BIN + 1)]
     header = ["Method", "mIoU", *[f"A={a}" + ("+" if a == counts[-1] else "") for a in counts], *thresholds]
     lines = [_row(header), _row(["---"] * len(header))]
@@ -66,7 +71,10 @@ def table3(summary: dict[str, Any]) -> str:
         for a in counts:
             group = section["by_attribute_count"].get(a)
             cells.append(MISSING if group is None else f"{100 * group['miou']:.2f} ({group['n']})")
-        cells += [_percent(100 * section["precision"][key], 2) if key in section["precision"] else MISSING for key in thresholds]
+        cells += [
+            _percent(100 * section["precision"][key], 2) if key in section["precision"] else MISSING
+            for key in thresholds
+        ]
         lines.append(_row(cells))
     caption = (
         "**Table 3 layout.** IoU in percent over every query asked during grounding (each round is one "

@@ -71,7 +71,10 @@ class EpisodeVideo:
         self._caption = f"{info['target_category']}, level {info['level']}, seed {info['seed']}: {outcome}"
         last = self._overview(self._env.world.data, "result")
         self._frames.extend([self._compose(last)] * FPS)
-        images = [Image.fromarray(frame).quantize(colors=128, method=Image.Quantize.MEDIANCUT) for frame in self._frames]
+        # One palette for the whole clip (from a sample of its frames): per-frame palettes flicker.
+        sample = np.concatenate(self._frames[:: max(1, len(self._frames) // 8)], axis=0)
+        palette = Image.fromarray(sample).quantize(colors=192, method=Image.Quantize.MEDIANCUT)
+        images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in self._frames]
         buffer = io.BytesIO()
         images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:], duration=1000 // FPS, loop=0)
         return buffer.getvalue()

@@ -122,7 +122,9 @@ class EpisodeServer:
         predict_s = plan_s = 0.0
         recorder = EpisodeVideo(env) if video else None
         with recorder if recorder is not None else contextlib.nullcontext():
-            obs, info = env.reset(seed=episode.seed, options={"level": episode.level, "target_category": episode.category})
+            obs, info = env.reset(
+                seed=episode.seed, options={"level": episode.level, "target_category": episode.category}
+            )
             done = False
             while not done:
                 tick = time.perf_counter()
@@ -160,4 +162,3 @@ class EpisodeServer:
             "timings": timings,
         }
         return record, clip
-

@@ -1,0 +1,426 @@
+"""Class-agnostic object proposals from RGB-D: the stand-in for an open-set detector (GroundedSAM's role).
+
+How ``ObjectProposer.propose`` finds objects:
+
+1. **Table frame.** Valid depth pixels are back-projected. With ``camera`` the world frame is used
+   (table top at z = 0, the project's convention); without it the pixels are back-projected with
+   the default wrist intrinsics (vertical field of view 58 deg, principal point at the centre) and
+   the table is the dominant plane found by RANSAC. Pixels more than ``min_height`` above the
+   table are object pixels.
+2. **Top-down grid.** Object pixels are binned by their table-plane (x, y) into ``cell``-sized
+   cells, giving a top-height map (highest point per cell) and a mean colour per cell. Clustering
+   happens here, not in the image: a tall object seen off-axis leans over its neighbours in the
+   image, but in (x, y) it stays inside its own footprint, and objects stand >= 2 cm apart.
+   Connected components of the occupied cells (after a one-cell closing) are the first proposals.
+3. **Splitting touching objects.** Inside a component, cells next to a jump of the height map, a
+   groove (a narrow valley, as between two rounded boxes side by side) or a colour edge are edge
+   cells; the components of the remaining cells seed a watershed over the edge strength.
+   Neighbouring regions are merged back when their shared border is a large part of the smaller
+   one's perimeter (a spray bottle's head inside its body, a label band on a can); what stays
+   apart is split further where the region narrows to a neck (two round objects touching).
+4. **Output.** Regions map back to the pixels that fell into their cells. A component that was
+   split contributes its parts and, ranked lower, itself, so a wrong split never loses an object.
+
+Ranking ("best first"): objectness = solidity (mask area / area of its convex hull: merged or
+fragmented masks are less convex) x a size term ``1 - exp(-area / 1000 px)`` (tiny fragments
+last), halved for a component that was split into parts. Ties keep the order of discovery.
+
+numpy, scipy and OpenCV only; about 20-40 ms for a 640 x 480 level-3 scene on one CPU core.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import ClassVar, Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+
+from grasping.pointcloud import TABLE_HEIGHT, backproject, valid_depth, validate_camera
+from grounding.base import BaseGrounder, Camera, check_query, check_rgb
+
+# The wrist camera's default vertical field of view: the intrinsics assumed when no camera is given
+# (exported data sets store no camera; their images come from this camera).
+DEFAULT_VERTICAL_FOV_DEG = 58.0
+_SPLIT_PARENT_PENALTY = 0.5
+_SIZE_SCALE_PX = 1000.0
+
+
+@runtime_checkable
+class ProposalSource(Protocol):
+    """Anything that proposes instance masks, best first; a text-conditioned source ranks by ``query``."""
+
+    def propose(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray | None = None,
+        camera: Camera | None = None,
+        k: int | None = None,
+        query: str | None = None,
+    ) -> list[np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class ProposalConfig:
+    """Tuning of ``ObjectProposer`` (lengths in metres, colour differences in OpenCV 8-bit Lab units)."""
+
+    min_height: float = 0.005  # above the table plane = object
+    cell: float = 0.003  # top-down grid cell; objects stand >= 2 cm (6+ cells) apart
+    close_cells: int = 1  # closing radius bridging sampling holes of steep walls
+    min_pixels: int = 60  # smaller proposals are dropped
+    min_region_cells: int = 40  # smaller split regions are no seeds (about 3.6 cm^2)
+    height_step: float = 0.01  # jump of the top-height map between neighbouring cells = edge
+    groove_depth: float = 0.003  # valley this deep below its 1.5 cm surroundings = edge
+    color_step: float = 30.0  # colour difference between neighbouring cells = edge
+    enclosed_fraction: float = 0.35  # merge regions sharing this much of the smaller one's perimeter
+    neck_ratios: tuple[float, ...] = (0.5, 0.65, 0.8)  # see _split_by_neck
+    ransac_iterations: int = 200
+    ransac_threshold: float = 0.004  # inlier distance of the table plane fit
+    seed: int = 0  # RANSAC sampling (deterministic)
+
+    def __post_init__(self) -> None:
+        for name in ("min_height", "cell", "height_step", "groove_depth", "color_step", "ransac_threshold"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ProposalConfig.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("close_cells", "min_pixels", "min_region_cells", "ransac_iterations"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or value < (0 if name == "close_cells" else 1):
+                raise ValueError(f"ProposalConfig.{name} must be a positive int, got {value!r}")
+        if not 0.0 < self.enclosed_fraction < 1.0:
+            raise ValueError(f"ProposalConfig.enclosed_fraction must be in (0, 1), got {self.enclosed_fraction}")
+        if not self.neck_ratios or not all(0.0 < r < 1.0 for r in self.neck_ratios):
+            raise ValueError(f"ProposalConfig.neck_ratios must be numbers in (0, 1), got {self.neck_ratios}")
+
+
+def default_intrinsics(height: int, width: int, vertical_fov_deg: float = DEFAULT_VERTICAL_FOV_DEG) -> np.ndarray:
+    """Pinhole K with square pixels and the principal point at the image centre."""
+    focal = 0.5 * height / np.tan(np.radians(vertical_fov_deg) / 2)
+    return np.array([[focal, 0.0, (width - 1) / 2], [0.0, focal, (height - 1) / 2], [0.0, 0.0, 1.0]])
+
+
+def fit_plane_ransac(
+    points: np.ndarray, iterations: int, threshold: float, rng: np.random.Generator, sample_size: int = 4000
+) -> tuple[np.ndarray, float]:
+    """The dominant plane ``n . p = d`` of ``points`` (N, 3): RANSAC on a subsample, least-squares refit."""
+    if len(points) < 3:
+        raise ValueError("need at least 3 valid depth points to fit the table plane")
+    sample = points[rng.choice(len(points), size=min(sample_size, len(points)), replace=False)]
+    triples = sample[rng.integers(len(sample), size=(iterations, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    good = lengths > 1e-9
+    if not good.any():
+        raise ValueError("the depth points are degenerate (collinear): no table plane")
+    normals = normals[good] / lengths[good, None]
+    offsets = np.einsum("ij,ij->i", normals, triples[good, 0])
+    inliers = np.abs(sample @ normals.T - offsets) < threshold
+    best = inliers[:, np.argmax(inliers.sum(axis=0))]
+    chosen = sample[best]
+    centroid = chosen.mean(axis=0)
+    normal = np.linalg.svd(chosen - centroid, full_matrices=False)[2][-1]
+    return normal, float(normal @ centroid)
+
+
+def _check_depth(depth: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray:
+    if depth is None:
+        raise ValueError("object proposals need depth: pass depth=(H, W) float metres (the env's obs['depth'])")
+    depth = np.asarray(depth)
+    if depth.shape != shape:
+        raise ValueError(f"depth must have the image's shape {shape}, got {depth.shape}")
+    if depth.dtype not in (np.float32, np.float64):
+        raise ValueError(f"depth must be float32 or float64 metres, got dtype {depth.dtype}")
+    return depth
+
+
+def table_frame_points(
+    depth: np.ndarray, camera: Camera | None, config: ProposalConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(valid pixels (H, W) bool, their points (N, 3) in a table frame: z = height above the table)."""
+    valid = valid_depth(depth)
+    if camera is not None:
+        if not all(key in camera for key in ("intrinsics", "pose")):
+            raise ValueError(f"camera must map 'intrinsics' and 'pose', got keys {sorted(camera)}")
+        K, pose = validate_camera(camera["intrinsics"], camera["pose"])
+        points = backproject(depth, K, pose, valid)
+        points[:, 2] -= TABLE_HEIGHT
+        return valid, points
+    points = backproject(depth, default_intrinsics(*depth.shape), np.eye(4), valid)
+    rng = np.random.default_rng(config.seed)
+    normal, offset = fit_plane_ransac(points, config.ransac_iterations, config.ransac_threshold, rng)
+    if offset > 0:  # the camera sits at the origin: orient the normal towards it, so height is positive
+        normal, offset = -normal, -offset
+    axis_u = np.cross(normal, [0.0, 1.0, 0.0] if abs(normal[1]) < 0.9 else [1.0, 0.0, 0.0])
+    axis_u /= np.linalg.norm(axis_u)
+    axis_v = np.cross(normal, axis_u)
+    frame = np.stack([axis_u, axis_v, normal])
+    return valid, points @ frame.T - np.array([0.0, 0.0, offset])
+
+
+def _neighbour_max(values: np.ndarray, known: np.ndarray, difference) -> np.ndarray:
+    """Per cell, the largest ``difference(cell, 4-neighbour)`` over neighbours where both are ``known``."""
+    out = np.zeros(values.shape[:2])
+    for axis in (0, 1):
+        a = np.take(values, range(values.shape[axis] - 1), axis=axis)
+        b = np.take(values, range(1, values.shape[axis]), axis=axis)
+        both = np.take(known, range(known.shape[axis] - 1), axis=axis) & np.take(
+            known, range(1, known.shape[axis]), axis=axis
+        )
+        jump = np.where(both, difference(a, b), 0.0)
+        lower = [slice(None), slice(None)]
+        upper = [slice(None), slice(None)]
+        lower[axis], upper[axis] = slice(0, -1), slice(1, None)
+        out[tuple(lower)] = np.maximum(out[tuple(lower)], jump)
+        out[tuple(upper)] = np.maximum(out[tuple(upper)], jump)
+    return out
+
+
+def _adjacency(labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(shared border (count+1, count+1) in cell edges between labels, perimeter (count+1,)); 0 = background."""
+    padded = np.pad(labels, 1)
+    pairs = np.concatenate(
+        [np.stack([padded[:, :-1].ravel(), padded[:, 1:].ravel()]), np.stack([padded[:-1].ravel(), padded[1:].ravel()])],
+        axis=1,
+    )
+    pairs = pairs[:, pairs[0] != pairs[1]]
+    shared = np.zeros((count + 1, count + 1))
+    np.add.at(shared, (pairs[0], pairs[1]), 1.0)
+    shared += shared.T
+    return shared, shared.sum(axis=1)
+
+
+def _merge_enclosed(labels: np.ndarray, count: int, fraction: float) -> np.ndarray:
+    """Merge neighbouring regions while one shares >= ``fraction`` of the smaller perimeter with another."""
+    while count > 1:
+        shared, perimeter = _adjacency(labels, count)
+        shared[0, :] = shared[:, 0] = 0.0
+        smaller = np.minimum.outer(perimeter, perimeter)
+        ratio = np.divide(shared, smaller, out=np.zeros_like(shared), where=smaller > 0)
+        a, b = np.unravel_index(np.argmax(ratio), ratio.shape)
+        if ratio[a, b] < fraction:
+            break
+        labels[labels == max(a, b)] = min(a, b)
+        labels[labels > max(a, b)] -= 1
+        count -= 1
+    return labels
+
+
+def _seeded_watershed(region: np.ndarray, seeds: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Meyer's flooding: grow the labelled ``seeds`` over ``region`` through the lowest ``cost`` first.
+
+    Each cell joins the label that reaches it first (4-neighbours, ties by arrival order), so cells on
+    an edge line or the outline go to the side they belong to. The cells left to flood are few (edge
+    lines, outlines, the space between cores), so a heap is fast enough.
+    """
+    labels = np.where(region, seeds, 0).astype(np.int32)
+    height, width = labels.shape
+    heap: list[tuple[float, int, int, int]] = []
+    order = 0
+    for r, c in zip(*np.nonzero(labels), strict=True):
+        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if 0 <= nr < height and 0 <= nc < width and region[nr, nc] and not labels[nr, nc]:
+                heapq.heappush(heap, (float(cost[nr, nc]), order, nr * width + nc, int(labels[r, c])))
+                order += 1
+    while heap:
+        _, _, flat, label = heapq.heappop(heap)
+        r, c = divmod(flat, width)
+        if labels[r, c]:
+            continue
+        labels[r, c] = label
+        for nr, nc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
+            if 0 <= nr < height and 0 <= nc < width and region[nr, nc] and not labels[nr, nc]:
+                heapq.heappush(heap, (float(cost[nr, nc]), order, nr * width + nc, label))
+                order += 1
+    return labels
+
+
+def _split_by_neck(region: np.ndarray, ratios: Sequence[float], min_cells: int) -> np.ndarray:
+    """Labels (1..n) of ``region`` cut where it narrows: the cores (distance to the outline >= ratio x the
+    largest) at the first of ``ratios`` that gives two or more cores of ``min_cells``, else one label.
+
+    Several ratios because a junction of three round objects is wider than a neck between two.
+    """
+    distance = cv2.distanceTransform(np.pad(region, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    for ratio in ratios:
+        count, cores = cv2.connectedComponents((distance >= ratio * distance.max()).astype(np.uint8), connectivity=8)
+        sizes = np.bincount(cores.ravel(), minlength=count)
+        big = np.flatnonzero((sizes >= min_cells) & (np.arange(count) > 0))
+        if len(big) >= 2:
+            relabel = np.zeros(count, np.int32)
+            relabel[big] = np.arange(1, len(big) + 1)
+            return _seeded_watershed(region, relabel[cores], distance.max() - distance)
+    return region.astype(np.int32)
+
+
+def split_component(
+    region: np.ndarray, top: np.ndarray, color: np.ndarray, observed: np.ndarray, config: ProposalConfig
+) -> np.ndarray:
+    """Labels (1..n) of one top-down component split into objects: edges, enclosed-part merge, necks."""
+    filled_top = np.where(observed, top, 0.0).astype(np.float32)
+    filled_top = np.where(observed, filled_top, cv2.dilate(filled_top, np.ones((3, 3), np.uint8)))
+    known = observed | (filled_top > 0)
+    step = _neighbour_max(filled_top, known & region, lambda a, b: np.abs(a - b)) / config.height_step
+    window = np.ones((5, 5), np.uint8)  # 1.5 cm at 3 mm cells: wider than a seam, narrower than an object
+    groove = (cv2.morphologyEx(filled_top, cv2.MORPH_CLOSE, window) - filled_top) / config.groove_depth
+    colour_edge = _neighbour_max(
+        color, observed & region, lambda a, b: np.linalg.norm(a - b, axis=-1)
+    ) / config.color_step
+    strength = np.maximum(np.maximum(step, groove), colour_edge) * region
+    # Seeds are observed cells a cell away from edges and from the outline, so an edge line that stops
+    # short of the outline (at the notch between rounded corners, filled by the closing) still separates.
+    cross = np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8)
+    interior = cv2.erode(region.astype(np.uint8), cross) > 0
+    clear = cv2.dilate((strength >= 1.0).astype(np.uint8), cross) == 0
+    count, seeds = cv2.connectedComponents((interior & clear & observed).astype(np.uint8), connectivity=4)
+    sizes = np.bincount(seeds.ravel(), minlength=count)
+    keep = np.flatnonzero((sizes >= config.min_region_cells) & (np.arange(count) > 0))
+    if len(keep) < 2:
+        labels, count = region.astype(np.int32), 1
+    else:
+        relabel = np.zeros(count, np.int32)
+        relabel[keep] = np.arange(1, len(keep) + 1)
+        labels = _seeded_watershed(region, relabel[seeds], strength)
+        count = len(keep)
+        labels = _merge_enclosed(labels, count, config.enclosed_fraction)
+        count = int(labels.max())
+    out, total = np.zeros_like(labels), 0
+    for index in range(1, count + 1):
+        parts = _split_by_neck(labels == index, config.neck_ratios, config.min_region_cells)
+        out[parts > 0] = parts[parts > 0] + total
+        total += int(parts.max())
+    return out
+
+
+def objectness(mask: np.ndarray) -> float:
+    """Solidity x size term (see the module docstring); 0 for an empty mask."""
+    points = cv2.findNonZero(mask.astype(np.uint8))
+    if points is None:
+        return 0.0
+    area = float(len(points))
+    hull = max(cv2.contourArea(cv2.convexHull(points)), 1.0)
+    return min(1.0, area / hull) * (1.0 - np.exp(-area / _SIZE_SCALE_PX))
+
+
+class ObjectProposer(BaseGrounder):
+    """The ``proposals`` grounder: class-agnostic instance masks, best first; ``predict`` = the top one.
+
+    The query is accepted (the ``ProposalSource`` interface) but not used: ranking is class-agnostic.
+    """
+
+    uses_query: ClassVar[bool] = False
+
+    def __init__(self, config: ProposalConfig | None = None, **overrides) -> None:
+        if config is not None and not isinstance(config, ProposalConfig):
+            raise ValueError(f"config must be a ProposalConfig, got {type(config).__name__}")
+        base = config or ProposalConfig()
+        self.config = ProposalConfig(**{**base.__dict__, **overrides}) if overrides else base
+
+    def propose(
+        self,
+        rgb: np.ndarray,
+        depth: np.ndarray | None = None,
+        camera: Camera | None = None,
+        k: int | None = None,
+        query: str | None = None,
+    ) -> list[np.ndarray]:
+        """Up to ``k`` (None = all) (H, W) bool masks, best first."""
+        masks, scores = self.propose_scored(rgb, depth, camera)
+        order = np.argsort(-np.asarray(scores), kind="stable")
+        return [masks[i] for i in order[: _check_k(k, len(order))]]
+
+    def propose_scored(
+        self, rgb: np.ndarray, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> tuple[list[np.ndarray], list[float]]:
+        """All proposals in discovery order with their objectness scores."""
+        rgb = check_rgb(rgb)
+        depth = _check_depth(depth, rgb.shape[:2])
+        config = self.config
+        valid, points = table_frame_points(depth, camera, config)
+        above = points[:, 2] > config.min_height
+        rows, cols = (axis[above] for axis in np.nonzero(valid))
+        points = points[above]
+        if len(points) == 0:
+            return [], []
+        cells = np.floor(points[:, :2] / config.cell).astype(np.int64)
+        cells -= cells.min(axis=0) - (config.close_cells + 1)  # a margin keeps the closing off the border
+        grid_shape = tuple(int(s) for s in cells.max(axis=0) + config.close_cells + 2)
+        flat = np.ravel_multi_index((cells[:, 0], cells[:, 1]), grid_shape)
+        size = grid_shape[0] * grid_shape[1]
+        hits = np.bincount(flat, minlength=size).reshape(grid_shape)
+        top = np.zeros(size)
+        np.maximum.at(top, flat, points[:, 2])
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)[rows, cols].astype(np.float64)
+        color = np.stack([np.bincount(flat, lab[:, c], size) for c in range(3)], axis=-1).reshape(*grid_shape, 3)
+        color /= np.maximum(hits, 1)[..., None]
+        top = top.reshape(grid_shape)
+        observed = hits > 0
+        kernel = np.ones((2 * config.close_cells + 1,) * 2, np.uint8)
+        occupied = cv2.morphologyEx(observed.astype(np.uint8), cv2.MORPH_CLOSE, kernel) > 0
+        count, components, stats, _ = cv2.connectedComponentsWithStats(occupied.astype(np.uint8), connectivity=8)
+
+        cell_labels = np.zeros(grid_shape, np.int32)  # final object per cell
+        parent_of: list[int] = []  # component per final label - 1
+        split_components = []
+        for index in range(1, count):
+            x, y, w, h = stats[index, :4]
+            window = (slice(y, y + h), slice(x, x + w))
+            region = components[window] == index
+            parts = split_component(region, top[window], color[window], observed[window], config)
+            n_parts = int(parts.max())
+            offset = len(parent_of)
+            cell_labels[window][parts > 0] = parts[parts > 0] + offset
+            parent_of.extend([index] * n_parts)
+            if n_parts > 1:
+                split_components.append(index)
+
+        pixel_labels = np.zeros(rgb.shape[:2], np.int32)
+        pixel_labels[rows, cols] = cell_labels.ravel()[flat]
+        pixel_components = np.zeros(rgb.shape[:2], np.int32)
+        pixel_components[rows, cols] = components.ravel()[flat]
+        masks, scores = [], []
+        for label in range(1, len(parent_of) + 1):
+            _append(masks, scores, pixel_labels == label, 1.0, config.min_pixels)
+        for index in split_components:
+            _append(masks, scores, pixel_components == index, _SPLIT_PARENT_PENALTY, config.min_pixels)
+        return masks, scores
+
+    def predict(
+        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> np.ndarray:
+        check_query(query)
+        best = self.propose(rgb, depth, camera, k=1)
+        return best[0] if best else np.zeros(np.asarray(rgb).shape[:2], bool)
+
+
+def _append(masks: list[np.ndarray], scores: list[float], mask: np.ndarray, weight: float, min_pixels: int) -> None:
+    if np.count_nonzero(mask) >= min_pixels:
+        masks.append(mask)
+        scores.append(weight * objectness(mask))
+
+
+def _check_k(k: int | None, available: int) -> int:
+    if k is None:
+        return available
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise ValueError(f"k must be a positive int or None (all proposals), got {k!r}")
+    return int(k)
+
+
+def check_proposal_source(source: object, name: str = "proposals") -> ProposalSource:
+    """``source`` if it has ``propose``, else a ValueError naming ``name``."""
+    if not isinstance(source, ProposalSource):
+        raise ValueError(f"{name} must have a propose(rgb, depth, camera, k, query) method, got {type(source).__name__}")
+    return source
+
+
+def best_overlap(candidates: Sequence[np.ndarray], reference: np.ndarray) -> int:
+    """Index of the candidate with the highest IoU with ``reference`` (the first on ties; -1 if none)."""
+    reference = reference.astype(bool)
+    best, best_iou = -1, -1.0
+    for i, mask in enumerate(candidates):
+        union = np.count_nonzero(mask | reference)
+        iou = np.count_nonzero(mask & reference) / union if union else 0.0
+        if iou > best_iou:
+            best, best_iou = i, iou
+    return best

@@ -1,0 +1,26 @@
+"""``hifics-bench``: the paper's protocol (levels x categories, SA/GA, IoU) run in simulation, in parallel.
+
+``run_benchmark(BenchConfig(grounders=("oracle",)), Path("out"))`` runs it from Python; the reports
+are pure functions of results.jsonl (``build_summary``, ``table_markdown``, ``write_plots``).
+"""
+
+from hifics_sim.bench.plan import DEFAULT_GROUNDERS, BenchConfig, Episode, episode_seed, plan_episodes
+from hifics_sim.bench.runner import BenchError, Execution, read_results, resolve_grounders, run_benchmark, write_reports
+from hifics_sim.bench.summary import build_summary
+from hifics_sim.bench.tables import table_markdown
+
+__all__ = [
+    "DEFAULT_GROUNDERS",
+    "BenchConfig",
+    "BenchError",
+    "Episode",
+    "Execution",
+    "build_summary",
+    "episode_seed",
+    "plan_episodes",
+    "read_results",
+    "resolve_grounders",
+    "run_benchmark",
+    "table_markdown",
+    "write_reports",
+]

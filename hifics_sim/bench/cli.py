@@ -1,0 +1,159 @@
+"""``hifics-bench``: the paper's protocol in simulation -> results.jsonl, summary.json, table.md, plots/.
+
+With no arguments it runs every level and category with the default grounders into ./results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from assets import CATEGORIES
+from hifics_sim.bench.plan import DEFAULT_EPISODES_PER_CELL, DEFAULT_GROUNDERS, PAPER_IMAGE_SIZE, BenchConfig
+from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _level(text: str) -> int:
+    if text not in ("1", "2", "3"):
+        raise argparse.ArgumentTypeError(f"level must be 1, 2 or 3, got {text}")
+    return int(text)
+
+
+def _category(text: str) -> str:
+    if text not in CATEGORIES:
+        raise argparse.ArgumentTypeError(f"category must be one of {', '.join(map(repr, CATEGORIES))}, got {text!r}")
+    return text
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hifics-bench",
+        description="Run the HiFi-CS referring-grasp protocol in simulation: every (level, category) cell, "
+        "the same scenes for every grounder; writes results.jsonl, summary.json, table.md and plots/ to --out.",
+    )
+    parser.add_argument(
+        "--grounder",
+        nargs="+",
+        dest="grounders",
+        metavar="NAME",
+        help="registered grounder names or plug-ins 'package.module:ClassName' "
+        f"(default: those of {', '.join(DEFAULT_GROUNDERS)} that are registered and load)",
+    )
+    parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
+    parser.add_argument(
+        "--categories",
+        nargs="+",
+        type=_category,
+        default=list(CATEGORIES),
+        metavar="CATEGORY",
+        help="target categories (default: all five; quote names with spaces, e.g. 'soda can')",
+    )
+    parser.add_argument(
+        "--episodes-per-cell",
+        type=_positive_int,
+        default=DEFAULT_EPISODES_PER_CELL,
+        help=f"episodes per (level, category) cell (default {DEFAULT_EPISODES_PER_CELL})",
+    )
+    parser.add_argument(
+        "--seed", type=_non_negative_int, default=0, help="run seed; episode seeds derive from it (default 0)"
+    )
+    parser.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=None,
+        help="parallel workers (default: min(2, CPUs) locally; the cluster's CPUs with Ray)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
+    parser.add_argument("--views", type=int, choices=(1, 5), default=1, help="1 (top view) or the paper's 5 views")
+    parser.add_argument(
+        "--video",
+        type=_non_negative_int,
+        default=0,
+        metavar="K",
+        help="GIF clips of the first K episodes of each grounder into --out/videos",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="local",
+        help="local process pool, or Ray tasks (RAY_ADDRESS selects a cluster)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=_positive_float,
+        default=300.0,
+        metavar="SECONDS",
+        help="per-episode limit; an episode past it is recorded as failed (default 300)",
+    )
+    parser.add_argument(
+        "--image-size",
+        type=_positive_int,
+        nargs=2,
+        default=list(PAPER_IMAGE_SIZE),
+        metavar=("W", "H"),
+        help="advanced: wrist image size (default 640 480, the paper's; smaller is faster)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        grounders = resolve_grounders(args.grounders)
+        if not grounders:
+            raise BenchError(
+                f"none of the default grounders ({', '.join(DEFAULT_GROUNDERS)}) loads; name one with --grounder"
+            )
+        config = BenchConfig(
+            grounders=grounders,
+            levels=args.levels,
+            categories=args.categories,
+            episodes_per_cell=args.episodes_per_cell,
+            seed=args.seed,
+            views=args.views,
+            image_size=tuple(args.image_size),
+        )
+        execution = Execution(workers=args.workers, backend=args.backend, timeout_s=args.timeout, video=args.video)
+        summary = run_benchmark(config, args.out, execution, resume=args.resume, progress=not args.no_progress)
+    except ValueError as error:  # BenchError, or a config value argparse could not check
+        parser.exit(2, f"hifics-bench: error: {error}\n")
+    for name, section in summary.items():
+        if name != "meta":
+            overall = section["overall"]
+            print(
+                f"{name}: SA {overall['sa']:.1f}  GA {overall['ga']:.1f}  episodes {overall['episodes']}"
+                f"  errors {overall['errors']}"
+            )
+    print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, plots/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,284 @@
+"""hifics-bench: episode seeds, reports from known records, errors, a parallel run, crash/timeout, resume, Ray."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image, ImageSequence
+
+from grounding.oracle import OracleGrounder
+from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed, plan_episodes, run_benchmark
+from hifics_sim.bench.cli import main
+from hifics_sim.bench.runner import prepare_output, read_results
+from hifics_sim.bench.tables import table3, table5
+
+SMALL = (160, 120)
+MARKER_ENV = "HIFICS_TEST_FLAKY_DIR"
+
+
+class FlakyGrounder(OracleGrounder):
+    """The oracle, except that its first call kills the worker process and its second hangs."""
+
+    def predict(self, rgb, query, depth=None, camera=None, *, target_mask=None):
+        folder = Path(os.environ[MARKER_ENV])
+        calls = len(list(folder.iterdir()))
+        (folder / f"call-{calls}").touch()
+        if calls == 0:
+            os._exit(3)
+        if calls == 1:
+            time.sleep(120)
+        return super().predict(rgb, query, depth, camera, target_mask=target_mask)
+
+
+def record(level, category, index, sa, ga, ious, counts, failure=None, error=None, grounder="oracle"):
+    return {
+        "grounder": grounder,
+        "level": level,
+        "category": category,
+        "index": index,
+        "seed": episode_seed(0, level, category, index),
+        "views": 1,
+        "queries": [{"text": f"q{c}", "count": c, "attributes": {}} for c in counts],
+        "iou": ious,
+        "sa": sa,
+        "ga": ga,
+        "failure": "error" if error else failure,
+        "error": error,
+        "timings": {} if error else {"episode_s": 1.0},
+    }
+
+
+def strip_timings(value):
+    """A summary or record without anything measured in seconds (or the run's execution facts)."""
+    if isinstance(value, dict):
+        return {k: strip_timings(v) for k, v in value.items() if k not in ("timings", "execution")}
+    return value
+
+
+def test_episode_seeds_are_shared_by_grounders_and_stable():
+    config = BenchConfig(grounders=("oracle", "other"), episodes_per_cell=2)
+    episodes = plan_episodes(config)
+    assert len(episodes) == 2 * 3 * 5 * 2
+    by_grounder = {g: {e.key[1:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
+    assert by_grounder["oracle"] == by_grounder["other"]
+    assert len(set(by_grounder["oracle"].values())) == 30  # every (level, category, index) its own scene
+    assert all(0 <= seed < 2**31 for seed in by_grounder["oracle"].values())
+    # a run over a subset replays exactly those episodes of the full protocol; another run seed does not
+    subset = plan_episodes(
+        BenchConfig(grounders=("oracle",), levels=(2,), categories=("hardware",), episodes_per_cell=2)
+    )
+    assert [e.seed for e in subset] == [by_grounder["oracle"][(2, "hardware", i)] for i in range(2)]
+    assert episode_seed(1, 2, "hardware", 0) != episode_seed(0, 2, "hardware", 0)
+
+
+def test_summary_and_tables_from_known_records():
+    config = BenchConfig(grounders=("oracle",), levels=(1, 2), categories=("fruit", "soda can"), episodes_per_cell=2)
+    records = [
+        record(1, "fruit", 0, 100.0, 100.0, [1.0], [1]),
+        record(1, "fruit", 1, 75.0, 0.0, [0.2, 0.9], [1, 2], failure="missed"),
+        record(2, "soda can", 0, 0.0, 0.0, [0.1, 0.3, 0.4, 0.45], [2, 3, 4, 5], failure="slipped"),
+        record(2, "fruit", 0, 0.0, 0.0, [], [], error="worker process died (exit code 3)"),
+    ]
+    summary = build_summary(records, config, {"config": config.to_json()})
+    shuffled = records[::-1]
+    random.Random(0).shuffle(shuffled)
+    assert build_summary(shuffled, config, {"config": config.to_json()}) == summary  # order-free
+
+    oracle = summary["oracle"]
+    assert oracle["overall"] == pytest.approx({"sa": 43.75, "ga": 25.0, "miou": 3.35 / 7, "episodes": 4, "errors": 1})
+    assert oracle["by_cell"]["1"]["fruit"]["sa"] == 87.5 and oracle["by_cell"]["1"]["fruit"]["ga"] == 50.0
+    assert oracle["by_level"]["2"]["miou"] == pytest.approx(0.3125)
+    assert oracle["by_category"]["fruit"]["sa"] == pytest.approx(175 / 3)
+    # A = 5 is binned with A = 4
+    groups = oracle["by_attribute_count"]
+    assert {a: g["n"] for a, g in groups.items()} == {"1": 2, "2": 2, "3": 1, "4": 2}
+    assert [groups[a]["miou"] for a in "1234"] == pytest.approx([0.6, 0.5, 0.3, 0.425])
+    assert oracle["precision"]["P@50"] == pytest.approx(2 / 7) and oracle["precision"]["P@90"] == pytest.approx(2 / 7)
+    assert oracle["failures"] == {"error": 1, "missed": 1, "none": 1, "slipped": 1}
+
+    rows = table5(summary).splitlines()
+    assert "| Method | Level | Fruit SA | Fruit GA | Soda SA | Soda GA | Ov-SA | Ov-GA |" in rows
+    assert "| `oracle` | 1 | 87.5 | 50.0 | – | – | 87.5 | 50.0 |" in rows
+    assert "| `oracle` | 2 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |" in rows
+    assert "| `oracle` | Ov | 58.3 | 33.3 | 0.0 | 0.0 | 43.8 | 25.0 |" in rows
+    assert any("1 episode(s) crashed or timed out" in row for row in rows)
+    assert (
+        "| `oracle` | 47.86 | 60.00 (2) | 50.00 (2) | 30.00 (1) | 42.50 (2) | 28.57 | 28.57 | 28.57 | 28.57 | 28.57 |"
+        in (table3(summary).splitlines())
+    )
+
+
+def test_read_results_drops_a_line_cut_by_a_kill(tmp_path):
+    path = tmp_path / "results.jsonl"
+    first = json.dumps(record(1, "fruit", 0, 100.0, 100.0, [1.0], [1]))
+    path.write_text(first + "\n" + first[:25])
+    assert len(read_results(path)) == 1
+    assert path.read_text() == first + "\n"  # the partial line is gone, so the next append starts clean
+
+
+def run_cli(argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_clear_errors(tmp_path, capsys):
+    out = str(tmp_path / "run")
+    assert "unknown grounder 'nope'" in run_cli(["--grounder", "nope", "--out", out], capsys)
+    assert "level must be 1, 2 or 3, got 4" in run_cli(["--levels", "4", "--out", out], capsys)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert "cannot write to the output folder" in run_cli(["--grounder", "oracle", "--out", str(blocker / "x")], capsys)
+
+    prepare_output(Path(out), BenchConfig(grounders=("oracle",), image_size=SMALL), resume=False)
+    common = ["--grounder", "oracle", "--image-size", "160", "120", "--out", out]
+    assert "already holds a run; pass --resume" in run_cli(common, capsys)
+    message = run_cli([*common, "--resume", "--seed", "3", "--episodes-per-cell", "1"], capsys)
+    assert "different config" in message and "episodes_per_cell: 4 -> 1" in message and "seed: 0 -> 3" in message
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    assert "not empty" in run_cli(["--grounder", "oracle", "--out", str(tmp_path / "other")], capsys)
+
+
+def test_parallel_run_writes_results_reports_and_clips(tmp_path):
+    # a registered name and the same class as a plug-in: two grounders, two workers, one scene
+    config = BenchConfig(
+        grounders=("oracle", "grounding.oracle:OracleGrounder"),
+        levels=(1,),
+        categories=("fruit",),
+        episodes_per_cell=1,
+        image_size=SMALL,
+    )
+    summary = run_benchmark(config, tmp_path, Execution(workers=2, video=1), progress=False)
+    lines = (tmp_path / "results.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    assert len(records) == 2 and {r["grounder"] for r in records} == set(config.grounders)
+    assert {r["seed"] for r in records} == {episode_seed(0, 1, "fruit", 0)}
+    first, second = (strip_timings({k: v for k, v in r.items() if k != "grounder"}) for r in records)
+    assert first == second  # same scene, same masks, same grasp, in two different worker processes
+    assert records[0]["sa"] == 100.0 and records[0]["iou"] == [1.0] and records[0]["error"] is None
+    assert set(records[0]["timings"]) >= {"reset_s", "grasp_s", "predict_s", "episode_s"}
+
+    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    assert summary["meta"]["config"] == config.to_json() and summary["meta"]["execution"]["workers"] == 2
+    assert summary["oracle"]["overall"]["episodes"] == 1
+    table = (tmp_path / "table.md").read_text()
+    assert "`oracle`" in table and "`grounding.oracle:OracleGrounder`" in table and "Table 3" in table
+    for name in ("sa_ga.png", "iou_by_count.png"):
+        assert Image.open(tmp_path / "plots" / name).size[0] > 300
+    clips = sorted((tmp_path / "videos").iterdir())
+    assert [c.name for c in clips] == ["grounding_oracle_OracleGrounder_L1_fruit_0.gif", "oracle_L1_fruit_0.gif"]
+    frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(Image.open(clips[1]))]
+    assert len(frames) > 20 and frames[0].shape[1] == 640
+    assert not np.array_equal(frames[len(frames) // 2], frames[-1])  # the arm moves during the grasp
+
+
+def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path, monkeypatch):
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    monkeypatch.setenv(MARKER_ENV, str(markers))
+    config = BenchConfig(
+        grounders=("test_bench:FlakyGrounder",),
+        levels=(1,),
+        categories=("fruit", "soda can", "food container"),
+        episodes_per_cell=1,
+        image_size=SMALL,
+    )
+    summary = run_benchmark(config, tmp_path / "run", Execution(workers=1, timeout_s=8), progress=False)
+    by_category = {r["category"]: r for r in read_results(tmp_path / "run" / "results.jsonl")}
+    assert "worker process died (exit code 3)" in by_category["fruit"]["error"]
+    assert "timed out after 8 s" in by_category["soda can"]["error"]
+    for category in ("fruit", "soda can"):
+        assert by_category[category]["sa"] == 0.0 and by_category[category]["failure"] == "error"
+    assert by_category["food container"]["error"] is None and by_category["food container"]["sa"] == 100.0
+    assert summary["test_bench:FlakyGrounder"]["overall"]["errors"] == 2
+
+
+def child_pids(pid):
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            children.append(int(stat.parent.name))
+    return children
+
+
+def running(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.slow
+def test_resume_after_kill_equals_a_clean_run(tmp_path):
+    args = ["--grounder", "oracle", "--levels", "1", "--categories", "fruit", "soda can", "--episodes-per-cell", "2"]
+    args += ["--image-size", "160", "120", "--no-progress"]
+    clean, crashed = tmp_path / "clean", tmp_path / "crashed"
+    assert main([*args, "--workers", "2", "--out", str(clean)]) == 0
+
+    command = [sys.executable, "-m", "hifics_sim.bench.cli", *args, "--workers", "1", "--out", str(crashed)]
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    results = crashed / "results.jsonl"
+    deadline = time.monotonic() + 120
+    while not (results.exists() and results.read_text().count("\n") >= 1):
+        assert process.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    workers = child_pids(process.pid)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    done_before = len(read_results(results))
+    assert 1 <= done_before < 4 and not (crashed / "summary.json").exists()
+    deadline = time.monotonic() + 30
+    while any(map(running, workers)):
+        assert time.monotonic() < deadline, "worker processes outlived the killed supervisor"
+        time.sleep(0.2)
+
+    assert main([*args, "--workers", "1", "--out", str(crashed), "--resume"]) == 0
+    resumed_records = read_results(results)
+    assert len(resumed_records) == 4
+    key = lambda r: (r["level"], r["category"], r["index"])  # noqa: E731
+    assert sorted(map(strip_timings, resumed_records), key=key) == sorted(
+        map(strip_timings, read_results(clean / "results.jsonl")), key=key
+    )
+    summaries = [json.loads((folder / "summary.json").read_text()) for folder in (clean, crashed)]
+    assert strip_timings(summaries[0]) == strip_timings(summaries[1])
+    assert (clean / "table.md").read_text() == (crashed / "table.md").read_text()
+
+
+@pytest.mark.slow
+def test_ray_backend_matches_the_local_backend(tmp_path):
+    ray = pytest.importorskip("ray")
+    config = BenchConfig(
+        grounders=("oracle",),
+        levels=(2,),
+        categories=("spray bottle", "hardware"),
+        episodes_per_cell=1,
+        image_size=SMALL,
+    )
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        ray_summary = run_benchmark(config, tmp_path / "ray", Execution(backend="ray"), progress=False)
+    finally:
+        ray.shutdown()
+    local_summary = run_benchmark(config, tmp_path / "local", Execution(workers=2), progress=False)
+    assert ray_summary["meta"]["execution"]["backend"] == "ray" and ray_summary["meta"]["execution"]["workers"] == 2
+    assert strip_timings(ray_summary) == strip_timings(local_summary)
+    key = lambda r: r["category"]  # noqa: E731
+    ray_records, local_records = (
+        sorted(map(strip_timings, read_results(tmp_path / name / "results.jsonl")), key=key)
+        for name in ("ray", "local")
+    )
+    assert ray_records == local_records and len(ray_records) == 2
