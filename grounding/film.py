@@ -45,6 +45,7 @@ class HiFiCSDecoder(nn.Module):
         ff_dim: int = 2048,
         dropout: float = 0.1,
         film_all_blocks: bool = True,
+        complex_upsample: bool = False,
     ):
         super().__init__()
         for name, value in (
@@ -72,7 +73,21 @@ class HiFiCSDecoder(nn.Module):
             nn.TransformerEncoderLayer(reduce_dim, n_heads, ff_dim, dropout, batch_first=True)
             for _ in range(num_layers)
         )
-        self.upsample = nn.ConvTranspose2d(reduce_dim, 1, patch_size, stride=patch_size)
+        if complex_upsample:
+            # CLIPSeg's "complex_trans_conv" (the code HiFi-CS builds on): a 3x3 conv on the patch grid,
+            # then two transposed convolutions, for mask edges finer than a patch.
+            if patch_size % 4:
+                raise ValueError(f"complex_upsample needs a patch size divisible by 4, got {patch_size}")
+            first = patch_size // 4
+            self.upsample = nn.Sequential(
+                nn.Conv2d(reduce_dim, reduce_dim, 3, padding=1),
+                nn.ReLU(),
+                nn.ConvTranspose2d(reduce_dim, reduce_dim // 2, first, stride=first),
+                nn.ReLU(),
+                nn.ConvTranspose2d(reduce_dim // 2, 1, 4, stride=4),
+            )
+        else:
+            self.upsample = nn.ConvTranspose2d(reduce_dim, 1, patch_size, stride=patch_size)
 
     def forward(self, activations: torch.Tensor, text: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
         """Logits (B, 1, grid_h * patch, grid_w * patch) from activations (B, K, 1 + grid_h * grid_w, W).

@@ -51,6 +51,7 @@ class HiFiCSConfig:
     mean: tuple[float, float, float]  # CLIP normalisation
     std: tuple[float, float, float]
     film_all_blocks: bool = True  # False: the ablation with FiLM before the first block only
+    complex_upsample: bool = False  # CLIPSeg's two-stage transposed convolution instead of one
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -59,7 +60,9 @@ class HiFiCSConfig:
     def from_json(cls, text: str) -> HiFiCSConfig:
         data = json.loads(text)
         expected = {f.name for f in fields(cls)}
-        data.setdefault("film_all_blocks", True)  # checkpoints written before the ablation flag existed
+        # checkpoints written before these options existed
+        data.setdefault("film_all_blocks", True)
+        data.setdefault("complex_upsample", False)
         if set(data) != expected:
             raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
         for key in ("extract_layers", "mean", "std"):
@@ -152,6 +155,7 @@ class HiFiCS(nn.Module):
             ff_dim=config.ff_dim,
             dropout=config.dropout,
             film_all_blocks=config.film_all_blocks,
+            complex_upsample=config.complex_upsample,
         )
         self.register_buffer("mean", torch.tensor(config.mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(config.std).view(1, 3, 1, 1), persistent=False)
@@ -172,6 +176,7 @@ class HiFiCS(nn.Module):
         seed: int = 0,
         device: str = "cpu",
         film_all_blocks: bool = True,
+        complex_upsample: bool = False,
     ) -> HiFiCS:
         """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
 
@@ -203,6 +208,7 @@ class HiFiCS(nn.Module):
                 mean=tuple(float(v) for v in preprocess["mean"]),
                 std=tuple(float(v) for v in preprocess["std"]),
                 film_all_blocks=film_all_blocks,
+                complex_upsample=complex_upsample,
             )
             model = cls(clip_model, open_clip.get_tokenizer(arch), config)
         return model.to(device)

@@ -74,7 +74,7 @@ class ProposalConfig:
     height_step: float = 0.01  # jump of the top-height map between neighbouring cells = edge
     groove_depth: float = 0.003  # valley this deep below its 1.5 cm surroundings = edge
     color_step: float = 30.0  # colour difference between neighbouring cells = edge
-    enclosed_fraction: float = 0.35  # merge regions sharing this much of the smaller one's perimeter
+    enclosed_fraction: float = 0.5  # merge regions sharing this much of the smaller one's perimeter
     neck_ratios: tuple[float, ...] = (0.5, 0.65, 0.8)  # see _split_by_neck
     ransac_iterations: int = 200
     ransac_threshold: float = 0.004  # inlier distance of the table plane fit
@@ -106,7 +106,7 @@ def fit_plane_ransac(
     """The dominant plane ``n . p = d`` of ``points`` (N, 3): RANSAC on a subsample, least-squares refit."""
     if len(points) < 3:
         raise ValueError("need at least 3 valid depth points to fit the table plane")
-    sample = points[rng.choice(len(points), size=min(sample_size, len(points)), replace=False)]
+    sample = points[rng.integers(len(points), size=sample_size)]
     triples = sample[rng.integers(len(sample), size=(iterations, 3))]
     normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
     lengths = np.linalg.norm(normals, axis=1)
@@ -154,8 +154,10 @@ def table_frame_points(
     axis_u = np.cross(normal, [0.0, 1.0, 0.0] if abs(normal[1]) < 0.9 else [1.0, 0.0, 0.0])
     axis_u /= np.linalg.norm(axis_u)
     axis_v = np.cross(normal, axis_u)
-    frame = np.stack([axis_u, axis_v, normal])
-    return valid, points @ frame.T - np.array([0.0, 0.0, offset])
+    # One einsum per axis: no BLAS call, whose threads stall on a busy CPU, and no slow (N, 3) @ (3, 3).
+    coordinates = [np.einsum("ij,j->i", points, axis) for axis in (axis_u, axis_v, normal)]
+    coordinates[2] -= offset
+    return valid, np.column_stack(coordinates)
 
 
 def _neighbour_max(values: np.ndarray, known: np.ndarray, difference) -> np.ndarray:
@@ -292,13 +294,12 @@ def split_component(
     return out
 
 
-def objectness(mask: np.ndarray) -> float:
-    """Solidity x size term (see the module docstring); 0 for an empty mask."""
-    points = cv2.findNonZero(mask.astype(np.uint8))
-    if points is None:
+def objectness(rows: np.ndarray, cols: np.ndarray) -> float:
+    """Solidity x size term of the mask made of these pixels (see the module docstring)."""
+    area = float(len(rows))
+    if area == 0:
         return 0.0
-    area = float(len(points))
-    hull = max(cv2.contourArea(cv2.convexHull(points)), 1.0)
+    hull = max(cv2.contourArea(cv2.convexHull(np.column_stack([cols, rows]).astype(np.int32))), 1.0)
     return min(1.0, area / hull) * (1.0 - np.exp(-area / _SIZE_SCALE_PX))
 
 
@@ -350,7 +351,7 @@ class ObjectProposer(BaseGrounder):
         hits = np.bincount(flat, minlength=size).reshape(grid_shape)
         top = np.zeros(size)
         np.maximum.at(top, flat, points[:, 2])
-        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)[rows, cols].astype(np.float64)
+        lab = cv2.cvtColor(rgb[rows, cols][None], cv2.COLOR_RGB2LAB)[0].astype(np.float64)
         color = np.stack([np.bincount(flat, lab[:, c], size) for c in range(3)], axis=-1).reshape(*grid_shape, 3)
         color /= np.maximum(hits, 1)[..., None]
         top = top.reshape(grid_shape)
@@ -374,15 +375,21 @@ class ObjectProposer(BaseGrounder):
             if n_parts > 1:
                 split_components.append(index)
 
-        pixel_labels = np.zeros(rgb.shape[:2], np.int32)
-        pixel_labels[rows, cols] = cell_labels.ravel()[flat]
-        pixel_components = np.zeros(rgb.shape[:2], np.int32)
-        pixel_components[rows, cols] = components.ravel()[flat]
+        image_shape = rgb.shape[:2]
         masks, scores = [], []
-        for label in range(1, len(parent_of) + 1):
-            _append(masks, scores, pixel_labels == label, 1.0, config.min_pixels)
-        for index in split_components:
-            _append(masks, scores, pixel_components == index, _SPLIT_PARENT_PENALTY, config.min_pixels)
+        for labels, weight, wanted in (
+            (cell_labels.ravel()[flat], 1.0, range(1, len(parent_of) + 1)),
+            (components.ravel()[flat], _SPLIT_PARENT_PENALTY, split_components),
+        ):
+            order = np.argsort(labels, kind="stable")
+            bounds = np.searchsorted(labels[order], [(w, w + 1) for w in wanted])
+            for start, stop in bounds:
+                if stop - start >= config.min_pixels:
+                    pixels = order[start:stop]
+                    mask = np.zeros(image_shape, bool)
+                    mask[rows[pixels], cols[pixels]] = True
+                    masks.append(mask)
+                    scores.append(weight * objectness(rows[pixels], cols[pixels]))
         return masks, scores
 
     def predict(
@@ -391,12 +398,6 @@ class ObjectProposer(BaseGrounder):
         check_query(query)
         best = self.propose(rgb, depth, camera, k=1)
         return best[0] if best else np.zeros(np.asarray(rgb).shape[:2], bool)
-
-
-def _append(masks: list[np.ndarray], scores: list[float], mask: np.ndarray, weight: float, min_pixels: int) -> None:
-    if np.count_nonzero(mask) >= min_pixels:
-        masks.append(mask)
-        scores.append(weight * objectness(mask))
 
 
 def _check_k(k: int | None, available: int) -> int:

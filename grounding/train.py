@@ -182,6 +182,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="FiLM before every decoder block (HiFi-CS, default) or only the first (ablation)",
     )
     parser.add_argument(
+        "--complex-upsample",
+        action="store_true",
+        help="CLIPSeg's two-stage transposed-conv upsampling (finer mask edges) instead of one transposed conv",
+    )
+    parser.add_argument(
         "--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total (default: %(default)s)"
     )
     parser.add_argument(
@@ -258,6 +263,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         device=args.device,
         film_all_blocks=args.film == "every",
+        complex_upsample=args.complex_upsample,
     )
     progress = not args.no_progress
     trainable = sum(p.numel() for p in model.decoder.parameters())

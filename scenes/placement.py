@@ -42,12 +42,22 @@ class LayoutError(RuntimeError):
 
 def footprints_overlap(a: Footprint, b: Footprint, gap: float) -> bool:
     """Separating-axis test of two rectangles grown by ``gap / 2`` each."""
-    corners_a, corners_b = a.corners(), b.corners()
-    for axis in np.vstack([a.axes(), b.axes()]):
-        pa, pb = corners_a @ axis, corners_b @ axis
-        if pa.max() + gap <= pb.min() or pb.max() + gap <= pa.min():
-            return False
-    return True
+    return bool(_overlaps_any(a.corners(), a.axes(), b.corners()[None], b.axes()[None], gap)[0])
+
+
+def _overlaps_any(
+    corners: np.ndarray, axes: np.ndarray, others_corners: np.ndarray, others_axes: np.ndarray, gap: float
+) -> np.ndarray:
+    """``footprints_overlap`` of one rectangle against P others at once: (P,) bool.
+
+    corners (4, 2), axes (2, 2); others_corners (P, 4, 2), others_axes (P, 2, 2).
+    """
+    count = len(others_corners)
+    test_axes = np.concatenate([np.broadcast_to(axes, (count, 2, 2)), others_axes], axis=1)  # (P, 4, 2)
+    own = np.einsum("kc,pac->pak", corners, test_axes)  # (P, 4 axes, 4 corners)
+    theirs = np.einsum("pkc,pac->pak", others_corners, test_axes)
+    separated = (own.max(axis=2) + gap <= theirs.min(axis=2)) | (theirs.max(axis=2) + gap <= own.min(axis=2))
+    return ~separated.any(axis=1)
 
 
 def _inside(footprint: Footprint, x_range: tuple[float, float], y_range: tuple[float, float]) -> bool:
@@ -74,6 +84,8 @@ def sample_layout(
     order = sorted(range(len(objects)), key=lambda i: -objects[i].size_cm[0] * objects[i].size_cm[1])
     for gap in GAPS_M:
         placed: dict[int, Footprint] = {}
+        placed_corners = np.zeros((len(objects), 4, 2))
+        placed_axes = np.zeros((len(objects), 2, 2))
         for index in order:
             asset = objects[index]
             half_x, half_y = asset.size_cm[0] / 200.0, asset.size_cm[1] / 200.0
@@ -85,9 +97,13 @@ def sample_layout(
                     half_x=half_x,
                     half_y=half_y,
                 )
-                if _inside(candidate, x_range, y_range) and not any(
-                    footprints_overlap(candidate, other, gap) for other in placed.values()
-                ):
+                if not _inside(candidate, x_range, y_range):
+                    continue
+                corners = candidate.corners()
+                if not placed or not _overlaps_any(corners, candidate.axes(), placed_corners[: len(placed)],
+                                                   placed_axes[: len(placed)], gap).any():
+                    placed_corners[len(placed)] = corners
+                    placed_axes[len(placed)] = candidate.axes()
                     placed[index] = candidate
                     break
             else:

@@ -270,3 +270,37 @@ def test_dataset_batches_with_torch_dataloader(data_dir):
     batch = next(iter(loader))
     assert batch["rgb"].shape == (3, *IMAGE_SHAPE, 3) and batch["mask"].dtype == torch.bool
     assert len(batch["text"]) == 3
+
+
+def test_film_once_ablation_conditions_only_the_first_block():
+    model = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, film_all_blocks=False, **DECODER).eval()
+    decoder = model.decoder
+    assert len(decoder.films) == 1
+    images = model.preprocess([np.random.default_rng(1).integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8)])
+    activations = model.encode_image(images)
+    inputs: dict[int, list] = {}
+    handles = [
+        block.register_forward_hook(lambda module, args, out, i=i: inputs.setdefault(i, []).append(args[0].detach()))
+        for i, block in enumerate(decoder.blocks)
+    ]
+    with torch.no_grad():
+        texts = [model.encode_text([q]) for q in ("the red square", "the blue disc")]
+        for text in texts:
+            model.decode(activations, text)
+    for handle in handles:
+        handle.remove()
+    film = decoder.films[0]
+    fused = decoder.reduces[0](activations[:, len(LAYERS) - 1])
+    for text, first_input in zip(texts, inputs[0], strict=True):
+        torch.testing.assert_close(first_input, film.alpha(text)[:, None] * fused + film.beta(text)[:, None])
+    # the text still reaches later blocks, but only through the first block's output
+    assert not torch.allclose(inputs[1][0], inputs[1][1])
+
+
+def test_complex_upsample_gives_full_resolution_logits():
+    model = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, complex_upsample=True, **DECODER).eval()
+    images = model.preprocess([np.zeros((*IMAGE_SHAPE, 3), dtype=np.uint8)])
+    with torch.no_grad():
+        logits = model.decode(model.encode_image(images), model.encode_text(["the red square"]))
+    assert logits.shape == (1, 1, 64, 64)
+    assert model.config.complex_upsample

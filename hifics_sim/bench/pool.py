@@ -193,14 +193,15 @@ class RayWorker:
             try:
                 ray.get(prepare)
             except ray.exceptions.RayError as error:
-                return Event("dead", message=f"Ray actor failed during setup: {error}")
+                return Event("dead", message=f"Ray actor failed during setup: {str(error).strip().splitlines()[0]}")
             return Event("started")
         if not ray.wait([self._run], timeout=0)[0]:
             return None
         try:
             record, clip = ray.get(self._run)
         except ray.exceptions.RayError as error:
-            return Event("dead", message=f"Ray actor died: {type(error).__name__}: {error}")
+            summary = str(error).strip().splitlines()[0]  # Ray appends pages of actor and node details
+            return Event("dead", message=f"Ray actor died: {type(error).__name__}: {summary}")
         return Event("done", record=record, clip=clip)
 
     def kill(self) -> None:
