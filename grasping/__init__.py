@@ -1,7 +1,9 @@
-"""Grasp synthesis from a mask and one RGB-D view: point clouds, the antipodal sampler, grasp poses."""
+"""Grasp synthesis from a mask and one RGB-D view: point clouds, the antipodal sampler, grasp poses.
 
-from grasping.executor import FAILURE_REASONS, GraspExecutor, GraspOutcome, RobotHandles
-from grasping.ik import IKResult, TcpIK
+The executor and IK (``GraspExecutor``, ``TcpIK``, ...) need mujoco and mink; they load on first
+access, so the numpy-only planning parts import without a physics engine.
+"""
+
 from grasping.pointcloud import backproject, mask_to_points, scene_points, validate_rgbd
 from grasping.pose import MAX_WIDTH, GraspPose
 from grasping.sampler import (
@@ -42,3 +44,21 @@ __all__ = [
     "scene_points",
     "validate_rgbd",
 ]
+
+_LAZY = {
+    "FAILURE_REASONS": "grasping.executor",
+    "GraspExecutor": "grasping.executor",
+    "GraspOutcome": "grasping.executor",
+    "RobotHandles": "grasping.executor",
+    "IKResult": "grasping.ik",
+    "TcpIK": "grasping.ik",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'grasping' has no attribute {name!r}")
+

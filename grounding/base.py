@@ -98,6 +98,9 @@ _REGISTRY: dict[str, Callable[..., Grounder] | str] = {
     "oracle": "grounding.oracle:OracleGrounder",
     "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
     "hifics-sim": "grounding.hifics:load_sim_grounder",
+    "proposals": "grounding.proposals:ObjectProposer",
+    "clip-zeroshot": "grounding.clip_zeroshot:ClipZeroShotGrounder.create",
+    "hybrid": "grounding.hybrid:HybridGrounder.create",
 }
 
 

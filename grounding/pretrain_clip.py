@@ -85,12 +85,18 @@ def load_views(data_dir: Path, split: str) -> list[ObjectView]:
 
 def isolate(view: ObjectView, size: int) -> np.ndarray:
     """The wrist view with everything but the object painted the table's median colour, resized."""
-    import cv2
-
     from grounding.dataset import load_mask, load_rgb
 
-    rgb = load_rgb(view.scene_dir / "rgb.png")
-    mask = load_mask(view.scene_dir / f"mask_{view.index}.png")
+    return isolate_rgb(load_rgb(view.scene_dir / "rgb.png"), load_mask(view.scene_dir / f"mask_{view.index}.png"), size)
+
+
+def isolate_rgb(rgb: np.ndarray, mask: np.ndarray, size: int) -> np.ndarray:
+    """``rgb`` (H, W, 3) with everything but ``mask`` (slightly dilated) painted the median colour, at size x size.
+
+    The pretraining input, and what ``clip-zeroshot`` scores for each proposal with this CLIP.
+    """
+    import cv2
+
     kernel = np.ones((2 * MASK_DILATION_PX + 1,) * 2, np.uint8)
     keep = cv2.dilate(mask.astype(np.uint8), kernel) > 0
     background = np.median(rgb[::8, ::8].reshape(-1, 3), axis=0).astype(np.uint8)

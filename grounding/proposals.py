@@ -25,15 +25,16 @@ Ranking ("best first"): objectness = solidity (mask area / area of its convex hu
 fragmented masks are less convex) x a size term ``1 - exp(-area / 1000 px)`` (tiny fragments
 last), halved for a component that was split into parts. Ties keep the order of discovery.
 
-numpy, scipy and OpenCV only; about 20-40 ms for a 640 x 480 level-3 scene on one CPU core.
+numpy and OpenCV only; about 45 ms for a 640 x 480 level-3 scene on a shared 2-core CPU (a third of it the
+back-projection of every pixel).
 """
 
 from __future__ import annotations
 
 import heapq
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import ClassVar, Protocol, runtime_checkable
+from dataclasses import dataclass, fields, replace
+from typing import Any, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -76,7 +77,7 @@ class ProposalConfig:
     color_step: float = 30.0  # colour difference between neighbouring cells = edge
     enclosed_fraction: float = 0.5  # merge regions sharing this much of the smaller one's perimeter
     neck_ratios: tuple[float, ...] = (0.5, 0.65, 0.8)  # see _split_by_neck
-    ransac_iterations: int = 200
+    ransac_iterations: int = 100
     ransac_threshold: float = 0.004  # inlier distance of the table plane fit
     seed: int = 0  # RANSAC sampling (deterministic)
 
@@ -101,7 +102,7 @@ def default_intrinsics(height: int, width: int, vertical_fov_deg: float = DEFAUL
 
 
 def fit_plane_ransac(
-    points: np.ndarray, iterations: int, threshold: float, rng: np.random.Generator, sample_size: int = 4000
+    points: np.ndarray, iterations: int, threshold: float, rng: np.random.Generator, sample_size: int = 1000
 ) -> tuple[np.ndarray, float]:
     """The dominant plane ``n . p = d`` of ``points`` (N, 3): RANSAC on a subsample, least-squares refit."""
     if len(points) < 3:
@@ -134,47 +135,46 @@ def _check_depth(depth: np.ndarray | None, shape: tuple[int, int]) -> np.ndarray
     return depth
 
 
-def table_frame_points(
+def object_points(
     depth: np.ndarray, camera: Camera | None, config: ProposalConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(valid pixels (H, W) bool, their points (N, 3) in a table frame: z = height above the table)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, cols, points (N, 3)) of the pixels above the table, in a table frame: z = height above it."""
     valid = valid_depth(depth)
+    rows, cols = np.nonzero(valid)
     if camera is not None:
         if not all(key in camera for key in ("intrinsics", "pose")):
             raise ValueError(f"camera must map 'intrinsics' and 'pose', got keys {sorted(camera)}")
         K, pose = validate_camera(camera["intrinsics"], camera["pose"])
         points = backproject(depth, K, pose, valid)
         points[:, 2] -= TABLE_HEIGHT
-        return valid, points
+        above = points[:, 2] > config.min_height
+        return rows[above], cols[above], points[above]
     points = backproject(depth, default_intrinsics(*depth.shape), np.eye(4), valid)
     rng = np.random.default_rng(config.seed)
     normal, offset = fit_plane_ransac(points, config.ransac_iterations, config.ransac_threshold, rng)
     if offset > 0:  # the camera sits at the origin: orient the normal towards it, so height is positive
         normal, offset = -normal, -offset
+    # einsum, not BLAS (whose threads stall on a busy CPU); in-plane axes only for the pixels above.
+    height = np.einsum("ij,j->i", points, normal) - offset
+    above = height > config.min_height
+    points = points[above]
     axis_u = np.cross(normal, [0.0, 1.0, 0.0] if abs(normal[1]) < 0.9 else [1.0, 0.0, 0.0])
     axis_u /= np.linalg.norm(axis_u)
     axis_v = np.cross(normal, axis_u)
-    # One einsum per axis: no BLAS call, whose threads stall on a busy CPU, and no slow (N, 3) @ (3, 3).
-    coordinates = [np.einsum("ij,j->i", points, axis) for axis in (axis_u, axis_v, normal)]
-    coordinates[2] -= offset
-    return valid, np.column_stack(coordinates)
+    in_plane = [np.einsum("ij,j->i", points, axis) for axis in (axis_u, axis_v)]
+    return rows[above], cols[above], np.column_stack([*in_plane, height[above]])
 
 
 def _neighbour_max(values: np.ndarray, known: np.ndarray, difference) -> np.ndarray:
     """Per cell, the largest ``difference(cell, 4-neighbour)`` over neighbours where both are ``known``."""
     out = np.zeros(values.shape[:2])
-    for axis in (0, 1):
-        a = np.take(values, range(values.shape[axis] - 1), axis=axis)
-        b = np.take(values, range(1, values.shape[axis]), axis=axis)
-        both = np.take(known, range(known.shape[axis] - 1), axis=axis) & np.take(
-            known, range(1, known.shape[axis]), axis=axis
-        )
-        jump = np.where(both, difference(a, b), 0.0)
-        lower = [slice(None), slice(None)]
-        upper = [slice(None), slice(None)]
-        lower[axis], upper[axis] = slice(0, -1), slice(1, None)
-        out[tuple(lower)] = np.maximum(out[tuple(lower)], jump)
-        out[tuple(upper)] = np.maximum(out[tuple(upper)], jump)
+    for first, second in (
+        ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),  # vertical neighbours
+        ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),  # horizontal neighbours
+    ):
+        jump = np.where(known[first] & known[second], difference(values[first], values[second]), 0.0)
+        out[first] = np.maximum(out[first], jump)
+        out[second] = np.maximum(out[second], jump)
     return out
 
 
@@ -182,7 +182,10 @@ def _adjacency(labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
     """(shared border (count+1, count+1) in cell edges between labels, perimeter (count+1,)); 0 = background."""
     padded = np.pad(labels, 1)
     pairs = np.concatenate(
-        [np.stack([padded[:, :-1].ravel(), padded[:, 1:].ravel()]), np.stack([padded[:-1].ravel(), padded[1:].ravel()])],
+        [
+            np.stack([padded[:, :-1].ravel(), padded[:, 1:].ravel()]),
+            np.stack([padded[:-1].ravel(), padded[1:].ravel()]),
+        ],
         axis=1,
     )
     pairs = pairs[:, pairs[0] != pairs[1]]
@@ -265,9 +268,9 @@ def split_component(
     step = _neighbour_max(filled_top, known & region, lambda a, b: np.abs(a - b)) / config.height_step
     window = np.ones((5, 5), np.uint8)  # 1.5 cm at 3 mm cells: wider than a seam, narrower than an object
     groove = (cv2.morphologyEx(filled_top, cv2.MORPH_CLOSE, window) - filled_top) / config.groove_depth
-    colour_edge = _neighbour_max(
-        color, observed & region, lambda a, b: np.linalg.norm(a - b, axis=-1)
-    ) / config.color_step
+    colour_edge = (
+        _neighbour_max(color, observed & region, lambda a, b: np.linalg.norm(a - b, axis=-1)) / config.color_step
+    )
     strength = np.maximum(np.maximum(step, groove), colour_edge) * region
     # Seeds are observed cells a cell away from edges and from the outline, so an edge line that stops
     # short of the outline (at the notch between rounded corners, filled by the closing) still separates.
@@ -309,13 +312,14 @@ class ObjectProposer(BaseGrounder):
     The query is accepted (the ``ProposalSource`` interface) but not used: ranking is class-agnostic.
     """
 
-    uses_query: ClassVar[bool] = False
-
-    def __init__(self, config: ProposalConfig | None = None, **overrides) -> None:
+    def __init__(self, config: ProposalConfig | None = None, **overrides: Any) -> None:
+        """``config`` (default ``ProposalConfig()``) with ``overrides`` of its fields, e.g. ``min_pixels=100``."""
         if config is not None and not isinstance(config, ProposalConfig):
             raise ValueError(f"config must be a ProposalConfig, got {type(config).__name__}")
-        base = config or ProposalConfig()
-        self.config = ProposalConfig(**{**base.__dict__, **overrides}) if overrides else base
+        unknown = set(overrides) - {f.name for f in fields(ProposalConfig)}
+        if unknown:
+            raise ValueError(f"unknown ProposalConfig fields {sorted(unknown)}")
+        self.config = replace(config or ProposalConfig(), **overrides)
 
     def propose(
         self,
@@ -328,7 +332,7 @@ class ObjectProposer(BaseGrounder):
         """Up to ``k`` (None = all) (H, W) bool masks, best first."""
         masks, scores = self.propose_scored(rgb, depth, camera)
         order = np.argsort(-np.asarray(scores), kind="stable")
-        return [masks[i] for i in order[: _check_k(k, len(order))]]
+        return [masks[i] for i in order[: check_k(k, len(order))]]
 
     def propose_scored(
         self, rgb: np.ndarray, depth: np.ndarray | None = None, camera: Camera | None = None
@@ -337,10 +341,7 @@ class ObjectProposer(BaseGrounder):
         rgb = check_rgb(rgb)
         depth = _check_depth(depth, rgb.shape[:2])
         config = self.config
-        valid, points = table_frame_points(depth, camera, config)
-        above = points[:, 2] > config.min_height
-        rows, cols = (axis[above] for axis in np.nonzero(valid))
-        points = points[above]
+        rows, cols, points = object_points(depth, camera, config)
         if len(points) == 0:
             return [], []
         cells = np.floor(points[:, :2] / config.cell).astype(np.int64)
@@ -400,7 +401,8 @@ class ObjectProposer(BaseGrounder):
         return best[0] if best else np.zeros(np.asarray(rgb).shape[:2], bool)
 
 
-def _check_k(k: int | None, available: int) -> int:
+def check_k(k: int | None, available: int) -> int:
+    """How many of ``available`` proposals to return for ``k`` (None = all); ValueError for a bad ``k``."""
     if k is None:
         return available
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
@@ -411,17 +413,7 @@ def _check_k(k: int | None, available: int) -> int:
 def check_proposal_source(source: object, name: str = "proposals") -> ProposalSource:
     """``source`` if it has ``propose``, else a ValueError naming ``name``."""
     if not isinstance(source, ProposalSource):
-        raise ValueError(f"{name} must have a propose(rgb, depth, camera, k, query) method, got {type(source).__name__}")
+        raise ValueError(
+            f"{name} must have a propose(rgb, depth, camera, k, query) method, got {type(source).__name__}"
+        )
     return source
-
-
-def best_overlap(candidates: Sequence[np.ndarray], reference: np.ndarray) -> int:
-    """Index of the candidate with the highest IoU with ``reference`` (the first on ties; -1 if none)."""
-    reference = reference.astype(bool)
-    best, best_iou = -1, -1.0
-    for i, mask in enumerate(candidates):
-        union = np.count_nonzero(mask | reference)
-        iou = np.count_nonzero(mask & reference) / union if union else 0.0
-        if iou > best_iou:
-            best, best_iou = i, iou
-    return best

@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--backend",
         choices=BACKENDS,
         default="local",
-        help="local process pool, or Ray tasks (RAY_ADDRESS selects a cluster)",
+        help="local process pool, or Ray actors (RAY_ADDRESS selects a cluster)",
     )
     parser.add_argument(
         "--timeout",

@@ -154,13 +154,13 @@ def run_benchmark(
         for episode in [e for e in episodes if e.grounder == grounder][: execution.video]
     )
     sa_total, ga_total = sum(r["sa"] for r in done), sum(r["ga"] for r in done)
-    errors = sum(r["error"] is not None for r in done)
+    errors, count = sum(r["error"] is not None for r in done), len(done)
     bar = tqdm(total=len(episodes), initial=len(done), desc="hifics-bench", unit="ep", disable=not progress)
     start = time.perf_counter()
     with (out / RESULTS_FILE).open("a") as results:
 
         def on_result(record: dict[str, Any], clip: bytes | None) -> None:
-            nonlocal sa_total, ga_total, errors
+            nonlocal sa_total, ga_total, errors, count
             results.write(json.dumps(record, sort_keys=True) + "\n")
             results.flush()
             os.fsync(results.fileno())
@@ -169,7 +169,7 @@ def run_benchmark(
                 (out / "videos" / clip_name(record)).write_bytes(clip)
             sa_total, ga_total = sa_total + record["sa"], ga_total + record["ga"]
             errors += record["error"] is not None
-            count = bar.n + 1
+            count += 1
             bar.set_postfix_str(f"SA {sa_total / count:.1f}  GA {ga_total / count:.1f}  errors {errors}", refresh=False)
             bar.update()
 
@@ -187,7 +187,12 @@ def run_benchmark(
 
 def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> dict[str, Any]:
     """summary.json, table.md and plots/ from results.jsonl; returns the summary."""
-    summary = build_summary(read_results(out / RESULTS_FILE), config, collect_meta(config, execution))
+    planned = {episode.key for episode in plan_episodes(config)}
+    records: dict[tuple, dict[str, Any]] = {}
+    for record in read_results(out / RESULTS_FILE):
+        if record_key(record) in planned:  # a hand-edited file may hold others, or repeats: first one wins
+            records.setdefault(record_key(record), record)
+    summary = build_summary(records.values(), config, collect_meta(config, execution))
     _write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     _write_atomic(out / TABLE_FILE, table_markdown(summary))
     write_plots(summary, out / "plots")

@@ -1,0 +1,193 @@
+"""Env performance against the floor set by MuJoCo itself on the same work.
+
+    python benchmarks/perf.py --out perf.json [--episodes 10]
+
+Figures (medians over repeated runs in one process):
+- ``reset_s`` per level, ``ground_step_s``, ``grasp_step_s``;
+- ``episode_s``: an oracle episode at level 2 (reset, grounding step, agent's grasp planning,
+  grasp step), the way ``hifics-bench`` runs it;
+- ``raw_s``: the same episode's physics and rendering done by bare MuJoCo calls on the same
+  compiled model — the episode's mj_step count replayed as one ``mj_step(nstep=...)`` call and its
+  renders replayed with a bare ``mujoco.Renderer`` at the same sizes and modalities;
+- ``overhead_ratio`` = episode_s / raw_s; ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
+  ``peak_rss_mb``.
+The counts come from wrapping ``mujoco.mj_step`` and ``CameraRenderer.render`` with counters for
+the measured episodes only (a counter adds well under a microsecond per call).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import resource
+import statistics
+import time
+from pathlib import Path
+
+import hifics_sim  # noqa: F401  (selects headless EGL before mujoco loads)
+
+# isort: split
+import mujoco
+import numpy as np
+
+from grounding import available_grounders, load_grounder
+from hifics_sim import rendering
+from hifics_sim.agent import RGSAgent
+from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
+from hifics_sim.robot import top_down_quaternion
+
+
+class WorkCounter:
+    """Counts physics steps and renders while active."""
+
+    def __init__(self) -> None:
+        self.steps = 0
+        self.renders: collections.Counter = collections.Counter()
+        self._mj_step = mujoco.mj_step
+        self._render = rendering.CameraRenderer.render
+
+    def __enter__(self) -> WorkCounter:
+        counter = self
+        original_step, original_render = self._mj_step, self._render
+
+        def counted_step(model, data, nstep=1):
+            counter.steps += nstep
+            return original_step(model, data, nstep=nstep)
+
+        def counted_render(renderer, data, camera, rgb=True, depth=True, segmentation=True):
+            counter.renders[(renderer.width, renderer.height, camera, rgb, depth, segmentation)] += 1
+            return original_render(renderer, data, camera, rgb=rgb, depth=depth, segmentation=segmentation)
+
+        mujoco.mj_step = counted_step
+        rendering.CameraRenderer.render = counted_render
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        mujoco.mj_step = self._mj_step
+        rendering.CameraRenderer.render = self._render
+
+
+def oracle_episode(env: HiFiCSGraspEnv, agent: RGSAgent, seed: int, level: int) -> dict[str, float]:
+    start = time.perf_counter()
+    obs, info = env.reset(seed=seed, options={"level": level})
+    reset = time.perf_counter() - start
+    t = time.perf_counter()
+    obs, _, _, _, info = env.step(agent.act(obs, info))
+    ground = time.perf_counter() - t
+    action = agent.act(obs, info)
+    t = time.perf_counter()
+    env.step(action)
+    grasp = time.perf_counter() - t
+    return {"reset": reset, "ground": ground, "grasp": grasp, "episode": time.perf_counter() - start}
+
+
+def raw_replay(model: mujoco.MjModel, steps: int, renders: collections.Counter) -> float:
+    """Bare MuJoCo: ``steps`` physics steps and the same renders, on the same compiled model."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("observe").id)
+    renderers = {}
+    start = time.perf_counter()
+    mujoco.mj_step(model, data, nstep=max(steps, 1))
+    for (width, height, camera, rgb, depth, segmentation), count in renders.items():
+        renderer = renderers.get((width, height))
+        if renderer is None:
+            renderer = renderers[(width, height)] = mujoco.Renderer(model, height=height, width=width)
+        for _ in range(count):
+            renderer.update_scene(data, camera=camera)
+            if rgb:
+                renderer.render()
+            if depth:
+                renderer.enable_depth_rendering()
+                renderer.render()
+                renderer.disable_depth_rendering()
+            if segmentation:
+                renderer.enable_segmentation_rendering()
+                renderer.render()
+                renderer.disable_segmentation_rendering()
+    elapsed = time.perf_counter() - start
+    for renderer in renderers.values():
+        renderer.close()
+    return elapsed
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=10, help="repeats per figure (default 10)")
+    parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    args = parser.parse_args()
+
+    env = HiFiCSGraspEnv(level=1)
+    agent = RGSAgent(load_grounder("oracle"))
+    env.reset(seed=0)  # warm caches (observe IK, renderer) outside the measurements
+    reset_s = {}
+    for level in (1, 2, 3):
+        times = []
+        for k in range(args.episodes):
+            start = time.perf_counter()
+            env.reset(seed=1000 * level + k, options={"level": level})
+            times.append(time.perf_counter() - start)
+        reset_s[str(level)] = statistics.median(times)
+
+    episodes, raws = [], []
+    for k in range(args.episodes):
+        with WorkCounter() as counter:
+            episodes.append(oracle_episode(env, agent, 5000 + k, 2))
+        raws.append(raw_replay(env.world.model, counter.steps, counter.renders))
+    episode_s = statistics.median(e["episode"] for e in episodes)
+    raw_s = statistics.median(raws)
+
+    ik_times = []
+    observe = env.world.model.key("observe").qpos.copy()
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        target = np.array([rng.uniform(0.3, 0.65), rng.uniform(-0.25, 0.25), rng.uniform(0.03, 0.15)])
+        start = time.perf_counter()
+        env.executor.ik.solve(observe, target, top_down_quaternion(rng.uniform(-np.pi, np.pi)))
+        ik_times.append(time.perf_counter() - start)
+
+    obs, info = env.reset(seed=7, options={"level": 3})
+    camera = {"intrinsics": obs["intrinsics"], "pose": obs["camera_pose"]}
+    predict_ms = {}
+    for name in available_grounders():
+        try:
+            grounder = load_grounder(name)
+        except Exception as error:  # a grounder that needs weights this machine lacks
+            predict_ms[name] = f"not loadable here: {type(error).__name__}"
+            continue
+        extra = {"target_mask": info["target_mask"]} if getattr(grounder, "uses_target_mask", False) else {}
+        grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)  # warm-up
+        times = []
+        for _ in range(args.episodes):
+            start = time.perf_counter()
+            grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)
+            times.append(time.perf_counter() - start)
+        predict_ms[name] = 1000 * statistics.median(times)
+    env.step({"mask": info["target_mask"].astype(np.uint8), "grasp": NO_GRASP.copy()})
+    env.close()
+
+    figures = {
+        "reset_s": reset_s,
+        "ground_step_s": statistics.median(e["ground"] for e in episodes),
+        "grasp_step_s": statistics.median(e["grasp"] for e in episodes),
+        "episode_s": episode_s,
+        "raw_s": raw_s,
+        "overhead_ratio": episode_s / raw_s,
+        "episode_physics_steps": counter.steps,
+        "episode_renders": sum(counter.renders.values()),
+        "ik_solve_ms": 1000 * statistics.median(ik_times),
+        "predict_ms": predict_ms,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    for key, value in figures.items():
+        if isinstance(value, dict):
+            value = ", ".join(f"{k}: {v:.3f}" if isinstance(v, float) else f"{k}: {v}" for k, v in value.items())
+        elif isinstance(value, float):
+            value = f"{value:.3f}"
+        print(f"{key:<22} {value}")
+    if args.out:
+        args.out.write_text(json.dumps(figures, indent=1))
+
+
+if __name__ == "__main__":
+    main()
