@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from hifics_sim.figures import label, outline_mask, save_png, text_panel
@@ -21,8 +23,11 @@ def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.nd
     image = label(image, f"level {scene.level}  seed {scene.seed}  target: {target.asset.variant}")
     lines = [f"A={q.count}  SA if grounded here: {100 - 25 * (q.count - scene.ladder[0].count)}   {q.text}"
              for q in scene.ladder or []]
-    attributes = ", ".join(f"{k}={v}" for k, v in target.attributes.items())
-    return np.concatenate([image, text_panel([f"target attributes: {attributes}", *lines], image.shape[1])], axis=0)
+    attributes = textwrap.wrap(
+        "target attributes: " + ", ".join(f"{k}={v}" for k, v in target.attributes.items()),
+        width=image.shape[1] // 9,
+    )
+    return np.concatenate([image, text_panel([*attributes, *lines], image.shape[1])], axis=0)
 
 
 def scene_figure(level: int, seed: int, out: str, target_category: str | None = None) -> np.ndarray:
