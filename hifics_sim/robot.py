@@ -130,6 +130,9 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     # A higher impratio makes frictional contacts stiffer than normal ones: grasps slip less.
     spec.option.impratio = 10.0
+    # Island sleeping: objects at rest stop costing collision and solver time (5x faster steps at
+    # level 3); anything that touches them wakes them.
+    spec.option.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     spec.visual.global_.offwidth = max(config.camera.width, config.overview_size[0], 640)
     spec.visual.global_.offheight = max(config.camera.height, config.overview_size[1], 480)
     spec.visual.quality.shadowsize = 2048
