@@ -1,24 +1,36 @@
 #!/usr/bin/env bash
-# Rebuild the offline default grounder `hifics-sim` from scratch on a CPU machine.
-# Every step resumes where it stopped when rerun (export skips finished scenes, training reads its state).
+# Rebuild the offline default grounders (`hifics-sim`, and the CLIP used by `clip-zeroshot`/`hybrid`)
+# from scratch on a CPU machine. Every step resumes where it stopped when rerun.
 set -euo pipefail
 DATA="${1:-data/hifics_v1}"
 RUNS="${2:-runs}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
+resume_if() { [[ -f "$1" ]] && echo --resume || true; }
 
 # 1. Referring-segmentation data: 150 scenes per level (120 train / 15 val / 15 test), levels 1-3.
 hifics-sim export-dataset --out "$DATA" --levels 1 2 3 --scenes 150
 
-# 2. The small CLIP backbone, contrastively trained on isolated-object renders.
-hifics-sim pretrain-clip --data "$DATA" --out "$RUNS/clip" --steps 300 --batch-size 48 --resume
+# 2. The small CLIP backbone, contrastively trained on isolated-object renders at 160 px.
+hifics-sim pretrain-clip --data "$DATA" --out "$RUNS/clip" --steps 400 --batch-size 64 \
+  $(resume_if "$RUNS/clip/pretrain_state.pt")
+python - "$RUNS/clip/clip.safetensors" "$HERE/clip.safetensors" <<'PY'
+import sys
+from safetensors.torch import load_file, save_file
+weights = load_file(sys.argv[1])
+save_file({k: v.half().contiguous() for k, v in weights.items()}, sys.argv[2], metadata={"arch": "hifics-sim-clip"})
+PY
+python -c "import json; from grounding.pretrain_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip_config.json"
 
-# 3. The HiFi-CS decoder on the frozen backbone (FiLM before every block), then the ablation.
-python -c "import json; from grounding.pretrain_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip/config.json"
-for film in every first; do
-  hifics-sim train-grounder --data "$DATA" --out "$RUNS/decoder_$film" --film "$film" \
-    --arch hifics-sim-clip --model-config "$RUNS/clip/config.json" --pretrained "$RUNS/clip/clip.safetensors" \
-    --extract-layers 0,1,2,3 --input-size 320 --reduce-dim 64 --ff-dim 256 --dropout 0.1 \
-    --steps 1500 --batch-size 32 --lr 1e-3 --warmup 50 --include-backbone --half \
-    $( [[ -f "$RUNS/decoder_$film/train_state.pt" ]] && echo --resume )
-done
+# 3. The HiFi-CS decoder on the frozen backbone: FiLM before every block (shipped) and before the first
+#    block only (the ablation), same data, steps and seed. One shared feature cache.
+common=(--data "$DATA" --cache "$RUNS/cache/train" --complex-upsample --arch hifics-sim-clip
+        --model-config "$RUNS/clip_config.json" --pretrained "$RUNS/clip/clip.safetensors"
+        --extract-layers 0,1,2,3 --input-size 320 --reduce-dim 64 --ff-dim 256 --batch-size 16 --lr 1e-3
+        --warmup 40 --save-every 100 --include-backbone --half)
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 800 --eval-splits test \
+  $(resume_if "$RUNS/decoder_every/train_state.pt")
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_first" --film first --steps 800 --eval-splits test \
+  $(resume_if "$RUNS/decoder_first/train_state.pt")
+# 4. The shipped model continues the hierarchical run to 1600 steps.
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 1600 --eval-splits val,test --resume
 cp "$RUNS/decoder_every/hifics.safetensors" "$HERE/hifics-sim.safetensors"
