@@ -9,6 +9,7 @@ with ``u`` the column, ``v`` the row and pixel centres at integer coordinates.
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import dataclass
 from typing import Literal
 
@@ -22,6 +23,22 @@ EGL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
 
 Quality = Literal["fast", "high"]
+
+
+def _load_triton_before_mesa() -> None:
+    """Load triton's bundled LLVM before Mesa's llvmpipe loads its own.
+
+    torch (imported later by a learned grounder) imports triton when it is installed; loading
+    triton's LLVM into a process where llvmpipe's LLVM already lives crashes the process
+    (segfault inside the import). The other order is safe. Costs ~0.15 s, once, where triton exists.
+    """
+    import importlib.util
+
+    if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
+        try:
+            import triton  # noqa: F401
+        except Exception:  # a broken triton must not stop rendering; torch will report it
+            pass
 
 
 @dataclass(frozen=True)
@@ -77,6 +94,7 @@ class CameraRenderer:
         self.width = width
         self.height = height
         model.vis.quality.offsamples = 4 if quality == "high" else 0
+        _load_triton_before_mesa()
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # mujoco raises several types when no GL context can be made
