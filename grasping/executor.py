@@ -35,6 +35,8 @@ CONTROL_STEPS = 10  # physics steps per control update (50 Hz at dt = 0.002)
 APPROACH_WAYPOINTS = 6
 LIFT_WAYPOINTS = 8
 IK_POSITION_TOL = 3e-3
+# The pre-grasp only has to be near the approach line's start; the line itself is solved to 3 mm.
+PREGRASP_POSITION_TOL = 1e-2
 IK_ORIENTATION_TOL = 3e-2
 # A non-target object pushed further than this during the approach means the hand ran into it.
 SHOVE_DISTANCE = 0.03
@@ -124,6 +126,18 @@ class GraspExecutor:
                     return problem
         return None
 
+    def _solve_pregrasp(self, seed: np.ndarray, pregrasp: np.ndarray, quaternion: np.ndarray):
+        """IK for the pre-grasp; differential IK from the current posture can stall at a joint limit,
+        so a failed solve is retried from a top-down posture above the pre-grasp point."""
+        result = self.ik.solve(seed, pregrasp, quaternion, max_iterations=200)
+        if result.converged(PREGRASP_POSITION_TOL, IK_ORIENTATION_TOL):
+            return result
+        above = np.array([pregrasp[0], pregrasp[1], max(pregrasp[2], 0.35)])
+        down = np.array([0.0, 1.0, 0.0, 0.0])  # hand z = world -z
+        via = self.ik.solve(seed, above, down, max_iterations=200)
+        retry = self.ik.solve(via.qpos, pregrasp, quaternion, max_iterations=300)
+        return retry if retry.position_error < result.position_error else result
+
     def _solve_line(self, seed: np.ndarray, start: np.ndarray, end: np.ndarray, quaternion: np.ndarray, n: int) -> list[np.ndarray] | None:
         path = []
         qpos = seed.copy()
@@ -201,8 +215,8 @@ class GraspExecutor:
         lifted = position + np.array([0.0, 0.0, LIFT_HEIGHT])
         seed = self.data.qpos.copy()
 
-        first = self.ik.solve(seed, pregrasp, quaternion, max_iterations=200)
-        if not first.converged(IK_POSITION_TOL, IK_ORIENTATION_TOL):
+        first = self._solve_pregrasp(seed, pregrasp, quaternion)
+        if not first.converged(PREGRASP_POSITION_TOL, IK_ORIENTATION_TOL):
             return GraspOutcome(False, "unreachable", detail=f"pre-grasp IK error {first.position_error * 1000:.1f} mm")
         approach_path = self._solve_line(first.qpos, pregrasp, position, quaternion, APPROACH_WAYPOINTS)
         if approach_path is None:
