@@ -39,10 +39,18 @@ from hifics_sim.robot import top_down_quaternion
 
 
 class WorkCounter:
-    """Counts physics steps and renders while active."""
+    """Records physics steps (with the state and controls they ran from) and renders while active.
+
+    A new segment starts whenever the state was changed between two steps by something other than
+    mj_step (a reset, objects moved by the env); its first state is snapshotted so the replay runs
+    the same physics from the same state with the same controls.
+    """
 
     def __init__(self) -> None:
         self.steps = 0
+        self.calls: list[tuple[int, np.ndarray, int]] = []  # (segment, ctrl, nstep)
+        self.snapshots: list[mujoco.MjData] = []
+        self._last: tuple[float, np.ndarray] | None = None
         self.renders: collections.Counter = collections.Counter()
         self._mj_step = mujoco.mj_step
         self._render = rendering.CameraRenderer.render
@@ -53,7 +61,15 @@ class WorkCounter:
 
         def counted_step(model, data, nstep=1):
             counter.steps += nstep
-            return original_step(model, data, nstep=nstep)
+            last = counter._last
+            if last is None or last[0] != data.time or not np.array_equal(last[1], data.qpos):
+                snapshot = mujoco.MjData(model)
+                mujoco.mj_copyData(snapshot, model, data)
+                counter.snapshots.append(snapshot)
+            counter.calls.append((len(counter.snapshots) - 1, data.ctrl.copy(), nstep))
+            result = original_step(model, data, nstep=nstep)
+            counter._last = (data.time, data.qpos.copy())
+            return result
 
         def counted_render(renderer, data, camera, rgb=True, depth=True, segmentation=True):
             counter.renders[(renderer.width, renderer.height, camera, rgb, depth, segmentation)] += 1
@@ -82,13 +98,21 @@ def oracle_episode(env: HiFiCSGraspEnv, agent: RGSAgent, seed: int, level: int) 
     return {"reset": reset, "ground": ground, "grasp": grasp, "episode": time.perf_counter() - start}
 
 
-def raw_replay(model: mujoco.MjModel, steps: int, renders: collections.Counter) -> float:
-    """Bare MuJoCo: ``steps`` physics steps and the same renders, on the same compiled model."""
-    data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, model.key("observe").id)
+def raw_replay(model: mujoco.MjModel, counter: WorkCounter) -> float:
+    """Bare MuJoCo: the episode's mj_step calls (same start states and controls) and renders."""
+    replicas = []
+    for snapshot in counter.snapshots:
+        replica = mujoco.MjData(model)
+        mujoco.mj_copyData(replica, model, snapshot)
+        replicas.append(replica)
     renderers = {}
+    data = replicas[-1]
     start = time.perf_counter()
-    mujoco.mj_step(model, data, nstep=max(steps, 1))
+    for segment, ctrl, nstep in counter.calls:
+        replica = replicas[segment]
+        replica.ctrl[:] = ctrl
+        mujoco.mj_step(model, replica, nstep=nstep)
+    renders = counter.renders
     for (width, height, camera, rgb, depth, segmentation), count in renders.items():
         renderer = renderers.get((width, height))
         if renderer is None:
@@ -133,7 +157,7 @@ def main() -> None:
     for k in range(args.episodes):
         with WorkCounter() as counter:
             episodes.append(oracle_episode(env, agent, 5000 + k, 2))
-        raws.append(raw_replay(env.world.model, counter.steps, counter.renders))
+        raws.append(raw_replay(env.world.model, counter))
     episode_s = statistics.median(e["episode"] for e in episodes)
     raw_s = statistics.median(raws)
 

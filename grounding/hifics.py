@@ -414,8 +414,12 @@ class HiFiCSGrounder(BaseGrounder):
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
+# Chosen on the val split (300 queries): mIoU 0.494 at 0.3 against 0.448 at 0.5; test never consulted.
+SIM_THRESHOLD = 0.3
+
+
 def load_sim_grounder(
-    checkpoint: str | Path | None = None, threshold: float = 0.5, num_threads: int | None = None
+    checkpoint: str | Path | None = None, threshold: float = SIM_THRESHOLD, num_threads: int | None = None
 ) -> HiFiCSGrounder:
     """The registry's ``hifics-sim``: the committed offline checkpoint (sim-pretrained CLIP + decoder).
 
