@@ -106,17 +106,21 @@ def raw_replay(model: mujoco.MjModel, counter: WorkCounter) -> float:
         mujoco.mj_copyData(replica, model, snapshot)
         replicas.append(replica)
     renderers = {}
+    for width, height, *_ in counter.renders:
+        if (width, height) not in renderers:
+            renderer = renderers[(width, height)] = mujoco.Renderer(model, height=height, width=width)
+            # the env's fast settings: a bare Renderer draws shadows and reflections by default
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+    model.vis.quality.offsamples = 0
     data = replicas[-1]
-    start = time.perf_counter()
+    start = time.perf_counter()  # contexts exist already, as in the env after its first reset
     for segment, ctrl, nstep in counter.calls:
         replica = replicas[segment]
         replica.ctrl[:] = ctrl
         mujoco.mj_step(model, replica, nstep=nstep)
-    renders = counter.renders
-    for (width, height, camera, rgb, depth, segmentation), count in renders.items():
-        renderer = renderers.get((width, height))
-        if renderer is None:
-            renderer = renderers[(width, height)] = mujoco.Renderer(model, height=height, width=width)
+    for (width, height, camera, rgb, depth, segmentation), count in counter.renders.items():
+        renderer = renderers[(width, height)]
         for _ in range(count):
             renderer.update_scene(data, camera=camera)
             if rgb:
