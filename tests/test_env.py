@@ -241,15 +241,16 @@ def test_resets_do_not_leak_memory():
                     return int(line.split()[1]) / 1024
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
-    environment = HiFiCSGraspEnv(level=1, image_size=SMALL)
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL, render_mode="rgb_array")
     for seed in range(20):
         environment.reset(seed=seed)
+    environment.render()
     before = rss_mb()
     for seed in range(200):
         environment.reset(seed=seed)
+    grown = rss_mb() - before
+    renderer = environment.world.renderer
     environment.close()
-    for _ in range(5):
-        extra = HiFiCSGraspEnv(level=1, image_size=SMALL)
-        extra.reset(seed=0)
-        extra.close()
-    assert rss_mb() - before < 50
+    # close() frees the GL contexts (wrist and overview renderers) and drops the world
+    assert renderer._renderer is None and environment._overview is None and environment.world is None
+    assert grown < 50, f"RSS grew {grown:.1f} MB over 200 resets"
