@@ -46,21 +46,21 @@ def timed_run(config: BenchConfig, workers: int) -> tuple[float, dict]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--grounder", default="oracle")
+    parser.add_argument("--grounder", nargs="+", default=["oracle"])
     parser.add_argument("--levels", type=int, nargs="+", default=[1])
     parser.add_argument("--episodes-per-cell", type=int, default=2)
     parser.add_argument("--image-size", type=int, nargs=2, default=[640, 480], metavar=("W", "H"))
     parser.add_argument("--max-workers", type=int, default=2, help="compare 1 worker against this many")
     args = parser.parse_args(argv)
     config = BenchConfig(
-        grounders=resolve_grounders([args.grounder]),
+        grounders=resolve_grounders(args.grounder),
         levels=tuple(args.levels),
         episodes_per_cell=args.episodes_per_cell,
         image_size=tuple(args.image_size),
     )
-    episodes = len(config.levels) * len(config.categories) * config.episodes_per_cell
+    episodes = len(config.grounders) * len(config.levels) * len(config.categories) * config.episodes_per_cell
     print(
-        f"{episodes} episodes of {args.grounder!r}, levels {list(config.levels)}, {config.image_size[0]}x{config.image_size[1]}"
+        f"{episodes} episodes of {', '.join(config.grounders)}, levels {list(config.levels)}, {config.image_size[0]}x{config.image_size[1]}"
     )
     serial_s, serial = timed_run(config, 1)
     parallel_s, parallel = timed_run(config, args.max_workers)

@@ -31,7 +31,7 @@ from safetensors.torch import load_file
 from torch import nn
 
 from grounding.base import BaseGrounder, Camera, check_query, check_rgb, load_grounder
-from grounding.hifics import _create_clip, _set_torch_threads, register_open_clip_config
+from grounding.hifics import _create_clip, _set_torch_threads, register_open_clip_config, weights_loaded_next
 from grounding.pretrain_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
 from grounding.proposals import ObjectProposer, ProposalSource, check_k, check_proposal_source
 
@@ -81,7 +81,8 @@ def _load_sim_clip(path: Path, device: str) -> nn.Module:
         raise ValueError(f"{path} is not a hifics-sim-clip state dict (no visual.positional_embedding)")
     grid = int(round((positions.shape[0] - 1) ** 0.5))
     size = grid * SIM_CLIP_CONFIG["vision_cfg"]["patch_size"]
-    model = open_clip.create_model(SIM_CLIP_ARCH, force_image_size=size, device=device)
+    with weights_loaded_next():
+        model = open_clip.create_model(SIM_CLIP_ARCH, force_image_size=size, device=device)
     model.load_state_dict(weights)
     return model
 

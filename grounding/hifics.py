@@ -12,8 +12,10 @@ without network when the backbone is inside the file. ``HiFiCSGrounder`` wraps a
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import logging
 import os
 import tempfile
 from collections.abc import Sequence
@@ -91,6 +93,22 @@ def register_open_clip_config(arch: str, model_cfg: dict) -> None:
     temporary.write_text(text)
     os.replace(temporary, path)
     open_clip.add_model_config(path)
+
+
+class _DropRandomInitNotice(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "No pretrained weights loaded" not in record.getMessage()
+
+
+@contextlib.contextmanager
+def weights_loaded_next():
+    """Silence open_clip's "initialized randomly" warning where a state dict is loaded right after."""
+    logger, notice = logging.getLogger("open_clip.factory"), _DropRandomInitNotice()
+    logger.addFilter(notice)
+    try:
+        yield
+    finally:
+        logger.removeFilter(notice)
 
 
 def _create_clip(arch: str, pretrained: str | None, input_size: int, quick_gelu: bool, device: str) -> nn.Module:
@@ -324,7 +342,8 @@ class HiFiCS(nn.Module):
         source = None if backbone else (pretrained or config.pretrained)
         if not backbone and source is None:
             raise ValueError(f"{path} holds no backbone weights and records no source: pass pretrained=TAG_OR_PATH")
-        clip_model = _create_clip(config.arch, source, config.input_size, config.quick_gelu, "cpu")
+        with weights_loaded_next() if backbone else contextlib.nullcontext():
+            clip_model = _create_clip(config.arch, source, config.input_size, config.quick_gelu, "cpu")
         if backbone:
             clip_model.load_state_dict(backbone)
         model = cls(clip_model, open_clip.get_tokenizer(config.arch), config)

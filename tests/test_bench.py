@@ -37,6 +37,18 @@ class FlakyGrounder(OracleGrounder):
         return super().predict(rgb, query, depth, camera, target_mask=target_mask)
 
 
+THREAD_VARIABLES = ("LP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+class EnvironmentReportingGrounder(OracleGrounder):
+    """The oracle, writing the thread limits its worker process started with to a file."""
+
+    def predict(self, rgb, query, depth=None, camera=None, *, target_mask=None):
+        seen = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+        (Path(os.environ[MARKER_ENV]) / "environment.json").write_text(json.dumps(seen))
+        return super().predict(rgb, query, depth, camera, target_mask=target_mask)
+
+
 def record(level, category, index, sa, ga, ious, counts, failure=None, error=None, grounder="oracle"):
     return {
         "grounder": grounder,
@@ -200,6 +212,35 @@ def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path
         assert by_category[category]["sa"] == 0.0 and by_category[category]["failure"] == "error"
     assert by_category["food container"]["error"] is None and by_category["food container"]["sa"] == 100.0
     assert summary["test_bench:FlakyGrounder"]["overall"]["errors"] == 2
+
+
+def test_workers_start_with_thread_limits_and_keep_the_users(tmp_path, monkeypatch):
+    monkeypatch.setenv(MARKER_ENV, str(tmp_path))
+    for name in THREAD_VARIABLES:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("MKL_NUM_THREADS", "3")
+    config = BenchConfig(
+        grounders=("test_bench:EnvironmentReportingGrounder",),
+        levels=(1,),
+        categories=("fruit",),
+        episodes_per_cell=1,
+        image_size=SMALL,
+    )
+    run_benchmark(config, tmp_path / "run", Execution(workers=1), progress=False)
+    seen = json.loads((tmp_path / "environment.json").read_text())
+    threads = str(os.cpu_count() or 1)
+    assert seen == {
+        "LP_NUM_THREADS": threads,
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "3",
+    }
+    assert {name: os.environ.get(name) for name in THREAD_VARIABLES} == {
+        "LP_NUM_THREADS": None,
+        "OPENBLAS_NUM_THREADS": None,
+        "OMP_NUM_THREADS": None,
+        "MKL_NUM_THREADS": "3",
+    }
 
 
 def child_pids(pid):

@@ -9,6 +9,7 @@ worker: a spawned local process (``LocalWorker``) and a Ray actor (``RayWorker``
 from __future__ import annotations
 
 import multiprocessing
+import os
 import queue
 import time
 from collections import deque
@@ -17,7 +18,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from hifics_sim.bench.plan import Episode
-from hifics_sim.bench.worker import EpisodeServer, error_record
+from hifics_sim.bench.worker import EpisodeServer, error_record, worker_environment
 
 # Building the env (and, with 5 views, the views' IK) and loading a grounder precede a worker's
 # first episode; they get their own, longer allowance than the per-episode timeout.
@@ -127,7 +128,14 @@ class LocalWorker:
         self._process = context.Process(
             target=_serve, args=(self._tasks, self._events, views, tuple(image_size), threads), daemon=True
         )
-        self._process.start()
+        # A spawned child copies os.environ at start, before it imports numpy or makes a GL context.
+        extra = worker_environment(threads)
+        os.environ.update(extra)
+        try:
+            self._process.start()
+        finally:
+            for name in extra:
+                del os.environ[name]
 
     def submit(self, episode: Episode, video: bool) -> None:
         self._tasks.put((episode, video))
@@ -176,7 +184,8 @@ class RayWorker:
 
         self._ray = ray
         actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeServer)
-        self._actor = actor_class.remote(views, tuple(image_size), threads)
+        runtime_env = {"env_vars": worker_environment(threads)}
+        self._actor = actor_class.options(runtime_env=runtime_env).remote(views, tuple(image_size), threads)
         self._prepare = self._run = None
 
     def submit(self, episode: Episode, video: bool) -> None:

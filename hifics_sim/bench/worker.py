@@ -20,6 +20,17 @@ from hifics_sim.bench.plan import Episode
 ERROR_FAILURE = "error"
 
 
+def worker_environment(threads: int) -> dict[str, str]:
+    """Thread limits a worker process must start with, leaving any the user set alone.
+
+    Mesa's llvmpipe renderer gets ``threads``. BLAS gets 1: the pipeline's numpy work is many small
+    arrays, where OpenBLAS's extra threads only spin (measured: a lone worker burnt 1.33 cores for
+    the wall time 1 core gives, and two workers then shared 2 cores with that waste).
+    """
+    limits = {"LP_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    return {name: value for name, value in limits.items() if name not in os.environ}
+
+
 def error_record(episode: Episode, views: int, message: str) -> dict[str, Any]:
     """The record of an episode that did not finish: scored SA = GA = 0, with the reason in ``error``."""
     return {
@@ -53,16 +64,14 @@ def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
 class EpisodeServer:
     """Runs episodes in this process, reusing the env (compiled model, renderer) and loaded grounders.
 
-    ``threads`` caps the math libraries' threads (torch, and Mesa's llvmpipe renderer) so that N
-    workers on N cores do not oversubscribe them.
+    ``threads`` caps torch's threads so that N workers on N cores do not oversubscribe them; the
+    process should also start with ``worker_environment(threads)`` (read as libraries load).
     """
 
     def __init__(self, views: int, image_size: tuple[int, int], threads: int = 1) -> None:
         self.views = views
         self.image_size = tuple(image_size)
         self.threads = threads
-        # llvmpipe reads this when the first GL context is made, i.e. when the env is built.
-        os.environ.setdefault("LP_NUM_THREADS", str(threads))
         self._env = None
         self._grounders: dict[str, Any] = {}
         self._load_errors: dict[str, str] = {}
