@@ -11,8 +11,9 @@ Figures (medians over repeated runs in one process):
   renders replayed with a bare ``mujoco.Renderer`` at the same sizes and modalities;
 - ``overhead_ratio`` = episode_s / raw_s; ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
   ``peak_rss_mb``.
-The counts come from wrapping ``mujoco.mj_step`` and ``CameraRenderer.render`` with counters for
-the measured episodes only (a counter adds well under a microsecond per call).
+The counts come from wrapping ``mujoco.mj_step`` and ``CameraRenderer.render`` with counters
+during a second run of each measured episode (same seed, so the same work); ``episode_s`` times
+the first run, without counters.
 """
 
 from __future__ import annotations
@@ -159,8 +160,11 @@ def main() -> None:
 
     episodes, raws = [], []
     for k in range(args.episodes):
+        episodes.append(oracle_episode(env, agent, 5000 + k, 2))
+        # The same seed again (same scene, steps and renders) with the counters on, so their own
+        # cost (state snapshots, control copies) stays out of episode_s.
         with WorkCounter() as counter:
-            episodes.append(oracle_episode(env, agent, 5000 + k, 2))
+            oracle_episode(env, agent, 5000 + k, 2)
         raws.append(raw_replay(env.world.model, counter))
     episode_s = statistics.median(e["episode"] for e in episodes)
     raw_s = statistics.median(raws)

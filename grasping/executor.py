@@ -80,12 +80,19 @@ def quaternion_to_matrix(quaternion_wxyz: np.ndarray) -> np.ndarray:
 class GraspExecutor:
     """Runs grasp attempts in ``model``/``data``; ``target_body`` is given per attempt."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, handles: RobotHandles | None = None) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        handles: RobotHandles | None = None,
+        kinematic_model: mujoco.MjModel | None = None,
+    ) -> None:
+        """``kinematic_model``: the robot alone, for fast IK (see ``TcpIK``); default: solve in ``model``."""
         self.model = model
         self.data = data
         self.handles = handles or RobotHandles()
         h = self.handles
-        self.ik = TcpIK(model, site=h.tcp_site, arm_dofs=len(h.arm_joints))
+        self.ik = TcpIK(model, site=h.tcp_site, arm_joints=h.arm_joints, kinematic_model=kinematic_model)
         self._arm_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in h.arm_joints])
         self._arm_ctrl = np.array([model.actuator(n).id for n in h.arm_actuators])
         self._gripper = model.actuator(h.gripper_actuator).id

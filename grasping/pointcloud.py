@@ -71,8 +71,14 @@ def validate_rgbd(
     return mask_bool, depth_array.astype(np.float64), K, pose
 
 
-def backproject(depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-    """World points (N, 3) of the selected pixels; ``pixels`` is a (H, W) bool selection of valid depth."""
+def backproject(
+    depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray, pixels: np.ndarray, above_z: float | None = None
+) -> np.ndarray:
+    """World points (N, 3) of the selected pixels; ``pixels`` is a (H, W) bool selection of valid depth.
+
+    ``above_z`` keeps only points with world z > ``above_z``, tested before x and y are computed
+    (a scene cloud is mostly table, which this skips).
+    """
     rows, cols = np.nonzero(pixels)
     z = depth[rows, cols]
     fx, skew, cx = intrinsics[0]
@@ -81,7 +87,11 @@ def backproject(depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarr
     x = (cols - cx - skew * y) / fx
     # world = R (x z, y z, z) + t, written out per axis: much faster than a (N, 3) matmul here.
     R, t = camera_pose[:3, :3], camera_pose[:3, 3]
-    return np.column_stack([z * (R[i, 0] * x + R[i, 1] * y + R[i, 2]) + t[i] for i in range(3)])
+    world_z = z * (R[2, 0] * x + R[2, 1] * y + R[2, 2]) + t[2]
+    if above_z is not None:
+        keep = world_z > above_z
+        x, y, z, world_z = x[keep], y[keep], z[keep], world_z[keep]
+    return np.column_stack([*(z * (R[i, 0] * x + R[i, 1] * y + R[i, 2]) + t[i] for i in range(2)), world_z])
 
 
 def valid_depth(depth: np.ndarray) -> np.ndarray:
@@ -204,5 +214,4 @@ def scene_points(
     elif exclude_margin_px:
         kernel = np.ones((3, 3), np.uint8)
         target = cv2.dilate(target.astype(np.uint8), kernel, iterations=exclude_margin_px).astype(bool)
-    points = backproject(depth64, K, pose, valid_depth(depth64) & ~target)
-    return points[points[:, 2] > TABLE_HEIGHT + min_height]
+    return backproject(depth64, K, pose, valid_depth(depth64) & ~target, above_z=TABLE_HEIGHT + min_height)

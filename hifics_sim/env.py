@@ -126,7 +126,7 @@ class HiFiCSGraspEnv(gym.Env):
         self.action_space = action_space(self.width, self.height, self.views)
 
         self.world = TabletopWorld(SceneConfig(camera=CameraConfig(width=self.width, height=self.height)))
-        self.executor = GraspExecutor(self.world.model, self.world.data)
+        self.executor = GraspExecutor(self.world.model, self.world.data, kinematic_model=self.world.robot_model)
         self._view_arm_q: dict[str, np.ndarray] | None = None
         self._overview: CameraRenderer | None = None
         self.scene: Scene | None = None

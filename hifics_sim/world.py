@@ -64,6 +64,8 @@ class TabletopWorld:
         self._variant_index = {asset.variant: i for i, asset in enumerate(self.assets)}
         parked = [PlacedObject(asset, self._park_position(i)) for i, asset in enumerate(self.assets)]
         self.model = build_scene_spec(parked, self.config).compile()
+        # The robot and table alone: IK solves there (see grasping.TcpIK), 9 DoFs instead of 165.
+        self.robot_model = build_scene_spec((), self.config).compile()
         self.data = mujoco.MjData(self.model)
         model = self.model
         self._observe_key = model.key("observe").id

@@ -12,6 +12,7 @@ from assets.object_asset import ObjectAsset
 # Gaps tried in order: wide gaps leave room for the fingers, narrower ones make level 3 fit.
 GAPS_M = (0.05, 0.04, 0.03, 0.02)
 TRIES_PER_OBJECT = 400
+TRY_BATCH = 32  # tries tested per vectorised batch
 # Footprints keep this far inside the workspace edges.
 EDGE_MARGIN_M = 0.01
 
@@ -42,32 +43,80 @@ class LayoutError(RuntimeError):
 
 def footprints_overlap(a: Footprint, b: Footprint, gap: float) -> bool:
     """Separating-axis test of two rectangles grown by ``gap / 2`` each."""
-    return bool(_overlaps_any(a.corners(), a.axes(), b.corners()[None], b.axes()[None], gap)[0])
+    return bool(_overlap_matrix(a.corners()[None], a.axes()[None], b.corners()[None], b.axes()[None], gap)[0, 0])
 
 
-def _overlaps_any(
+def _overlap_matrix(
     corners: np.ndarray, axes: np.ndarray, others_corners: np.ndarray, others_axes: np.ndarray, gap: float
 ) -> np.ndarray:
-    """``footprints_overlap`` of one rectangle against P others at once: (P,) bool.
+    """``footprints_overlap`` of F rectangles against P others: (F, P) bool.
 
-    corners (4, 2), axes (2, 2); others_corners (P, 4, 2), others_axes (P, 2, 2).
+    corners (F, 4, 2), axes (F, 2, 2); others_corners (P, 4, 2), others_axes (P, 2, 2).
     """
-    count = len(others_corners)
-    test_axes = np.concatenate([np.broadcast_to(axes, (count, 2, 2)), others_axes], axis=1)  # (P, 4, 2)
-    own = np.einsum("kc,pac->pak", corners, test_axes)  # (P, 4 axes, 4 corners)
-    theirs = np.einsum("pkc,pac->pak", others_corners, test_axes)
-    separated = (own.max(axis=2) + gap <= theirs.min(axis=2)) | (theirs.max(axis=2) + gap <= own.min(axis=2))
-    return ~separated.any(axis=1)
+    count, other_count = len(corners), len(others_corners)
+    test_axes = np.concatenate(
+        [np.broadcast_to(axes[:, None], (count, other_count, 2, 2)), np.broadcast_to(others_axes[None], (count, other_count, 2, 2))],
+        axis=2,
+    )  # (F, P, 4 axes, 2)
+    own = np.einsum("fkc,fpac->fpak", corners, test_axes)  # (F, P, 4 axes, 4 corners)
+    theirs = np.einsum("pkc,fpac->fpak", others_corners, test_axes)
+    separated = (own.max(axis=3) + gap <= theirs.min(axis=3)) | (theirs.max(axis=3) + gap <= own.min(axis=3))
+    return ~separated.any(axis=2)
 
 
-def _inside(footprint: Footprint, x_range: tuple[float, float], y_range: tuple[float, float]) -> bool:
-    corners = footprint.corners()
-    return bool(
-        corners[:, 0].min() >= x_range[0] + EDGE_MARGIN_M
-        and corners[:, 0].max() <= x_range[1] - EDGE_MARGIN_M
-        and corners[:, 1].min() >= y_range[0] + EDGE_MARGIN_M
-        and corners[:, 1].max() <= y_range[1] - EDGE_MARGIN_M
+def _rectangles(xy: np.ndarray, yaw: np.ndarray, half_x: float, half_y: float) -> tuple[np.ndarray, np.ndarray]:
+    """Corners (B, 4, 2) and axes (B, 2, 2) of B rectangles; ``Footprint.corners``/``axes`` batched."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    axes = np.stack([np.stack([c, s], axis=1), np.stack([-s, c], axis=1)], axis=1)
+    local = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]]) * [half_x, half_y]
+    return np.einsum("kc,bcd->bkd", local, axes) + xy[:, None, :], axes
+
+
+def _inside(corners: np.ndarray, x_range: tuple[float, float], y_range: tuple[float, float]) -> np.ndarray:
+    """(B,) bool: which of B rectangles' corners (B, 4, 2) keep ``EDGE_MARGIN_M`` inside the ranges."""
+    return (
+        (corners[:, :, 0].min(axis=1) >= x_range[0] + EDGE_MARGIN_M)
+        & (corners[:, :, 0].max(axis=1) <= x_range[1] - EDGE_MARGIN_M)
+        & (corners[:, :, 1].min(axis=1) >= y_range[0] + EDGE_MARGIN_M)
+        & (corners[:, :, 1].max(axis=1) <= y_range[1] - EDGE_MARGIN_M)
     )
+
+
+def _first_free_try(
+    rng: np.random.Generator,
+    tries: int,
+    half_extents: tuple[float, float],
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    placed_corners: np.ndarray,
+    placed_axes: np.ndarray,
+    gap: float,
+) -> Footprint | None:
+    """The first of ``tries`` random poses that fits, or None; draws from ``rng`` exactly as a loop
+    of ``rng.uniform(x), rng.uniform(y), rng.uniform(yaw)`` tries stopping at the first fit would.
+
+    Tries are tested in batches; the generator is then rewound to just after the winning try, so
+    layouts do not depend on the batch size.
+    """
+    low = np.array([x_range[0], y_range[0], -np.pi])
+    high = np.array([x_range[1], y_range[1], np.pi])
+    done = 0
+    while done < tries:
+        batch = min(TRY_BATCH, tries - done)
+        state = rng.bit_generator.state
+        draws = low + (high - low) * rng.random((batch, 3))  # how Generator.uniform maps its doubles
+        corners, axes = _rectangles(draws[:, :2], draws[:, 2], *half_extents)
+        fits = np.flatnonzero(_inside(corners, x_range, y_range))
+        if len(placed_corners) and len(fits):
+            fits = fits[~_overlap_matrix(corners[fits], axes[fits], placed_corners, placed_axes, gap).any(axis=1)]
+        if len(fits):
+            k = fits[0]
+            rng.bit_generator.state = state
+            rng.random(3 * (k + 1))
+            x, y, yaw = draws[k]
+            return Footprint(float(x), float(y), float(yaw), *half_extents)
+        done += batch
+    return None
 
 
 def sample_layout(
@@ -87,27 +136,16 @@ def sample_layout(
         placed_corners = np.zeros((len(objects), 4, 2))
         placed_axes = np.zeros((len(objects), 2, 2))
         for index in order:
-            asset = objects[index]
-            half_x, half_y = asset.size_cm[0] / 200.0, asset.size_cm[1] / 200.0
-            for _ in range(TRIES_PER_OBJECT):
-                candidate = Footprint(
-                    x=float(rng.uniform(*x_range)),
-                    y=float(rng.uniform(*y_range)),
-                    yaw=float(rng.uniform(-np.pi, np.pi)),
-                    half_x=half_x,
-                    half_y=half_y,
-                )
-                if not _inside(candidate, x_range, y_range):
-                    continue
-                corners = candidate.corners()
-                if not placed or not _overlaps_any(corners, candidate.axes(), placed_corners[: len(placed)],
-                                                   placed_axes[: len(placed)], gap).any():
-                    placed_corners[len(placed)] = corners
-                    placed_axes[len(placed)] = candidate.axes()
-                    placed[index] = candidate
-                    break
-            else:
+            half_extents = (objects[index].size_cm[0] / 200.0, objects[index].size_cm[1] / 200.0)
+            count = len(placed)
+            footprint = _first_free_try(
+                rng, TRIES_PER_OBJECT, half_extents, x_range, y_range,
+                placed_corners[:count], placed_axes[:count], gap,
+            )  # fmt: skip
+            if footprint is None:
                 break
+            placed_corners[count], placed_axes[count] = footprint.corners(), footprint.axes()
+            placed[index] = footprint
         if len(placed) == len(objects):
             return [placed[i] for i in range(len(objects))]
     raise LayoutError(f"could not place {len(objects)} objects in x={x_range}, y={y_range}")
