@@ -21,11 +21,19 @@ from __future__ import annotations
 import argparse
 import collections
 import json
+import os
 import resource
 import statistics
 import time
 from pathlib import Path
 
+# The env measured as hifics-bench workers run it: single-threaded BLAS (hifics_sim/bench/worker.py,
+# worker_environment), set before numpy loads. OPENBLAS_NUM_THREADS=2 python benchmarks/perf.py
+# measures numpy's default of one BLAS thread per core instead.
+for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+# ruff: noqa: E402  (the imports below must follow the environment settings)
 import hifics_sim  # noqa: F401  (selects headless EGL before mujoco loads)
 
 # isort: split
@@ -210,6 +218,7 @@ def main() -> None:
         "ik_solve_ms": 1000 * statistics.median(ik_times),
         "predict_ms": predict_ms,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
     }
     for key, value in figures.items():
         if isinstance(value, dict):

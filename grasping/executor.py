@@ -96,7 +96,8 @@ class GraspExecutor:
         self._arm_qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in h.arm_joints])
         self._arm_ctrl = np.array([model.actuator(n).id for n in h.arm_actuators])
         self._gripper = model.actuator(h.gripper_actuator).id
-        self._robot_bodies = {model.body(n).id for n in h.robot_bodies}
+        self._is_robot_body = np.zeros(model.nbody, dtype=bool)
+        self._is_robot_body[[model.body(n).id for n in h.robot_bodies]] = True
         self._fingers = [model.body(n).id for n in h.finger_bodies]
         self._table = model.geom(h.table_geom).id
         self.frame_callback: Callable[[mujoco.MjData, str], None] | None = None
@@ -158,24 +159,21 @@ class GraspExecutor:
 
     # -- checks -------------------------------------------------------------------------------
 
+    def _contact_bodies(self) -> np.ndarray:
+        """(ncon, 2) body ids of the current contacts' geoms."""
+        return self.model.geom_bodyid[self.data.contact.geom[: self.data.ncon]]
+
     def _touches(self, body_a: set[int], body_b: set[int]) -> bool:
-        d, m = self.data, self.model
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            b1, b2 = m.geom_bodyid[contact.geom1], m.geom_bodyid[contact.geom2]
-            if (b1 in body_a and b2 in body_b) or (b2 in body_a and b1 in body_b):
-                return True
-        return False
+        bodies = self._contact_bodies()
+        in_a, in_b = np.isin(bodies, list(body_a)), np.isin(bodies, list(body_b))
+        return bool(np.any((in_a[:, 0] & in_b[:, 1]) | (in_a[:, 1] & in_b[:, 0])))
 
     def _robot_hits_table(self) -> bool:
-        d, m = self.data, self.model
-        for i in range(d.ncon):
-            contact = d.contact[i]
-            g1, g2 = contact.geom1, contact.geom2
-            other = g2 if g1 == self._table else g1 if g2 == self._table else -1
-            if other >= 0 and m.geom_bodyid[other] in self._robot_bodies and contact.dist < -TABLE_PENETRATION:
-                return True
-        return False
+        ncon = self.data.ncon
+        geoms = self.data.contact.geom[:ncon]
+        deep = self.data.contact.dist[:ncon] < -TABLE_PENETRATION
+        other = np.concatenate([geoms[deep & (geoms[:, 0] == self._table), 1], geoms[deep & (geoms[:, 1] == self._table), 0]])
+        return bool(self._is_robot_body[self.model.geom_bodyid[other]].any())
 
     def _kinematic_collision(self, arm_q: np.ndarray, width: float) -> bool:
         """Would the hand at ``arm_q`` with the fingers at ``width`` penetrate the table?"""
@@ -237,15 +235,16 @@ class GraspExecutor:
             return GraspOutcome(False, "collision", detail="the hand would penetrate the table at the grasp pose")
 
         rest_z = self.data.xpos[target_body][2]
-        others_start = {b: self.data.xpos[b].copy() for b in other_bodies}
+        others = np.asarray(other_bodies, dtype=int)
+        others_start = self.data.xpos[others, :2].copy()
         phases: list[str] = []
 
         def approach_watch() -> str | None:
             if self._robot_hits_table():
                 return "the hand hit the table"
-            for body, start in others_start.items():
-                if np.linalg.norm(self.data.xpos[body][:2] - start[:2]) > SHOVE_DISTANCE:
-                    return f"the hand shoved object body {self.model.body(body).name}"
+            shoved = np.flatnonzero(np.linalg.norm(self.data.xpos[others, :2] - others_start, axis=1) > SHOVE_DISTANCE)
+            if len(shoved):
+                return f"the hand shoved object body {self.model.body(int(others[shoved[0]])).name}"
             return None
 
         self.data.ctrl[self._gripper] = width

@@ -76,12 +76,18 @@ def box_corners_world(box: Box, origin: np.ndarray, rotation: np.ndarray) -> np.
 
 
 def columns_hit_box(
-    columns: np.ndarray, box_centre: np.ndarray, half_extents: np.ndarray, rotation: np.ndarray, table_height: float
+    columns: np.ndarray,
+    box_centre: np.ndarray,
+    half_extents: np.ndarray,
+    rotation: np.ndarray,
+    table_height: float,
+    axes: tuple[int, ...] = (0, 1, 2),
 ) -> np.ndarray:
     """Which vertical columns intersect oriented boxes (exact segment-vs-box slab test), batched over boxes.
 
     columns: (M, 3) column tops; each column runs straight down to ``table_height``.
     box_centre: (C, 3) or (3,) world; half_extents: (3,); rotation: (C, 3, 3) or (3, 3) world-from-box.
+    ``axes``: the box axes to test; leave out one along which the box is unbounded.
     Returns (C, M) bool, or (M,) for a single box.
     """
     single = np.ndim(box_centre) == 1
@@ -92,16 +98,17 @@ def columns_hit_box(
     direction = (table_height - columns[:, 2])[None, :, None] * rotations[:, 2][:, None, :]
     t_low = np.zeros(top.shape[:2])
     t_high = np.ones(top.shape[:2])
-    for axis in range(3):
+    for axis in axes:
         d = direction[..., axis]
         p = top[..., axis]
-        parallel = np.abs(d) < 1e-12
-        safe = np.where(parallel, 1.0, d)
-        t0 = (-half_extents[axis] - p) / safe
-        t1 = (half_extents[axis] - p) / safe
-        inside = np.abs(p) <= half_extents[axis]
-        t_low = np.maximum(t_low, np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t0, t1)))
-        t_high = np.minimum(t_high, np.where(parallel, np.inf, np.maximum(t0, t1)))
+        # A column parallel to this slab (d = 0) gets a tiny d instead: both crossings then land far
+        # outside [0, 1] on the side that keeps (|p| <= h) or rejects (|p| > h) it, as the exact
+        # parallel case would, without a second code path over the whole (C, M) array.
+        inverse = 1.0 / np.where(np.abs(d) < 1e-12, 1e-12, d)
+        t0 = (-half_extents[axis] - p) * inverse
+        t1 = (half_extents[axis] - p) * inverse
+        t_low = np.maximum(t_low, np.minimum(t0, t1))
+        t_high = np.minimum(t_high, np.maximum(t0, t1))
     hits = t_low <= t_high
     return hits[0] if single else hits
 

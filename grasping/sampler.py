@@ -272,7 +272,10 @@ class AntipodalGraspSampler:
         features = {name: np.zeros(len(tcp)) for name in ("needed", "shift", "antipodal", "spread", "overlap")}
         for chunk in np.array_split(np.arange(len(tcp)), max(1, len(tcp) // 256)):
             R = rotation[chunk]
-            hits = hand.columns_hit_box(columns, tcp[chunk] + R @ sweep_centre, sweep_half, R, self.table_height)
+            # The sweep is unbounded along the closing axis (y): only x and z can exclude a column.
+            hits = hand.columns_hit_box(
+                columns, tcp[chunk] + R @ sweep_centre, sweep_half, R, self.table_height, axes=(0, 2)
+            )
             x = columns @ R[:, :, 0].T - np.einsum("ci,ci->c", tcp[chunk], R[:, :, 0])  # (M, C)
             y = columns @ R[:, :, 1].T - np.einsum("ci,ci->c", tcp[chunk], R[:, :, 1])  # constant down a column
             x, y = x.T, y.T
