@@ -9,7 +9,9 @@ Figures (medians over repeated runs in one process):
 - ``raw_s``: the same episode's physics and rendering done by bare MuJoCo calls on the same
   compiled model — the episode's mj_step count replayed as one ``mj_step(nstep=...)`` call and its
   renders replayed with a bare ``mujoco.Renderer`` at the same sizes and modalities;
-- ``overhead_ratio`` = episode_s / raw_s; ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
+- ``overhead_ratio``: the median over episodes of episode time / its raw replay time, each pair
+  measured back to back (a shared machine's speed drifts; pairing keeps the drift out of the
+  ratio), with ``overhead_ratio_range`` (min, max); ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
   ``peak_rss_mb``.
 The counts come from wrapping ``mujoco.mj_step`` and ``CameraRenderer.render`` with counters
 during a second run of each measured episode (same seed, so the same work); ``episode_s`` times
@@ -27,11 +29,10 @@ import statistics
 import time
 from pathlib import Path
 
-# The env measured as hifics-bench workers run it: single-threaded BLAS (hifics_sim/bench/worker.py,
-# worker_environment), set before numpy loads. OPENBLAS_NUM_THREADS=2 python benchmarks/perf.py
-# measures numpy's default of one BLAS thread per core instead.
-for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_name, "1")
+# The env measured as hifics-bench workers run it: numpy's BLAS single-threaded (hifics_sim/bench/
+# worker.py, worker_environment), set before numpy loads; torch keeps its threads for predict_ms.
+# OPENBLAS_NUM_THREADS=2 python benchmarks/perf.py measures numpy's default (a thread per core).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # ruff: noqa: E402  (the imports below must follow the environment settings)
 import hifics_sim  # noqa: F401  (selects headless EGL before mujoco loads)
@@ -176,6 +177,7 @@ def main() -> None:
         raws.append(raw_replay(env.world.model, counter))
     episode_s = statistics.median(e["episode"] for e in episodes)
     raw_s = statistics.median(raws)
+    ratios = [e["episode"] / r for e, r in zip(episodes, raws, strict=True)]
 
     ik_times = []
     observe = env.world.model.key("observe").qpos.copy()
@@ -212,7 +214,8 @@ def main() -> None:
         "grasp_step_s": statistics.median(e["grasp"] for e in episodes),
         "episode_s": episode_s,
         "raw_s": raw_s,
-        "overhead_ratio": episode_s / raw_s,
+        "overhead_ratio": statistics.median(ratios),
+        "overhead_ratio_range": [min(ratios), max(ratios)],
         "episode_physics_steps": counter.steps,
         "episode_renders": sum(counter.renders.values()),
         "ik_solve_ms": 1000 * statistics.median(ik_times),

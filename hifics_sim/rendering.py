@@ -116,14 +116,14 @@ class CameraRenderer:
         # Visual geoms live in groups 0-2; collision hulls (group 3) and sites stay hidden.
         self._option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
         self._option.sitegroup[:] = [0, 0, 0, 0, 0, 0]
-        self._geom_object = geom_object_index(model)
+        self.set_geom_objects(geom_object_index(model))
 
     def set_geom_objects(self, geom_object: np.ndarray) -> None:
         """Per geom, the scene-object index that segmentation reports (-1: not an object)."""
         geom_object = np.asarray(geom_object, dtype=np.int32)
         if geom_object.shape != (self.model.ngeom,):
             raise ValueError(f"geom_object must have shape ({self.model.ngeom},), got {geom_object.shape}")
-        self._geom_object = geom_object
+        self._segmentation_table = np.append(geom_object, np.int32(-1))
 
     def intrinsics(self, camera: str) -> np.ndarray:
         return camera_intrinsics(self.width, self.height, float(self.model.camera(camera).fovy[0]))
@@ -143,11 +143,12 @@ class CameraRenderer:
         renderer = self._renderer
         renderer.update_scene(data, camera=camera_id, scene_option=self._option)
         rgb_image = depth_image = seg_image = None
+        # mujoco.Renderer.render returns a new array each call: no copies needed.
         if rgb:
-            rgb_image = renderer.render().copy()
+            rgb_image = renderer.render()
         if depth:
             renderer.enable_depth_rendering()
-            depth_image = renderer.render().astype(np.float32)
+            depth_image = renderer.render()
             renderer.disable_depth_rendering()
             far = self.model.vis.map.zfar * self.model.stat.extent
             depth_image[depth_image >= 0.999 * far] = 0.0
@@ -156,9 +157,9 @@ class CameraRenderer:
             ids = renderer.render()
             renderer.disable_segmentation_rendering()
             geom_ids, obj_types = ids[..., 0], ids[..., 1]
-            seg_image = np.full(geom_ids.shape, -1, dtype=np.int32)
             is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)  # int: enum compares per element
-            seg_image[is_geom] = self._geom_object[geom_ids[is_geom]]
+            # One gather through a table whose last entry (-1) serves every non-geom pixel.
+            seg_image = self._segmentation_table[np.where(is_geom, geom_ids, self.model.ngeom)]
         return CameraFrame(
             rgb=rgb_image,
             depth=depth_image,
