@@ -7,23 +7,25 @@ Every object gets the intrinsic attributes of its asset:
 - ``color``: ``asset.color``; ``shape``: ``asset.shape``.
 
 and, where meaningful, two relative attributes, each relative to the other instances of the
-same category only (the paper's distractors):
+same category only (the paper's distractors). Both split the instances into classes at clear
+gaps, so a value can be shared: with three apples, two can be "smaller" or "on the left", and
+"the smaller red apple" is then the shortest unique description, as in the paper.
 
 - ``size``: the volume proxy is the product of the asset's ``size_cm`` extents. With two or
-  more instances, an object is "smaller" if every other instance is at least
-  ``SIZE_RATIO`` times its volume, "larger" if it is at least ``SIZE_RATIO`` times every other
-  instance's volume; otherwise it has no size.
+  more instances sorted by volume, the split is the largest ratio between neighbours; if it is
+  at least ``SIZE_RATIO``, the instances below it are "smaller" and those above it "larger".
+  Otherwise no instance has a size.
 - ``position``: in the robot's frame as a person standing behind the robot sees it (+y is
-  left, larger x is back). With two or more instances: if every pair is at least
-  ``SEPARATION_M`` apart in y, the instances are ordered laterally, the extremes are "left"
-  and "right", and with exactly three the one between them is "middle". Otherwise, if every
-  pair is at least ``SEPARATION_M`` apart in x, the extremes are "front" (smallest x) and
-  "back" (largest x) and any instance between them gets none. Otherwise no instance has a
-  position. A single instance has neither size nor position.
+  left, larger x is back). With two or more instances sorted by y, every gap of at least
+  ``SEPARATION_M`` between neighbours splits them into lateral groups: the leftmost group is
+  "left", the rightmost "right", any group between them "middle". With no such gap, the same
+  is done along x: the front-most group is "front" (smallest x), the back-most "back", and
+  groups between them get none. With no gap along either axis no instance has a position.
+  A single instance has neither size nor position.
 
-All relative values but "middle" describe an extreme of the category, so they also hold
-relative to any subset of it that contains the object (e.g. the two apples among three fruit);
-``scenes.ladder`` relies on that.
+Every value but "middle" names one side of a split, so it also holds relative to any subset of
+the category that contains the object (e.g. the two apples among three fruit): each instance
+with another value lies on the other side. ``scenes.ladder`` relies on that.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy as np
 from assets.object_asset import ObjectAsset
 
 SIZE_RATIO = 1.3  # a size difference a person notices at a glance
-SEPARATION_M = 0.06  # centre offset that makes "left of" / "in front of" unambiguous
+SEPARATION_M = 0.10  # centre offset, more than an object's width (<= 7.6 cm across), for "left of" / "in front of"
 NOUN_KEYS: tuple[str, ...] = ("name", "category")  # a query names the object by exactly one of these
 MODIFIER_KEYS: tuple[str, ...] = ("color", "size", "position", "shape")
 # Relative values that do not describe an extreme of the category (see the module docstring).
@@ -69,33 +71,39 @@ def volume_proxy(asset: ObjectAsset) -> float:
 
 
 def _relative_sizes(volumes: np.ndarray) -> list[str | None]:
-    sizes: list[str | None] = []
-    for i, volume in enumerate(volumes):
-        others = np.delete(volumes, i)
-        if np.all(others >= SIZE_RATIO * volume):
-            sizes.append("smaller")
-        elif np.all(volume >= SIZE_RATIO * others):
-            sizes.append("larger")
-        else:
-            sizes.append(None)
+    order = np.argsort(volumes, kind="stable")
+    ratios = volumes[order[1:]] / volumes[order[:-1]]
+    split = int(np.argmax(ratios))
+    if ratios[split] < SIZE_RATIO:
+        return [None] * len(volumes)
+    sizes: list[str | None] = ["larger"] * len(volumes)
+    for index in order[: split + 1]:
+        sizes[index] = "smaller"
     return sizes
 
 
+def _groups_along(values: np.ndarray) -> list[list[int]]:
+    """Indices grouped by ascending ``values``, split wherever neighbours are ``SEPARATION_M`` apart."""
+    order = np.argsort(values, kind="stable")
+    groups = [[int(order[0])]]
+    for previous, index in zip(order[:-1], order[1:], strict=True):
+        if values[index] - values[previous] >= SEPARATION_M:
+            groups.append([])
+        groups[-1].append(int(index))
+    return groups
+
+
 def _relative_positions(xy: np.ndarray) -> list[str | None]:
-    count = len(xy)
-    positions: list[str | None] = [None] * count
-    if _all_pairs_apart(xy[:, 1]):
-        # Descending y: leftmost first as seen from behind the robot.
-        order = np.argsort(-xy[:, 1])
-        positions[order[0]], positions[order[-1]] = "left", "right"
-        if count == 3:
-            positions[order[1]] = "middle"
-    elif _all_pairs_apart(xy[:, 0]):
-        order = np.argsort(xy[:, 0])
-        positions[order[0]], positions[order[-1]] = "front", "back"
+    positions: list[str | None] = [None] * len(xy)
+    # Ascending -y: the leftmost group first, as seen from behind the robot.
+    lateral, depth = _groups_along(-xy[:, 1]), _groups_along(xy[:, 0])
+    if len(lateral) > 1:
+        groups, names = lateral, ["left", *["middle"] * (len(lateral) - 2), "right"]
+    elif len(depth) > 1:
+        groups, names = depth, ["front", *[None] * (len(depth) - 2), "back"]
+    else:
+        return positions
+    for group, name in zip(groups, names, strict=True):
+        for index in group:
+            positions[index] = name
     return positions
-
-
-def _all_pairs_apart(values: np.ndarray) -> bool:
-    gaps = np.abs(values[:, None] - values[None, :])
-    return bool(np.all(gaps[~np.eye(len(values), dtype=bool)] >= SEPARATION_M))

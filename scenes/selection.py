@@ -13,6 +13,8 @@ from scenes.ladder import minimal_query_attributes
 # At levels >= 2 the target shares its name with a distractor this often (when its category has
 # a name with several variants), so that the MRQ needs 2-4 attributes as in the paper.
 NAME_SHARING_PROBABILITY = 2 / 3
+# ... and when it does and the name has variants of one colour, the target has such a colour twin this often.
+COLOR_TWIN_PROBABILITY = 1 / 2
 _GROUP_DRAWS = 20
 
 
@@ -25,7 +27,8 @@ def choose_instances(
     The target's category is drawn uniformly unless given. Within a category the variants are
     chosen to differ pairwise in name, colour, shape or size (volume ratio >= ``SIZE_RATIO``)
     whenever the catalog allows. At levels >= 2, with probability ``NAME_SHARING_PROBABILITY``
-    at least one distractor shares the target's name (e.g. a red and a green apple). The target's
+    the distractors share the target's name, as many as its category has variants of that name
+(e.g. a red and a green apple, or three apples at level 3). The target's
     group is drawn so that the target has a unique description without its position whenever the
     catalog allows, so (names being category-specific) ``query_ladder`` cannot fail on it whatever
     the placement.
@@ -65,9 +68,17 @@ def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator)
     for _ in range(_GROUP_DRAWS):
         if share_name:
             same_name = [a for a in pool if a.name == shared_names[int(rng.integers(len(shared_names)))]]
-            group = [same_name[int(rng.integers(len(same_name)))]]
-            group += _pick_distinguishable(same_name, 1, rng, chosen=group)
-            group += _pick_distinguishable(pool, level - 2, rng, chosen=group)
+            # Colour twins (a large and a small red apple) make "the smaller red apple" necessary.
+            twins = [a for a in same_name if sum(b.color == a.color for b in same_name) >= 2]
+            if twins and rng.random() < COLOR_TWIN_PROBABILITY:
+                target = twins[int(rng.integers(len(twins)))]
+                group = [target, *_pick_distinguishable([a for a in twins if a.color == target.color], 1, rng, [target])]
+            else:
+                group = [same_name[int(rng.integers(len(same_name)))]]
+            # Every distractor the name allows shares it: among three apples, colour or size alone
+            # may not single one out, and "the larger red apple" is needed as in the paper.
+            group += _pick_distinguishable(same_name, level - len(group), rng, chosen=group)
+            group += _pick_distinguishable(pool, level - len(group), rng, chosen=group)
         else:
             group = _pick_distinguishable(pool, level, rng, chosen=[])
         # Coincident positions: assign_attributes gives no instance a position.

@@ -123,30 +123,69 @@ def check_ladder(scene: Scene) -> list | None:
     return ladder
 
 
+LATERAL_RANK = {"left": 0, "middle": 1, "right": 2}
+DEPTH_RANK = {"front": 0, "back": 2}
+SEPARATION = 0.10
+RATIO = 1.3
+
+
+def split_between(values: np.ndarray, a: float, b: float, gap: float) -> bool:
+    """Is there a gap of at least ``gap`` between sorted neighbours of ``values`` lying between a and b?"""
+    inside = np.sort(values[(values >= min(a, b)) & (values <= max(a, b))])
+    return bool(np.any(np.diff(inside) >= gap))
+
+
 def check_attribute_truth(scene: Scene, xy: np.ndarray) -> None:
-    """Every relative value says something true about the raw positions and sizes."""
+    """Every relative value says something true about the raw positions and sizes, and classes are
+    split exactly at the clear gaps (the documented semantics, checked pair by pair)."""
     for i, obj in enumerate(scene.objects):
         for key in ("category", "name", "color", "shape"):
             assert obj.attributes[key] == getattr(obj.asset, key)
-        others = [j for j, o in enumerate(scene.objects) if j != i and o.asset.category == obj.asset.category]
-        if not others:
+        if sum(o.asset.category == obj.asset.category for o in scene.objects) == 1:
             assert "position" not in obj.attributes and "size" not in obj.attributes
+    for category in {o.asset.category for o in scene.objects}:
+        members = [i for i, o in enumerate(scene.objects) if o.asset.category == category]
+        if len(members) < 2:
             continue
-        dy, dx = xy[i, 1] - xy[others, 1], xy[i, 0] - xy[others, 0]
-        position_holds = {
-            "left": np.all(dy >= 0.06),
-            "right": np.all(dy <= -0.06),
-            "middle": len(others) == 2 and np.all(np.abs(dy) >= 0.06) and dy[0] * dy[1] < 0,
-            "front": np.all(dx <= -0.06),
-            "back": np.all(dx >= 0.06),
-        }
-        volume = np.prod(obj.asset.size_cm)
-        other_volumes = np.array([np.prod(scene.objects[j].asset.size_cm) for j in others])
-        size_holds = {"smaller": np.all(other_volumes >= 1.3 * volume), "larger": np.all(volume >= 1.3 * other_volumes)}
-        if "position" in obj.attributes:
-            assert position_holds[obj.attributes["position"]], (obj.attributes, xy[i], xy[others])
-        if "size" in obj.attributes:
-            assert size_holds[obj.attributes["size"]], (obj.attributes, volume, other_volumes)
+        attrs = [scene.objects[i].attributes for i in members]
+        y, x = xy[members, 1], xy[members, 0]
+        volume = np.array([np.prod(scene.objects[i].asset.size_cm) for i in members])
+        lateral_split = split_between(y, y.min(), y.max(), SEPARATION)
+        depth_split = split_between(x, x.min(), x.max(), SEPARATION)
+        positions = [a.get("position") for a in attrs]
+        if lateral_split:
+            assert all(p in LATERAL_RANK for p in positions), positions
+            axis, rank, sign = y, LATERAL_RANK, -1.0  # left = larger y
+        elif depth_split:
+            assert all(p in DEPTH_RANK or p is None for p in positions), positions
+            axis, rank, sign = x, DEPTH_RANK, 1.0
+        else:
+            assert positions == [None] * len(members), positions
+            axis = None
+        for a, b in combinations(range(len(members)), 2):
+            if axis is not None:
+                pa, pb = positions[a], positions[b]
+                separated = split_between(axis, axis[a], axis[b], SEPARATION)
+                if pa == pb:
+                    assert not separated, (pa, axis[a], axis[b])
+                elif pa is not None and pb is not None:
+                    # The one ranked first (left / front) lies a clear gap before the other.
+                    first, second = (a, b) if rank[pa] < rank[pb] else (b, a)
+                    assert sign * (axis[second] - axis[first]) >= SEPARATION, (positions, axis)
+            sa, sb = attrs[a].get("size"), attrs[b].get("size")
+            assert (sa is None) == (sb is None)
+            if sa is not None and sa != sb:
+                small, large = (a, b) if sa == "smaller" else (b, a)
+                assert volume[large] >= RATIO * volume[small], (sa, sb, volume)
+        ratios = np.sort(volume)[1:] / np.sort(volume)[:-1]
+        if ratios.max() >= RATIO:
+            sizes = [a.get("size") for a in attrs]
+            assert set(sizes) == {"smaller", "larger"}
+            # the split is at the largest ratio between neighbours
+            threshold = np.sort(volume)[int(np.argmax(ratios))]
+            assert all((s == "smaller") == (v <= threshold) for s, v in zip(sizes, volume, strict=True))
+        else:
+            assert all("size" not in a for a in attrs)
 
 
 def ladder_or_none(scene: Scene):
@@ -180,6 +219,9 @@ def test_ladder_minimal_unique_and_stepwise(catalog, level):
         assert set(counts) == {1}
     else:
         assert sum(n for count, n in counts.items() if count >= 2) >= 0.5 * len(SEEDS)
+    if level == 3:
+        # "the larger red apple": shared colour and shared size class need both (measured: 42 of 500)
+        assert counts[3] >= 0.04 * len(SEEDS)
 
 
 @pytest.mark.parametrize("level", LEVELS)
@@ -246,12 +288,16 @@ def test_assign_attributes_positions_and_sizes(catalog):
     lateral = assign_attributes([small, large], np.array([[0.5, 0.10], [0.5, -0.10]]))
     assert (lateral[0]["position"], lateral[1]["position"]) == ("left", "right")
     assert (lateral[0]["size"], lateral[1]["size"]) == ("smaller", "larger")
-    depth = assign_attributes([small, small, small], np.array([[0.3, 0.0], [0.5, 0.02], [0.7, 0.04]]))
+    depth = assign_attributes([small, small, small], np.array([[0.3, 0.0], [0.45, 0.02], [0.6, 0.04]]))
     assert [d.get("position") for d in depth] == ["front", None, "back"]
     assert all("size" not in d for d in depth)
     three = assign_attributes([small, large, small], np.array([[0.5, 0.0], [0.5, 0.2], [0.5, -0.2]]))
     assert [d["position"] for d in three] == ["middle", "left", "right"]
-    close = assign_attributes([small, large], np.array([[0.50, 0.0], [0.53, 0.03]]))
+    # Classes, not ranks: two fruit side by side on the left are both "left", both small ones "smaller".
+    shared = assign_attributes([small, small, large], np.array([[0.4, 0.20], [0.55, 0.16], [0.5, -0.2]]))
+    assert [d["position"] for d in shared] == ["left", "left", "right"]
+    assert [d["size"] for d in shared] == ["smaller", "smaller", "larger"]
+    close = assign_attributes([small, large], np.array([[0.50, 0.0], [0.58, 0.08]]))
     assert all("position" not in d for d in close)
     single = assign_attributes([small], np.array([[0.5, 0.0]]))
     assert set(single[0]) == {"category", "name", "color", "shape"}
