@@ -81,6 +81,7 @@ class TabletopWorld:
         camera = self.config.camera
         self.renderer = CameraRenderer(model, camera.width, camera.height)
         self._visibility_renderer: CameraRenderer | None = None
+        self._framing_renderer: CameraRenderer | None = None
         self._park_all()
 
     # -- layout -------------------------------------------------------------------------------
@@ -228,11 +229,46 @@ class TabletopWorld:
         mujoco.mj_forward(self.model, self.data)
         return fractions
 
+    def in_frame_fraction(self, index: int) -> float:
+        """How much of active object ``index`` the ``observe`` image holds: its pixels in the frame /
+        its pixels in an unbounded image (a tall bottle near the workspace edge leans out of the
+        picture in perspective).
+
+        One render of the object alone through the wrist camera widened to twice the frame in each
+        direction at the same focal length (low resolution), whose central part is exactly the frame.
+        """
+        if not 0 <= index < len(self.active):
+            raise ValueError(f"index must be in [0, {len(self.active)}), got {index}")
+        if self._framing_renderer is None:
+            self._framing_renderer = CameraRenderer(self.model, 2 * VISIBILITY_IMAGE[0], 2 * VISIBILITY_IMAGE[1])
+        renderer = self._framing_renderer
+        renderer.set_geom_objects(self.scene_index_of_geoms())
+        camera = self.model.camera(WRIST_CAMERA).id
+        fovy = float(self.model.cam_fovy[camera])
+        saved_qpos = self.data.qpos.copy()
+        for j, a in enumerate(self._qpos_adr[self.active]):
+            if j != index:
+                self.data.qpos[a + 2] = PARK_Z
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        self.model.cam_fovy[camera] = 2 * np.rad2deg(np.arctan(2 * np.tan(np.deg2rad(fovy) / 2)))
+        try:
+            alone = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation == index
+        finally:
+            self.model.cam_fovy[camera] = fovy
+            self.data.qpos[:] = saved_qpos
+            mujoco.mj_forward(self.model, self.data)
+        width, height = VISIBILITY_IMAGE
+        total = int(alone.sum())
+        framed = int(alone[height // 2 : height // 2 + height, width // 2 : width // 2 + width].sum())
+        return framed / total if total else 0.0
+
     def arm_qpos(self) -> np.ndarray:
         return self.data.qpos[self._arm_qpos_adr].copy()
 
     def close(self) -> None:
         self.renderer.close()
-        if self._visibility_renderer is not None:
-            self._visibility_renderer.close()
-            self._visibility_renderer = None
+        for renderer in (self._visibility_renderer, self._framing_renderer):
+            if renderer is not None:
+                renderer.close()
+        self._visibility_renderer = self._framing_renderer = None

@@ -19,6 +19,7 @@ LEVELS = (1, 2, 3)
 MAX_ATTEMPTS = 25
 MIN_TARGET_VISIBLE = 0.5  # the issue's requirement: the target at least half unoccluded
 MIN_OBJECT_VISIBLE = 0.25  # every object clearly visible, so distractors are real distractors
+MIN_TARGET_IN_FRAME = 0.95  # the target (nearly) whole in the picture, not cut by the image border
 
 
 class SettledLayoutLike(Protocol):
@@ -39,6 +40,8 @@ class SceneWorld(Protocol):
     def settle_layout(
         self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray
     ) -> SettledLayoutLike: ...
+
+    def in_frame_fraction(self, index: int) -> float: ...
 
 
 class SceneSamplingError(RuntimeError):
@@ -69,7 +72,8 @@ def sample_scene(
     """A settled level-``level`` scene for ``seed``: ``level`` instances of each category.
 
     Deterministic: the same (level, seed, target_category) gives the same scene. Layouts that do
-    not settle, leave the target less than half visible from ``observe``, or admit no unique
+    not settle, leave the target less than half visible from ``observe`` or cut by the image
+border (less than ``MIN_TARGET_IN_FRAME`` of it in the frame), or admit no unique
     referring query are redrawn from the same seeded stream. On return ``world`` holds the
     settled scene.
     """
@@ -89,6 +93,8 @@ def sample_scene(
         layout = world.settle_layout(instances, xy, quaternions)
         visible = layout.visible_fraction
         if not layout.stable or visible[target] < MIN_TARGET_VISIBLE or visible.min() < MIN_OBJECT_VISIBLE:
+            continue
+        if world.in_frame_fraction(target) < MIN_TARGET_IN_FRAME:
             continue
         attributes = assign_attributes(instances, layout.positions[:, :2])
         objects = [

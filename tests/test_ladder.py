@@ -138,7 +138,7 @@ def split_between(values: np.ndarray, a: float, b: float, gap: float) -> bool:
 def check_attribute_truth(scene: Scene, xy: np.ndarray) -> None:
     """Every relative value says something true about the raw positions and sizes, and classes are
     split exactly at the clear gaps (the documented semantics, checked pair by pair)."""
-    for i, obj in enumerate(scene.objects):
+    for obj in scene.objects:
         for key in ("category", "name", "color", "shape"):
             assert obj.attributes[key] == getattr(obj.asset, key)
         if sum(o.asset.category == obj.asset.category for o in scene.objects) == 1:
