@@ -21,11 +21,13 @@ def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.nd
     image = outline_mask(rgb, target_mask, color=(0, 255, 0))
     target = scene.objects[scene.target]
     image = label(image, f"level {scene.level}  seed {scene.seed}  target: {target.asset.variant}")
-    lines = [f"A={q.count}  SA if grounded here: {100 - 25 * (q.count - scene.ladder[0].count)}   {q.text}"
-             for q in scene.ladder or []]
+    characters = image.shape[1] // 9  # what fits across the panel
+    lines = []
+    for q in scene.ladder or []:
+        step = f"A={q.count}  SA if grounded here: {100 - 25 * (q.count - scene.ladder[0].count)}   {q.text}"
+        lines += textwrap.wrap(step, width=characters, subsequent_indent="        ")
     attributes = textwrap.wrap(
-        "target attributes: " + ", ".join(f"{k}={v}" for k, v in target.attributes.items()),
-        width=image.shape[1] // 9,
+        "target attributes: " + ", ".join(f"{k}={v}" for k, v in target.attributes.items()), width=characters
     )
     return np.concatenate([image, text_panel([*attributes, *lines], image.shape[1])], axis=0)
 
