@@ -40,7 +40,7 @@ SIZE_RATIO = 1.3  # a size difference a person notices at a glance
 SEPARATION_M = 0.10  # centre offset, more than an object's width (<= 7.6 cm across), for "left of" / "in front of"
 NOUN_KEYS: tuple[str, ...] = ("name", "category")  # a query names the object by exactly one of these
 MODIFIER_KEYS: tuple[str, ...] = ("color", "size", "position", "shape")
-# Relative values that do not describe an extreme of the category (see the module docstring).
+# Relative values that name no side of a split, so need not hold within a subset (module docstring).
 NON_EXTREME_VALUES = frozenset({"middle"})
 
 

@@ -15,8 +15,8 @@ fixed preference order wins:
 
 A modifier is usable with a noun only if its value holds relative to the objects the noun
 refers to. Relative values are computed among all same-category instances; every value but
-"middle" describes an extreme of the category and so holds within any subset, while "the apple
-in the middle" would mislead when only two of three fruit are apples. So "middle" is used only
+"middle" names one side of a split of the category and so holds within any subset, while "the
+apple in the middle" would mislead when only two of three fruit are apples. So "middle" is used only
 with a noun that refers to every instance of the target's category.
 
 The ladder starts with the MRQ; each next query keeps its noun and adds the next usable
