@@ -2,7 +2,7 @@
 # Rebuild the offline default grounders (`hifics-sim`, and the CLIP used by `clip-zeroshot`/`hybrid`)
 # from scratch on a CPU machine. Every step resumes where it stopped when rerun.
 set -euo pipefail
-DATA="${1:-data/hifics_v1}"
+DATA="${1:-data/hifics_v2}"
 RUNS="${2:-runs}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 resume_if() { [[ -f "$1" ]] && echo --resume || true; }
@@ -21,16 +21,18 @@ save_file({k: v.half().contiguous() for k, v in weights.items()}, sys.argv[2], m
 PY
 python -c "import json; from grounding.pretrain_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip_config.json"
 
-# 3. The HiFi-CS decoder on the frozen backbone: FiLM before every block (shipped) and before the first
-#    block only (the ablation), same data, steps and seed. One shared feature cache.
+# 3. The HiFi-CS decoder on the frozen backbone, FiLM before every block: the shipped model. One feature
+#    cache serves every decoder run.
 common=(--data "$DATA" --cache "$RUNS/cache/train" --complex-upsample --arch hifics-sim-clip
         --model-config "$RUNS/clip_config.json" --pretrained "$RUNS/clip/clip.safetensors"
         --extract-layers 0,1,2,3 --input-size 320 --reduce-dim 64 --ff-dim 256 --batch-size 16 --lr 1e-3
         --warmup 40 --save-every 100 --include-backbone --half)
-hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 800 --eval-splits test \
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 3000 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_every/train_state.pt")
-hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_first" --film first --steps 800 --eval-splits test \
-  $(resume_if "$RUNS/decoder_first/train_state.pt")
-# 4. The shipped model continues the hierarchical run to 1600 steps.
-hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 1600 --eval-splits val,test --resume
 cp "$RUNS/decoder_every/hifics.safetensors" "$HERE/hifics-sim.safetensors"
+
+# 4. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_every" --film every --steps 800 --eval-splits test \
+  $(resume_if "$RUNS/ablation_every/train_state.pt")
+hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_first" --film first --steps 800 --eval-splits test \
+  $(resume_if "$RUNS/ablation_first/train_state.pt")
