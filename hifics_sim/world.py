@@ -206,6 +206,22 @@ class TabletopWorld:
         self.renderer.set_geom_objects(self.scene_index_of_geoms())
         return self.renderer.render(self.data, WRIST_CAMERA, rgb=rgb, depth=depth, segmentation=segmentation)
 
+    def _render_alone(self, renderer: CameraRenderer, index: int) -> np.ndarray:
+        """Wrist-camera mask of active object ``index`` with every other active object parked.
+
+        Leaves ``data`` in its pose-only state; callers restore it with ``mj_forward`` once done.
+        """
+        saved_qpos = self.data.qpos.copy()
+        for j, address in enumerate(self._qpos_adr[self.active]):
+            if j != index:
+                self.data.qpos[address + 2] = PARK_Z
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+        try:
+            return renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation == index
+        finally:
+            self.data.qpos[:] = saved_qpos
+
     def visible_fractions(self) -> np.ndarray:
         """Per active object: visible pixels / pixels it covers when rendered alone (low resolution)."""
         if self._visibility_renderer is None:
@@ -214,17 +230,8 @@ class TabletopWorld:
         renderer.set_geom_objects(self.scene_index_of_geoms())
         together = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
         fractions = np.zeros(len(self.active))
-        saved_qpos = self.data.qpos.copy()
-        adr = self._qpos_adr[self.active]
         for k in range(len(self.active)):
-            for j, a in enumerate(adr):
-                if j != k:
-                    self.data.qpos[a + 2] = PARK_Z
-            mujoco.mj_kinematics(self.model, self.data)
-            mujoco.mj_camlight(self.model, self.data)
-            alone = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
-            self.data.qpos[:] = saved_qpos
-            total = int((alone == k).sum())
+            total = int(self._render_alone(renderer, k).sum())
             fractions[k] = (together == k).sum() / total if total else 0.0
         mujoco.mj_forward(self.model, self.data)
         return fractions
@@ -245,18 +252,11 @@ class TabletopWorld:
         renderer.set_geom_objects(self.scene_index_of_geoms())
         camera = self.model.camera(WRIST_CAMERA).id
         fovy = float(self.model.cam_fovy[camera])
-        saved_qpos = self.data.qpos.copy()
-        for j, a in enumerate(self._qpos_adr[self.active]):
-            if j != index:
-                self.data.qpos[a + 2] = PARK_Z
-        mujoco.mj_kinematics(self.model, self.data)
-        mujoco.mj_camlight(self.model, self.data)
         self.model.cam_fovy[camera] = 2 * np.rad2deg(np.arctan(2 * np.tan(np.deg2rad(fovy) / 2)))
         try:
-            alone = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation == index
+            alone = self._render_alone(renderer, index)
         finally:
             self.model.cam_fovy[camera] = fovy
-            self.data.qpos[:] = saved_qpos
             mujoco.mj_forward(self.model, self.data)
         width, height = VISIBILITY_IMAGE
         total = int(alone.sum())
