@@ -1,16 +1,17 @@
 """A disk cache of the frozen backbone's outputs, so the decoder trains without re-running CLIP.
 
 The backbone is frozen and training uses no image augmentation, so each image's activations (the
-extract_layers blocks, float16) are computed once per unique image file and each text embedding once
-per unique text; the targets (masks resized to the model input, soft values 0..255) are stored
-beside them. A cache directory holds::
+extract_layers blocks, float16) and its model input (for image-guided decoders) are computed once per
+unique image file, each text embedding once per unique text, and each target (the mask resized to the
+model input, soft values 0..255) once per unique mask file. A cache directory holds::
 
-    images.npy (N_images, K, 1 + N, W) float16    texts.npy (N_texts, C) float32
-    masks.npy  (N_records, S, S) uint8            index.npz image_of, text_of (N_records,)
-    meta.json  written last; names the backbone fingerprint and the split file's digest
+    images.npy (N_images, K, 1 + N, W) float16    inputs.npy (N_images, 3, S, S) float16
+    texts.npy  (N_texts, C) float32               masks.npy  (N_masks, S, S) uint8
+    index.npz  image_of, text_of, mask_of (N_records,)
+    meta.json  written last; names the cache format, the backbone fingerprint and the split file's digest
 
-and is reused only when both match, rebuilt otherwise. Size: K * (1 + N) * W * 2 bytes per image, e.g.
-3.7 MB for ViT-B/16 at 352 px with K = 5, 0.6 MB for a 256-wide ViT at 224 px.
+and is reused only when all three match, rebuilt otherwise. Size per image: K * (1 + N) * W * 2 bytes of
+activations, e.g. 3.7 MB for ViT-B/16 at 352 px with K = 5, plus 6 * S * S bytes of input.
 """
 
 from __future__ import annotations
@@ -29,27 +30,47 @@ from tqdm import tqdm
 from grounding.dataset import load_mask, load_rgb, read_split
 from grounding.hifics import HiFiCS
 
+CACHE_FORMAT = 2  # 2: model inputs cached, masks stored once per mask file
+
+
+@dataclass(frozen=True)
+class DecoderBatch:
+    """One training batch: what ``HiFiCS.decode`` takes, and the targets of its logits."""
+
+    activations: torch.Tensor  # (B, K, 1 + N, W) float32
+    inputs: torch.Tensor  # (B, 3, S, S) normalised model input
+    texts: torch.Tensor  # (B, C) text embeddings
+    targets: torch.Tensor  # (B, 1, S, S) in [0, 1]
+
 
 @dataclass(frozen=True)
 class FeatureCache:
     """Cached inputs and targets of one split; ``batch`` assembles decoder inputs for record indices."""
 
     images: np.ndarray  # (N_images, K, 1 + N, W) float16, memory-mapped
+    inputs: np.ndarray  # (N_images, 3, S, S) float16 model inputs, memory-mapped
     texts: np.ndarray  # (N_texts, C) float32
-    masks: np.ndarray  # (N_records, S, S) uint8, memory-mapped
-    image_of: np.ndarray  # (N_records,) index into images
+    masks: np.ndarray  # (N_masks, S, S) uint8, memory-mapped
+    image_of: np.ndarray  # (N_records,) index into images and inputs
     text_of: np.ndarray  # (N_records,) index into texts
+    mask_of: np.ndarray  # (N_records,) index into masks
 
     def __len__(self) -> int:
         return len(self.image_of)
 
-    def batch(self, indices: np.ndarray, device: str | torch.device = "cpu") -> tuple[torch.Tensor, ...]:
-        """(activations float32, text embeddings, targets in [0, 1] of shape (B, 1, S, S)) for records."""
+    def batch(self, indices: np.ndarray, device: str | torch.device = "cpu") -> DecoderBatch:
+        """The decoder's inputs and targets for the records at ``indices``."""
         indices = np.asarray(indices)
-        activations = torch.from_numpy(np.ascontiguousarray(self.images[self.image_of[indices]])).float()
-        texts = torch.from_numpy(np.ascontiguousarray(self.texts[self.text_of[indices]]))
-        targets = torch.from_numpy(np.ascontiguousarray(self.masks[indices])).float().div_(255.0)[:, None]
-        return activations.to(device), texts.to(device), targets.to(device)
+
+        def rows(array: np.ndarray, of: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(np.ascontiguousarray(array[of[indices]])).to(device)
+
+        return DecoderBatch(
+            activations=rows(self.images, self.image_of).float(),
+            inputs=rows(self.inputs, self.image_of).float(),
+            texts=rows(self.texts, self.text_of),
+            targets=rows(self.masks, self.mask_of).float().div_(255.0)[:, None],
+        )
 
 
 def _split_digest(data_dir: Path, split: str) -> str:
@@ -73,15 +94,21 @@ def load_feature_cache(cache_dir: str | Path, fingerprint: str, split_digest: st
     if not meta_path.is_file():
         return None
     meta = json.loads(meta_path.read_text())
-    if meta.get("fingerprint") != fingerprint or meta.get("split_digest") != split_digest:
+    if (meta.get("format"), meta.get("fingerprint"), meta.get("split_digest")) != (
+        CACHE_FORMAT,
+        fingerprint,
+        split_digest,
+    ):
         return None
     index = np.load(cache_dir / "index.npz")
     return FeatureCache(
         images=np.load(cache_dir / "images.npy", mmap_mode="r"),
+        inputs=np.load(cache_dir / "inputs.npy", mmap_mode="r"),
         texts=np.load(cache_dir / "texts.npy"),
         masks=np.load(cache_dir / "masks.npy", mmap_mode="r"),
         image_of=index["image_of"],
         text_of=index["text_of"],
+        mask_of=index["mask_of"],
     )
 
 
@@ -107,8 +134,16 @@ def build_feature_cache(
     cache_dir.mkdir(parents=True)
     image_paths = list(dict.fromkeys(r.rgb_path for r in records))
     texts = list(dict.fromkeys(r.text for r in records))
+    mask_paths = list(dict.fromkeys(r.mask_path for r in records))
     image_row = {p: i for i, p in enumerate(image_paths)}
     text_row = {t: i for i, t in enumerate(texts)}
+    mask_row = {p: i for i, p in enumerate(mask_paths)}
+    image_of_mask: dict[str, str] = {}
+    for record in records:
+        if image_of_mask.setdefault(record.mask_path, record.rgb_path) != record.rgb_path:
+            raise ValueError(
+                f"{record.mask_path} is the mask of two images: {image_of_mask[record.mask_path]}, {record.rgb_path}"
+            )
     image_shapes: dict[str, tuple[int, int]] = {}
 
     size = model.config.input_size
@@ -116,38 +151,46 @@ def build_feature_cache(
     width = model.clip.visual.transformer.width
     shape = (len(image_paths), len(model.config.extract_layers), tokens, width)
     images = np.lib.format.open_memmap(cache_dir / "images.npy", mode="w+", dtype=np.float16, shape=shape)
+    inputs = np.lib.format.open_memmap(
+        cache_dir / "inputs.npy", mode="w+", dtype=np.float16, shape=(len(image_paths), 3, size, size)
+    )
     masks = np.lib.format.open_memmap(
-        cache_dir / "masks.npy", mode="w+", dtype=np.uint8, shape=(len(records), size, size)
+        cache_dir / "masks.npy", mode="w+", dtype=np.uint8, shape=(len(mask_paths), size, size)
     )
     model.eval()
-    bar = tqdm(total=len(image_paths) + len(records), desc=f"caching {split} features", disable=not progress)
+    bar = tqdm(total=len(image_paths) + len(mask_paths), desc=f"caching {split} features", disable=not progress)
     for start in range(0, len(image_paths), batch_size):
         chunk = image_paths[start : start + batch_size]
         rgbs = [load_rgb(data_dir / p) for p in chunk]
         image_shapes.update((p, rgb.shape[:2]) for p, rgb in zip(chunk, rgbs, strict=True))
-        images[start : start + len(chunk)] = model.encode_image(model.preprocess(rgbs)).cpu().numpy().astype(np.float16)
+        model_input = model.preprocess(rgbs)
+        inputs[start : start + len(chunk)] = model_input.cpu().numpy().astype(np.float16)
+        images[start : start + len(chunk)] = model.encode_image(model_input).cpu().numpy().astype(np.float16)
         bar.update(len(chunk))
-    for start in range(0, len(records), batch_size):
-        chunk = range(start, min(start + batch_size, len(records)))
-        chunk_masks = [load_mask(data_dir / records[i].mask_path) for i in chunk]
-        for i, mask in zip(chunk, chunk_masks, strict=True):
-            if mask.shape != image_shapes[records[i].rgb_path]:
-                raise ValueError(f"{records[i].mask_path}: mask shape {mask.shape} differs from its image's")
-        masks[start : chunk.stop] = _resize_masks(chunk_masks, size)
+    for start in range(0, len(mask_paths), batch_size):
+        chunk = mask_paths[start : start + batch_size]
+        chunk_masks = [load_mask(data_dir / p) for p in chunk]
+        for path, mask in zip(chunk, chunk_masks, strict=True):
+            if mask.shape != image_shapes[image_of_mask[path]]:
+                raise ValueError(f"{path}: mask shape {mask.shape} differs from its image's")
+        masks[start : start + len(chunk)] = _resize_masks(chunk_masks, size)
         bar.update(len(chunk))
     bar.close()
     text_features = np.concatenate(
         [model.encode_text(texts[s : s + 64]).cpu().numpy() for s in range(0, len(texts), 64)]
     ).astype(np.float32)
     images.flush()
+    inputs.flush()
     masks.flush()
     np.save(cache_dir / "texts.npy", text_features)
     np.savez(
         cache_dir / "index.npz",
         image_of=np.array([image_row[r.rgb_path] for r in records], dtype=np.int64),
         text_of=np.array([text_row[r.text] for r in records], dtype=np.int64),
+        mask_of=np.array([mask_row[r.mask_path] for r in records], dtype=np.int64),
     )
     meta = {
+        "format": CACHE_FORMAT,
         "fingerprint": fingerprint,
         "split_digest": split_digest,
         "arch": model.config.arch,
@@ -156,7 +199,8 @@ def build_feature_cache(
         "n_records": len(records),
         "n_images": len(image_paths),
         "n_texts": len(texts),
+        "n_masks": len(mask_paths),
     }
     (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
-    del images, masks
+    del images, inputs, masks
     return load_feature_cache(cache_dir, fingerprint, split_digest)

@@ -10,11 +10,16 @@ D channels, taken deepest first,
 where alpha_i, beta_i are linear maps of the text embedding Q and T_i is the i-th decoder transformer
 block; the output T_K(D_K) loses its class token, is laid out on the patch grid and a transposed
 convolution (kernel = stride = patch size) brings it to the input resolution as one logit per pixel.
+
+Two finer upsamplers are options: CLIPSeg's two-stage transposed convolution (``complex_upsample``), and
+on top of its first stage ``image_guided``, which takes mask edges from the input image itself
+(``ImageGuidedRefinement``): the patch grid fixes *which* object, the pixels fix *where its edge is*.
 """
 
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -29,6 +34,40 @@ class FiLM(nn.Module):
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         # x: (B, L, D) tokens, cond: (B, C) text embedding, broadcast over the tokens.
         return self.alpha(cond)[:, None, :] * x + self.beta(cond)[:, None, :]
+
+
+class ImageGuidedRefinement(nn.Module):
+    """Full-resolution logits from quarter-resolution decoder features and the normalised input image.
+
+    A two-level image encoder (half and quarter resolution, ``width`` and 2 * ``width`` channels) is
+    fused with the decoder features at quarter resolution, upsampled, fused again at half resolution,
+    and the half-resolution logit is bilinearly upsampled to the input size. Text enters only through
+    the decoder features, so the refinement can move an edge but not choose an object.
+    """
+
+    def __init__(self, feature_dim: int, width: int = 16):
+        super().__init__()
+        self.image_half = nn.Sequential(
+            nn.Conv2d(3, width, 3, stride=2, padding=1), nn.ReLU(), nn.Conv2d(width, width, 3, padding=1), nn.ReLU()
+        )
+        self.image_quarter = nn.Sequential(nn.Conv2d(width, 2 * width, 3, stride=2, padding=1), nn.ReLU())
+        self.fuse_quarter = nn.Sequential(nn.Conv2d(feature_dim + 2 * width, feature_dim, 3, padding=1), nn.ReLU())
+        self.fuse_half = nn.Sequential(
+            nn.Conv2d(feature_dim + width, width, 3, padding=1), nn.ReLU(), nn.Conv2d(width, 1, 3, padding=1)
+        )
+
+    def forward(self, features: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
+        """Logits (B, 1, S, S) from features (B, F, S/4, S/4) and image (B, 3, S, S)."""
+        half = self.image_half(image)
+        quarter = self.image_quarter(half)
+        if quarter.shape[2:] != features.shape[2:]:
+            raise ValueError(
+                f"image {tuple(image.shape)} does not match the decoder's {tuple(features.shape[2:])} quarter grid"
+            )
+        x = self.fuse_quarter(torch.cat([features, quarter], dim=1))
+        x = F.interpolate(x, size=half.shape[2:], mode="bilinear", align_corners=False)
+        logits = self.fuse_half(torch.cat([x, half], dim=1))
+        return F.interpolate(logits, size=image.shape[2:], mode="bilinear", align_corners=False)
 
 
 class HiFiCSDecoder(nn.Module):
@@ -46,8 +85,11 @@ class HiFiCSDecoder(nn.Module):
         dropout: float = 0.1,
         film_all_blocks: bool = True,
         complex_upsample: bool = False,
+        image_guided: bool = False,
     ):
         super().__init__()
+        if image_guided and not complex_upsample:
+            raise ValueError("image_guided refines the first stage of complex_upsample: set complex_upsample too")
         for name, value in (
             ("vision_width", vision_width),
             ("text_dim", text_dim),
@@ -79,21 +121,34 @@ class HiFiCSDecoder(nn.Module):
             if patch_size % 4:
                 raise ValueError(f"complex_upsample needs a patch size divisible by 4, got {patch_size}")
             first = patch_size // 4
-            self.upsample = nn.Sequential(
+            stages = [
                 nn.Conv2d(reduce_dim, reduce_dim, 3, padding=1),
                 nn.ReLU(),
                 nn.ConvTranspose2d(reduce_dim, reduce_dim // 2, first, stride=first),
                 nn.ReLU(),
-                nn.ConvTranspose2d(reduce_dim // 2, 1, 4, stride=4),
-            )
+            ]
+            if not image_guided:
+                stages.append(nn.ConvTranspose2d(reduce_dim // 2, 1, 4, stride=4))
+            self.upsample = nn.Sequential(*stages)
         else:
             self.upsample = nn.ConvTranspose2d(reduce_dim, 1, patch_size, stride=patch_size)
+        self.refine = ImageGuidedRefinement(reduce_dim // 2) if image_guided else None
 
-    def forward(self, activations: torch.Tensor, text: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
+    def forward(
+        self,
+        activations: torch.Tensor,
+        text: torch.Tensor,
+        grid: tuple[int, int],
+        image: torch.Tensor | None = None,
+    ) -> torch.Tensor:
         """Logits (B, 1, grid_h * patch, grid_w * patch) from activations (B, K, 1 + grid_h * grid_w, W).
 
         ``activations[:, k]`` is the k-th extracted vision block in network order (shallow to deep).
+        ``image`` is the normalised model input (B, 3, S, S); only the image-guided decoder needs it.
         """
+        if (self.refine is not None) != (image is not None):
+            need = "needs the model input image" if self.refine is not None else "takes no image"
+            raise ValueError(f"this decoder {need} (image_guided={self.refine is not None})")
         num_layers = len(self.blocks)
         batch, k, tokens, _ = activations.shape
         if k != num_layers or tokens != 1 + grid[0] * grid[1]:
@@ -110,4 +165,8 @@ class HiFiCSDecoder(nn.Module):
                 x = self.films[i](x, text)
             x = block(x)
         patches = x[:, 1:].transpose(1, 2).reshape(batch, -1, grid[0], grid[1])
-        return self.upsample(patches)
+        if self.refine is None:
+            return self.upsample(patches)
+        if image.shape[0] != batch:
+            raise ValueError(f"image must have one picture per activation ({batch}), got {tuple(image.shape)}")
+        return self.refine(self.upsample(patches), image)

@@ -54,6 +54,7 @@ class HiFiCSConfig:
     std: tuple[float, float, float]
     film_all_blocks: bool = True  # False: the ablation with FiLM before the first block only
     complex_upsample: bool = False  # CLIPSeg's two-stage transposed convolution instead of one
+    image_guided: bool = False  # refine complex_upsample's first stage with the input image's pixels
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -65,6 +66,7 @@ class HiFiCSConfig:
         # checkpoints written before these options existed
         data.setdefault("film_all_blocks", True)
         data.setdefault("complex_upsample", False)
+        data.setdefault("image_guided", False)
         if set(data) != expected:
             raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
         for key in ("extract_layers", "mean", "std"):
@@ -174,6 +176,7 @@ class HiFiCS(nn.Module):
             dropout=config.dropout,
             film_all_blocks=config.film_all_blocks,
             complex_upsample=config.complex_upsample,
+            image_guided=config.image_guided,
         )
         self.register_buffer("mean", torch.tensor(config.mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(config.std).view(1, 3, 1, 1), persistent=False)
@@ -195,6 +198,7 @@ class HiFiCS(nn.Module):
         device: str = "cpu",
         film_all_blocks: bool = True,
         complex_upsample: bool = False,
+        image_guided: bool = False,
     ) -> HiFiCS:
         """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
 
@@ -227,6 +231,7 @@ class HiFiCS(nn.Module):
                 std=tuple(float(v) for v in preprocess["std"]),
                 film_all_blocks=film_all_blocks,
                 complex_upsample=complex_upsample,
+                image_guided=image_guided,
             )
             model = cls(clip_model, open_clip.get_tokenizer(arch), config)
         return model.to(device)
@@ -279,12 +284,19 @@ class HiFiCS(nn.Module):
             check_query(text, f"texts[{i}]")
         return self.clip.encode_text(self.tokenizer(list(texts)).to(self.device)).float()
 
-    def decode(self, activations: torch.Tensor, text: torch.Tensor) -> torch.Tensor:
-        """Logits (B, 1, S, S) from ``encode_image`` activations and ``encode_text`` embeddings."""
-        return self.decoder(activations.float(), text.float(), self.grid)
+    def decode(self, activations: torch.Tensor, text: torch.Tensor, images: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits (B, 1, S, S) from ``encode_image`` activations and ``encode_text`` embeddings.
+
+        ``images`` (the ``preprocess`` output the activations came from) is needed by, and only used
+        by, an ``image_guided`` decoder.
+        """
+        if self.config.image_guided and images is None:
+            raise ValueError("this model's decoder is image_guided: pass the preprocessed images to decode")
+        guide = images.float() if self.config.image_guided else None
+        return self.decoder(activations.float(), text.float(), self.grid, guide)
 
     def forward(self, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
-        return self.decode(self.encode_image(images), self.encode_text(texts))
+        return self.decode(self.encode_image(images), self.encode_text(texts), images)
 
     def backbone_fingerprint(self) -> str:
         """A digest of the frozen backbone's weights and of what is extracted (keys feature caches)."""
@@ -452,4 +464,3 @@ def load_sim_grounder(
             "(hifics-sim export-dataset, pretrain-clip, train-grounder --include-backbone --half)"
         )
     return HiFiCSGrounder(HiFiCS.load(path), threshold, num_threads)
-

@@ -101,8 +101,9 @@ def train_decoder(
             for group in optimizer.param_groups:
                 group["lr"] = lr
             indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
-            activations, texts, targets = cache.batch(indices, model.device)
-            loss = F.binary_cross_entropy_with_logits(model.decode(activations, texts), targets)
+            batch = cache.batch(indices, model.device)
+            logits = model.decode(batch.activations, batch.texts, batch.inputs)
+            loss = F.binary_cross_entropy_with_logits(logits, batch.targets)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
             optimizer.zero_grad(set_to_none=True)
@@ -128,6 +129,32 @@ def train_decoder(
         bar.close()
     model.eval()
     return losses
+
+
+def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
+    """Copy into ``model.decoder`` every tensor of the HiFiCS checkpoint ``path`` with its name and shape.
+
+    For warm-starting a decoder variant (e.g. ``image_guided``) from a trained one on the same backbone;
+    returns the names of the decoder tensors left at their initial values. The checkpoint must have been
+    trained on the same backbone (weights equal up to float16 rounding, extracted blocks, input size) and
+    decoder width.
+    """
+    source = HiFiCS.load(path)
+    same = ("arch", "open_clip_config", "extract_layers", "input_size", "reduce_dim", "n_heads", "ff_dim")
+    differ = [k for k in same if getattr(source.config, k) != getattr(model.config, k)]
+    if differ:
+        raise ValueError(f"cannot initialise from {path}: its {', '.join(differ)} differ from this model's")
+    # A checkpoint saved with --half holds the backbone rounded to float16: equal up to that rounding.
+    ours = model.clip.state_dict()
+    if any(
+        not torch.allclose(v.float(), ours[k].float(), rtol=1e-3, atol=1e-5)
+        for k, v in source.clip.state_dict().items()
+    ):
+        raise ValueError(f"cannot initialise from {path}: its backbone's weights differ from this model's")
+    target = model.decoder.state_dict()
+    taken = {k: v for k, v in source.decoder.state_dict().items() if k in target and v.shape == target[k].shape}
+    model.decoder.load_state_dict(taken, strict=False)
+    return sorted(set(target) - set(taken))
 
 
 def _check_resumable(state: dict, model: HiFiCS, fingerprint: str, settings: TrainSettings) -> None:
@@ -185,6 +212,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--complex-upsample",
         action="store_true",
         help="CLIPSeg's two-stage transposed-conv upsampling (finer mask edges) instead of one transposed conv",
+    )
+    parser.add_argument(
+        "--image-guided-upsample",
+        action="store_true",
+        help="refine --complex-upsample's first stage with the input image, for mask edges at pixel precision",
+    )
+    parser.add_argument(
+        "--init-decoder",
+        type=Path,
+        default=None,
+        help="HiFiCS checkpoint on the same backbone whose decoder tensors of equal name and shape start this run",
     )
     parser.add_argument(
         "--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total (default: %(default)s)"
@@ -264,7 +302,11 @@ def run(args: argparse.Namespace) -> int:
         device=args.device,
         film_all_blocks=args.film == "every",
         complex_upsample=args.complex_upsample,
+        image_guided=args.image_guided_upsample,
     )
+    if args.init_decoder is not None and not args.resume:
+        fresh = init_decoder_from(model, args.init_decoder)
+        print(f"decoder initialised from {args.init_decoder}; newly initialised: {', '.join(fresh) or 'none'}")
     progress = not args.no_progress
     trainable = sum(p.numel() for p in model.decoder.parameters())
     print(f"HiFi-CS on {args.arch} (pretrained={args.pretrained}): {trainable:,} trainable decoder parameters")

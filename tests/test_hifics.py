@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -304,3 +305,69 @@ def test_complex_upsample_gives_full_resolution_logits():
         logits = model.decode(model.encode_image(images), model.encode_text(["the red square"]))
     assert logits.shape == (1, 1, 64, 64)
     assert model.config.complex_upsample
+
+
+def _guided_model(seed: int = 0) -> HiFiCS:
+    return HiFiCS.from_open_clip(
+        ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=seed, complex_upsample=True, image_guided=True, **DECODER
+    )
+
+
+def test_image_guided_decoder_takes_edges_from_the_pixels(data_dir, tmp_path):
+    model = _guided_model().eval()
+    rng = np.random.default_rng(2)
+    rgbs = [rng.integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8) for _ in range(2)]
+    images = model.preprocess(rgbs)
+    with torch.no_grad():
+        activations, text = model.encode_image(images[:1]), model.encode_text(["the red square"])
+        logits = model.decode(activations, text, images[:1])
+        other_pixels = model.decode(activations, text, images[1:])
+    assert logits.shape == (1, 1, 64, 64)
+    assert not torch.allclose(logits, other_pixels)  # same features, other pixels: other edges
+    with pytest.raises(ValueError, match="image_guided: pass the preprocessed images"):
+        model.decode(activations, text)
+    with pytest.raises(ValueError, match="set complex_upsample too"):
+        HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, image_guided=True, **DECODER)
+
+    cache = build_feature_cache(model, data_dir, "train", tmp_path / "cache", progress=False)
+    first_image = dataset.load_rgb(data_dir / dataset.read_split(data_dir, "train")[0].rgb_path)
+    cached_input = torch.from_numpy(np.array(cache.inputs[0])).float()
+    torch.testing.assert_close(cached_input, model.preprocess([first_image])[0], rtol=0, atol=2e-2)
+    settings = TrainSettings(steps=30, batch_size=4, lr=3e-3, warmup=3)
+    losses = train_decoder(model, cache, settings, tmp_path / "s.pt", progress=False)
+    assert np.mean(losses[-5:]) < 0.8 * np.mean(losses[:5])
+    model.eval()
+    loaded = HiFiCS.load(model.save(tmp_path / "guided.safetensors", include_backbone=True)).eval()
+    assert loaded.config.image_guided
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(images, ["a", "b"]), model(images, ["a", "b"]), rtol=0, atol=0)
+
+
+def test_cache_keeps_each_mask_once(data_dir, tmp_path):
+    records = dataset.read_split(data_dir, "train")
+    rephrased = [dataclasses.replace(r, text=r.text.replace("the ", "that ", 1)) for r in records]
+    dataset.write_split(records + rephrased, data_dir, "rephrased")
+    cache = build_feature_cache(_tiny_model(), data_dir, "rephrased", tmp_path / "cache", progress=False)
+    assert len(cache) == 2 * len(records) and cache.masks.shape[0] == len(records)
+    batch = cache.batch(np.array([0, len(records)]))
+    assert torch.equal(batch.targets[0], batch.targets[1]) and not torch.equal(batch.texts[0], batch.texts[1])
+    expected = dataset.load_mask(data_dir / records[0].mask_path)
+    assert (batch.targets[0, 0] > 0.5).float().mean() == pytest.approx(expected.mean(), abs=0.02)
+
+
+def test_init_decoder_copies_the_tensors_both_decoders_share(tmp_path):
+    plain = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=5, complex_upsample=True, **DECODER)
+    path = plain.save(tmp_path / "plain.safetensors", include_backbone=True)
+    guided = _guided_model(seed=5)
+    with torch.no_grad():
+        for parameter in guided.decoder.parameters():
+            parameter.add_(1.0)  # so that a copied tensor cannot equal the source by a shared seed
+    fresh = train.init_decoder_from(guided, path)
+    assert fresh and all(name.startswith("refine.") for name in fresh)
+    source = plain.decoder.state_dict()
+    for name, value in guided.decoder.state_dict().items():
+        if name not in fresh:
+            assert torch.equal(value, source[name]), name
+    other_backbone = _guided_model(seed=6)
+    with pytest.raises(ValueError, match="backbone's weights differ"):
+        train.init_decoder_from(other_backbone, path)

@@ -4,6 +4,7 @@
 set -euo pipefail
 DATA="${1:-data/hifics_v2}"
 RUNS="${2:-runs}"
+LARGE_DATA="${3:-data/hifics_v3}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 resume_if() { [[ -f "$1" ]] && echo --resume || true; }
 
@@ -21,17 +22,25 @@ save_file({k: v.half().contiguous() for k, v in weights.items()}, sys.argv[2], m
 PY
 python -c "import json; from grounding.pretrain_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip_config.json"
 
-# 3. The HiFi-CS decoder on the frozen backbone, FiLM before every block: the shipped model. One feature
-#    cache serves every decoder run.
-common=(--data "$DATA" --cache "$RUNS/cache/train" --complex-upsample --arch hifics-sim-clip
-        --model-config "$RUNS/clip_config.json" --pretrained "$RUNS/clip/clip.safetensors"
-        --extract-layers 0,1,2,3 --input-size 320 --reduce-dim 64 --ff-dim 256 --batch-size 16 --lr 1e-3
-        --warmup 40 --save-every 100 --include-backbone --half)
+# 3. The HiFi-CS decoder on the frozen backbone, FiLM before every block. One feature cache serves every
+#    decoder run on DATA.
+backbone=(--arch hifics-sim-clip --model-config "$RUNS/clip_config.json" --pretrained "$RUNS/clip/clip.safetensors"
+          --extract-layers 0,1,2,3 --input-size 320 --reduce-dim 64 --ff-dim 256 --batch-size 16 --lr 1e-3
+          --save-every 100 --include-backbone --half --complex-upsample)
+common=(--data "$DATA" --cache "$RUNS/cache/train" "${backbone[@]}" --warmup 40)
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 3000 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_every/train_state.pt")
-cp "$RUNS/decoder_every/hifics.safetensors" "$HERE/hifics-sim.safetensors"
 
-# 4. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
+# 4. The shipped model: the same decoder with the image-guided upsampler, started from step 3's decoder
+#    and trained on a larger export (500 scenes per level; DATA's scenes are among them, same seeds, same split).
+hifics-sim export-dataset --out "$LARGE_DATA" --levels 1 2 3 --scenes 500
+hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large" "${backbone[@]}" --warmup 100 \
+  --image-guided-upsample --init-decoder "$RUNS/decoder_every/hifics.safetensors" \
+  --out "$RUNS/decoder_guided" --film every --steps 3000 --eval-splits val,test \
+  $(resume_if "$RUNS/decoder_guided/train_state.pt")
+cp "$RUNS/decoder_guided/hifics.safetensors" "$HERE/hifics-sim.safetensors"
+
+# 5. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_every" --film every --steps 800 --eval-splits test \
   $(resume_if "$RUNS/ablation_every/train_state.pt")
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_first" --film first --steps 800 --eval-splits test \
