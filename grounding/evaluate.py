@@ -2,8 +2,10 @@
 
 The grounder sees each record's RGB image (and depth, when the record has one) at its stored
 resolution and is scored against the stored mask there: IoU per sample, mIoU, P@50..P@90, IoU by
-attribute count A and by attribute name (``grounding.metrics``). Grounders that declare
-``uses_target_mask`` (the oracle) are handed the ground-truth mask.
+attribute count A and by attribute name (``grounding.metrics``). The split's other records on the same
+image give that image's objects, so the report also says how often the prediction fell on the target
+rather than on another object, and how well it outlined the target when it did. Grounders that
+declare ``uses_target_mask`` (the oracle) are handed the ground-truth mask.
 """
 
 from __future__ import annotations
@@ -14,11 +16,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from grounding.base import Grounder, load_grounder
 from grounding.dataset import GroundingRecord, load_depth, load_mask, load_rgb, read_split
-from grounding.metrics import GroundingScores, mask_iou, summarize
+from grounding.metrics import GroundingScores, mask_iou, picked_object, summarize
 
 
 @dataclass(frozen=True)
@@ -26,6 +29,7 @@ class EvalReport:
     split: str
     scores: GroundingScores
     ious: list[float]  # per record, in split order
+    picked: list[bool]  # per record: did the prediction fall on the target more than on any other object
     records: list[GroundingRecord]
     seconds_per_image: float  # wall time of the grounder's predict_batch calls per image
 
@@ -35,8 +39,8 @@ class EvalReport:
             "scores": self.scores.to_json(),
             "seconds_per_image": self.seconds_per_image,
             "samples": [
-                {"text": r.text, "rgb_path": r.rgb_path, "iou": iou}
-                for r, iou in zip(self.records, self.ious, strict=True)
+                {"text": r.text, "rgb_path": r.rgb_path, "iou": iou, "picked": picked}
+                for r, iou, picked in zip(self.records, self.ious, self.picked, strict=True)
             ],
         }
 
@@ -54,12 +58,19 @@ def evaluate_grounder(
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     data_dir = Path(data_dir)
     records = read_split(data_dir, split)
+    objects_of_image: dict[str, list[str]] = {}
+    for record in records:
+        objects = objects_of_image.setdefault(record.rgb_path, [])
+        if record.mask_path not in objects:
+            objects.append(record.mask_path)
     if limit is not None:
         if limit < 1:
             raise ValueError(f"limit must be >= 1, got {limit}")
         records = records[:limit]
     oracle = getattr(grounder, "uses_target_mask", False)
     ious: list[float] = []
+    picked: list[bool] = []
+    object_masks: dict[str, np.ndarray] = {}  # the current image's, by mask path
     predict_seconds = 0.0
     bar = tqdm(total=len(records), desc=f"evaluating on {split}", disable=not progress)
     for start in range(0, len(records), batch_size):
@@ -77,10 +88,15 @@ def evaluate_grounder(
                     f"grounder returned a {prediction.shape} mask for the {mask.shape} image {record.rgb_path}"
                 )
             ious.append(mask_iou(prediction, mask))
+            objects = objects_of_image[record.rgb_path]
+            if not set(objects) <= set(object_masks):
+                object_masks = {path: load_mask(data_dir / path) for path in objects}
+            choice = picked_object(prediction, [object_masks[path] for path in objects])
+            picked.append(choice is not None and objects[choice] == record.mask_path)
         bar.update(len(chunk))
     bar.close()
-    scores = summarize(ious, [r.count for r in records], [r.attributes for r in records])
-    return EvalReport(split, scores, ious, records, predict_seconds / len(records))
+    scores = summarize(ious, [r.count for r in records], [r.attributes for r in records], picked=picked)
+    return EvalReport(split, scores, ious, picked, records, predict_seconds / len(records))
 
 
 def write_report(report: EvalReport, path: str | Path) -> Path:

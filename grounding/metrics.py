@@ -7,6 +7,12 @@ Definitions (the paper's, Table 3):
 - P@X = the fraction of samples with IoU >= X / 100 (X in 50, 60, 70, 80, 90 by default).
 - IoU by count: mIoU over the samples whose query has A attributes (the object noun counts as one).
 - IoU by attribute: mIoU over the samples whose query uses that attribute (``color``, ``position``, ...).
+
+Where the other objects of each image are known (an export annotates every visible object), two more
+figures separate choosing the object from outlining it:
+- target picked = the fraction of predictions whose pixels fall more on the target than on any other
+  object of the image (an empty prediction picks nothing);
+- IoU when picked = the mIoU over those predictions.
 """
 
 from __future__ import annotations
@@ -84,6 +90,20 @@ def iou_by_attribute(ious: Iterable[float], attributes: Sequence[Iterable[str]])
     return {name: float(np.mean(groups[name])) for name in sorted(groups)}
 
 
+def picked_object(pred: np.ndarray, object_masks: Sequence[np.ndarray]) -> int | None:
+    """Index of the object mask the prediction covers most; None when it covers none of them."""
+    pred = np.asarray(pred, dtype=bool)
+    if not object_masks:
+        raise ValueError("picked_object needs at least one object mask")
+    overlaps = []
+    for i, mask in enumerate(object_masks):
+        if np.shape(mask) != pred.shape:
+            raise ValueError(f"object_masks[{i}] has shape {np.shape(mask)}, the prediction {pred.shape}")
+        overlaps.append(np.count_nonzero(pred & np.asarray(mask, dtype=bool)))
+    best = int(np.argmax(overlaps))
+    return best if overlaps[best] > 0 else None
+
+
 @dataclass(frozen=True)
 class GroundingScores:
     """The summary of a grounding evaluation (every IoU figure in [0, 1])."""
@@ -93,6 +113,8 @@ class GroundingScores:
     precision: dict[int, float]  # threshold percent -> fraction
     iou_by_count: dict[int, float]  # attribute count A -> mIoU (counts of 0, i.e. unknown, are left out)
     iou_by_attribute: dict[str, float]  # attribute name -> mIoU
+    target_picked: float | None = None  # fraction of predictions on the target more than on any other object
+    iou_when_picked: float | None = None  # mIoU of those predictions (None when there are none)
 
     def to_json(self) -> dict:
         # JSON object keys must be strings.
@@ -111,6 +133,9 @@ class GroundingScores:
             lines.append(
                 "IoU by attribute: " + "  ".join(f"{k}: {100 * v:.2f}" for k, v in self.iou_by_attribute.items())
             )
+        if self.target_picked is not None:
+            when = "n/a" if self.iou_when_picked is None else f"{100 * self.iou_when_picked:.2f}"
+            lines.append(f"target picked = {100 * self.target_picked:.2f} %   mIoU when picked = {when}")
         return "\n".join(lines)
 
 
@@ -119,9 +144,20 @@ def summarize(
     counts: Sequence[int] | None = None,
     attributes: Sequence[Mapping[str, str] | Iterable[str]] | None = None,
     thresholds: Sequence[int] = DEFAULT_THRESHOLDS,
+    picked: Sequence[bool] | None = None,
 ) -> GroundingScores:
-    """All the figures for one set of per-sample IoUs; counts of 0 mean "unknown" and are not grouped."""
+    """All the figures for one set of per-sample IoUs; counts of 0 mean "unknown" and are not grouped.
+
+    ``picked``: per sample, whether the prediction picked the target (``picked_object``), if known.
+    """
     array = _check_ious(ious)
+    target_picked = iou_when_picked = None
+    if picked is not None:
+        picked_array = np.asarray(picked, dtype=bool)
+        if picked_array.shape != array.shape:
+            raise ValueError(f"picked must have one entry per IoU ({array.size}), got {picked_array.shape}")
+        target_picked = float(picked_array.mean()) if array.size else None
+        iou_when_picked = float(array[picked_array].mean()) if picked_array.any() else None
     by_count: dict[int, float] = {}
     if counts is not None:
         counts_array = np.asarray(counts)
@@ -134,4 +170,6 @@ def summarize(
         precision=precision_at(array, thresholds),
         iou_by_count=by_count,
         iou_by_attribute=by_attribute,
+        target_picked=target_picked,
+        iou_when_picked=iou_when_picked,
     )

@@ -187,3 +187,41 @@ def test_eval_grounder_cli_with_oracle(tmp_path, capsys):
     assert report["scores"]["iou_by_count"] == {"1": 1.0, "2": 1.0}
     assert len(report["samples"]) == 3
     assert "mIoU = 100.00" in capsys.readouterr().out
+
+
+class _FixedRegion(grounding.BaseGrounder):
+    """Predicts the first ``columns`` columns of every image, whatever the query."""
+
+    def __init__(self, columns: int):
+        self.columns = columns
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        mask = np.zeros(rgb.shape[:2], bool)
+        mask[:, : self.columns] = True
+        return mask
+
+
+def test_eval_reports_whether_the_prediction_fell_on_the_target(tmp_path):
+    rgb = np.full((8, 10, 3), 120, np.uint8)
+    left, right = np.zeros((8, 10), bool), np.zeros((8, 10), bool)
+    left[2:5, 1:4], right[2:6, 6:9] = True, True
+    dataset.save_rgb(tmp_path / "scene.png", rgb)
+    records = []
+    for name, mask in (("left", left), ("right", right)):
+        dataset.save_mask(tmp_path / f"{name}.png", mask)
+        records.append(GroundingRecord("scene.png", f"{name}.png", f"the square on the {name}"))
+    dataset.write_split(records, tmp_path, "test")
+    report = evaluate.evaluate_grounder(_FixedRegion(5), tmp_path, "test", progress=False)
+    assert report.picked == [True, False]
+    assert report.scores.target_picked == 0.5 and report.scores.iou_when_picked == pytest.approx(9 / 40)
+    assert "target picked = 50.00 %" in report.scores.format()
+    assert [s["picked"] for s in report.to_json()["samples"]] == [True, False]
+    # The whole image covers the larger right square most. A limit of 1 record must not hide it.
+    assert evaluate.evaluate_grounder(_FixedRegion(10), tmp_path, "test", limit=1, progress=False).picked == [False]
+
+    assert metrics.picked_object(right, [left, right]) == 1
+    assert metrics.picked_object(np.zeros((8, 10), bool), [left, right]) is None
+    with pytest.raises(ValueError, match=r"object_masks\[1\] has shape \(8, 9\)"):
+        metrics.picked_object(left, [left, right[:, :9]])
+    with pytest.raises(ValueError, match="one entry per IoU"):
+        metrics.summarize([0.5, 0.2], picked=[True])
