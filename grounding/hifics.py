@@ -445,7 +445,7 @@ class HiFiCSGrounder(BaseGrounder):
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
-# Chosen on the val split (300 queries): mIoU 0.494 at 0.3 against 0.448 at 0.5; test never consulted.
+# Chosen on val, never on test: for the shipped model, val level 3 mIoU 0.749 at 0.3, 0.746 at 0.4, 0.731 at 0.5.
 SIM_THRESHOLD = 0.3
 
 
