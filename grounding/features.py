@@ -38,7 +38,7 @@ class DecoderBatch:
     """One training batch: what ``HiFiCS.decode`` takes, and the targets of its logits."""
 
     activations: torch.Tensor  # (B, K, 1 + N, W) float32
-    inputs: torch.Tensor  # (B, 3, S, S) normalised model input
+    inputs: torch.Tensor | None  # (B, 3, S, S) normalised model input; None unless asked for
     texts: torch.Tensor  # (B, C) text embeddings
     targets: torch.Tensor  # (B, 1, S, S) in [0, 1]
 
@@ -58,8 +58,11 @@ class FeatureCache:
     def __len__(self) -> int:
         return len(self.image_of)
 
-    def batch(self, indices: np.ndarray, device: str | torch.device = "cpu") -> DecoderBatch:
-        """The decoder's inputs and targets for the records at ``indices``."""
+    def batch(self, indices: np.ndarray, device: str | torch.device = "cpu", with_inputs: bool = True) -> DecoderBatch:
+        """The decoder's inputs and targets for the records at ``indices``.
+
+        ``with_inputs=False`` leaves out the model inputs (only image-guided decoders read them).
+        """
         indices = np.asarray(indices)
 
         def rows(array: np.ndarray, of: np.ndarray) -> torch.Tensor:
@@ -67,7 +70,7 @@ class FeatureCache:
 
         return DecoderBatch(
             activations=rows(self.images, self.image_of).float(),
-            inputs=rows(self.inputs, self.image_of).float(),
+            inputs=rows(self.inputs, self.image_of).float() if with_inputs else None,
             texts=rows(self.texts, self.text_of),
             targets=rows(self.masks, self.mask_of).float().div_(255.0)[:, None],
         )

@@ -101,7 +101,7 @@ def train_decoder(
             for group in optimizer.param_groups:
                 group["lr"] = lr
             indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
-            batch = cache.batch(indices, model.device)
+            batch = cache.batch(indices, model.device, with_inputs=model.config.image_guided)
             logits = model.decode(batch.activations, batch.texts, batch.inputs)
             loss = F.binary_cross_entropy_with_logits(logits, batch.targets)
             if not torch.isfinite(loss):

@@ -145,11 +145,11 @@ class _InterruptedCache:
     def __len__(self):
         return len(self.cache)
 
-    def batch(self, indices, device="cpu"):
+    def batch(self, indices, device="cpu", with_inputs=True):
         self.calls -= 1
         if self.calls == 0:
             raise KeyboardInterrupt
-        return self.cache.batch(indices, device)
+        return self.cache.batch(indices, device, with_inputs)
 
 
 def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
@@ -351,6 +351,7 @@ def test_cache_keeps_each_mask_once(data_dir, tmp_path):
     assert len(cache) == 2 * len(records) and cache.masks.shape[0] == len(records)
     batch = cache.batch(np.array([0, len(records)]))
     assert torch.equal(batch.targets[0], batch.targets[1]) and not torch.equal(batch.texts[0], batch.texts[1])
+    assert batch.inputs.shape == (2, 3, 64, 64) and cache.batch(np.array([0]), with_inputs=False).inputs is None
     expected = dataset.load_mask(data_dir / records[0].mask_path)
     assert (batch.targets[0, 0] > 0.5).float().mean() == pytest.approx(expected.mean(), abs=0.02)
 
