@@ -4,7 +4,8 @@ The grounder sees each record's RGB image (and depth, when the record has one) a
 resolution and is scored against the stored mask there: IoU per sample, mIoU, P@50..P@90, IoU by
 attribute count A and by attribute name (``grounding.metrics``). The split's other records on the same
 image give that image's objects, so the report also says how often the prediction fell on the target
-rather than on another object, and how well it outlined the target when it did. Grounders that
+rather than on another object, and how well it outlined the target when it did. Records from the
+simulator carry their scene level, and every figure is also given per level. Grounders that
 declare ``uses_target_mask`` (the oracle) are handed the ground-truth mask.
 """
 
@@ -32,11 +33,13 @@ class EvalReport:
     picked: list[bool]  # per record: did the prediction fall on the target more than on any other object
     records: list[GroundingRecord]
     seconds_per_image: float  # wall time of the grounder's predict_batch calls per image
+    by_level: dict[int, GroundingScores]  # the same figures over each scene level's records
 
     def to_json(self) -> dict:
         return {
             "split": self.split,
             "scores": self.scores.to_json(),
+            "by_level": {str(level): scores.to_json() for level, scores in self.by_level.items()},
             "seconds_per_image": self.seconds_per_image,
             "samples": [
                 {"text": r.text, "rgb_path": r.rgb_path, "iou": iou, "picked": picked}
@@ -95,8 +98,16 @@ def evaluate_grounder(
             picked.append(choice is not None and objects[choice] == record.mask_path)
         bar.update(len(chunk))
     bar.close()
-    scores = summarize(ious, [r.count for r in records], [r.attributes for r in records], picked=picked)
-    return EvalReport(split, scores, ious, picked, records, predict_seconds / len(records))
+    scores = _scores(records, ious, picked)
+    by_level = {}
+    for level in sorted({r.level for r in records if r.level is not None}):
+        rows = [i for i, r in enumerate(records) if r.level == level]
+        by_level[level] = _scores([records[i] for i in rows], [ious[i] for i in rows], [picked[i] for i in rows])
+    return EvalReport(split, scores, ious, picked, records, predict_seconds / len(records), by_level)
+
+
+def _scores(records: list[GroundingRecord], ious: list[float], picked: list[bool]) -> GroundingScores:
+    return summarize(ious, [r.count for r in records], [r.attributes for r in records], picked=picked)
 
 
 def write_report(report: EvalReport, path: str | Path) -> Path:
@@ -144,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
     grounder = load_grounder(args.grounder, **dict(args.grounder_args))
     report = evaluate_grounder(grounder, args.data, args.split, args.batch_size, args.limit, not args.no_progress)
     print(f"[{args.grounder} on {args.split}] {report.scores.format()}")
+    for level, scores in report.by_level.items():
+        print(f"[level {level}] {scores.format()}")
     print(f"{1000 * report.seconds_per_image:.1f} ms per image")
     if args.out is not None:
         print(f"report written to {write_report(report, args.out)}")

@@ -1,7 +1,8 @@
 """Train the HiFi-CS decoder on an exported dataset (``hifics-sim train-grounder``).
 
 As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
-decay. CPU-friendly: the frozen backbone's activations are cached once per image and the text
+decay. Optionally (``--dice-weight``) a per-sample soft Dice term is added, so that a small target
+weighs as much as a large one. CPU-friendly: the frozen backbone's activations are cached once per image and the text
 embeddings once per unique text (``grounding.features``), and the decoder trains on the cache.
 
 Writes to ``--out``: ``train_state.pt`` (decoder, optimiser, RNG states, losses; every
@@ -41,15 +42,34 @@ class TrainSettings:
     warmup: int = 100
     seed: int = 0
     save_every: int = 200
+    dice_weight: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "save_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0:
+        if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0 or self.dice_weight < 0:
             raise ValueError(
-                f"need warmup >= 0, lr > 0, weight_decay >= 0; got {self.warmup}, {self.lr}, {self.weight_decay}"
+                "need warmup >= 0, lr > 0, weight_decay >= 0, dice_weight >= 0; got "
+                f"{self.warmup}, {self.lr}, {self.weight_decay}, {self.dice_weight}"
             )
+
+
+def segmentation_loss(logits: torch.Tensor, targets: torch.Tensor, dice_weight: float = 0.0) -> torch.Tensor:
+    """Mean pixel BCE of ``logits`` (B, 1, S, S) against soft ``targets`` in [0, 1], plus ``dice_weight``
+    times the batch mean of each sample's soft Dice loss.
+
+    BCE averages over pixels, so a target of a few hundred pixels barely moves it; the Dice term is
+    normalised per sample by the target's and prediction's areas, so small objects count fully.
+    """
+    bce = F.binary_cross_entropy_with_logits(logits, targets)
+    if dice_weight == 0.0:
+        return bce
+    probabilities = torch.sigmoid(logits).flatten(1)
+    flat_targets = targets.flatten(1)
+    overlap = (probabilities * flat_targets).sum(1)
+    dice = 1.0 - (2.0 * overlap + 1.0) / (probabilities.sum(1) + flat_targets.sum(1) + 1.0)
+    return bce + dice_weight * dice.mean()
 
 
 def learning_rate(step: int, settings: TrainSettings) -> float:
@@ -103,7 +123,7 @@ def train_decoder(
             indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
             batch = cache.batch(indices, model.device, with_inputs=model.config.image_guided)
             logits = model.decode(batch.activations, batch.texts, batch.inputs)
-            loss = F.binary_cross_entropy_with_logits(logits, batch.targets)
+            loss = segmentation_loss(logits, batch.targets, settings.dice_weight)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
             optimizer.zero_grad(set_to_none=True)
@@ -164,7 +184,9 @@ def _check_resumable(state: dict, model: HiFiCS, fingerprint: str, settings: Tra
         )
     if state["fingerprint"] != fingerprint:
         raise ValueError("cannot resume: the backbone's weights differ from the saved run's")
-    saved = {k: v for k, v in state["settings"].items() if k not in ("steps", "save_every")}
+    # A run saved before a setting existed trained with that setting's default.
+    saved_settings = {**asdict(TrainSettings()), **state["settings"]}
+    saved = {k: v for k, v in saved_settings.items() if k not in ("steps", "save_every")}
     given = {k: v for k, v in asdict(settings).items() if k not in ("steps", "save_every")}
     if saved != given:
         raise ValueError(f"cannot resume: training settings differ from the saved run's: {saved} vs {given}")
@@ -246,6 +268,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="linear warm-up steps before the cosine (default: %(default)s)",
     )
     parser.add_argument(
+        "--dice-weight",
+        type=float,
+        default=TrainSettings.dice_weight,
+        help="weight of a per-sample soft Dice loss added to the pixel BCE; 0 = BCE only (default: %(default)s)",
+    )
+    parser.add_argument(
         "--seed", type=int, default=0, help="seed of the decoder init and the batch order (default: %(default)s)"
     )
     parser.add_argument(
@@ -287,6 +315,7 @@ def run(args: argparse.Namespace) -> int:
         warmup=args.warmup,
         seed=args.seed,
         save_every=args.save_every,
+        dice_weight=args.dice_weight,
     )
     model = HiFiCS.from_open_clip(
         args.arch,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -218,6 +219,14 @@ def test_eval_reports_whether_the_prediction_fell_on_the_target(tmp_path):
     assert [s["picked"] for s in report.to_json()["samples"]] == [True, False]
     # The whole image covers the larger right square most. A limit of 1 record must not hide it.
     assert evaluate.evaluate_grounder(_FixedRegion(10), tmp_path, "test", limit=1, progress=False).picked == [False]
+
+    assert report.by_level == {}  # records without a level get no per-level figures
+    leveled = [dataclasses.replace(r, level=level) for r, level in zip(records, (1, 3), strict=True)]
+    dataset.write_split(leveled, tmp_path, "test")
+    by_level = evaluate.evaluate_grounder(_FixedRegion(5), tmp_path, "test", progress=False).by_level
+    assert sorted(by_level) == [1, 3] and by_level[1].n == by_level[3].n == 1
+    assert by_level[1].target_picked == 1.0 and by_level[3].target_picked == 0.0
+    assert by_level[1].miou == pytest.approx(9 / 40) and by_level[3].miou == 0.0
 
     assert metrics.picked_object(right, [left, right]) == 1
     assert metrics.picked_object(np.zeros((8, 10), bool), [left, right]) is None

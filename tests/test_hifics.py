@@ -372,3 +372,42 @@ def test_init_decoder_copies_the_tensors_both_decoders_share(tmp_path):
     other_backbone = _guided_model(seed=6)
     with pytest.raises(ValueError, match="backbone's weights differ"):
         train.init_decoder_from(other_backbone, path)
+
+
+def test_dice_term_makes_a_small_target_count_as_much_as_a_large_one():
+    size = 64
+    small, large = torch.zeros(1, 1, size, size), torch.zeros(1, 1, size, size)
+    small[..., :4, :4] = 1.0  # 16 pixels
+    large[..., :32, :32] = 1.0  # 1024 pixels
+    blank = torch.full((1, 1, size, size), -6.0)  # predicts nothing anywhere
+    bce_small = train.segmentation_loss(blank, small).item()
+    bce_large = train.segmentation_loss(blank, large).item()
+    assert bce_small < bce_large / 20  # BCE alone barely notices a missed small object
+    dice_small = train.segmentation_loss(blank, small, dice_weight=1.0).item() - bce_small
+    dice_large = train.segmentation_loss(blank, large, dice_weight=1.0).item() - bce_large
+    assert dice_small > 0.9 and dice_large > 0.9  # missing either is a near-total Dice loss
+    perfect = torch.where(small > 0, 12.0, -12.0)
+    assert train.segmentation_loss(perfect, small, dice_weight=1.0).item() < 0.05
+    with pytest.raises(ValueError, match="dice_weight >= 0"):
+        TrainSettings(dice_weight=-1.0)
+
+
+def test_a_run_saved_before_dice_weight_existed_resumes_with_its_default(data_dir, tmp_path):
+    model = _tiny_model()
+    cache = build_feature_cache(model, data_dir, "train", tmp_path / "cache", progress=False)
+    settings = TrainSettings(steps=4, batch_size=4, warmup=1, save_every=2)
+    train_decoder(model, cache, settings, tmp_path / "state.pt", progress=False)
+    state = torch.load(tmp_path / "state.pt", weights_only=True)
+    del state["settings"]["dice_weight"]
+    torch.save(state, tmp_path / "state.pt")
+    longer = dataclasses.replace(settings, steps=6)
+    assert len(train_decoder(_tiny_model(), cache, longer, tmp_path / "state.pt", resume=True, progress=False)) == 6
+    with pytest.raises(ValueError, match="training settings differ"):
+        train_decoder(
+            _tiny_model(),
+            cache,
+            dataclasses.replace(longer, steps=8, dice_weight=1.0),
+            tmp_path / "state.pt",
+            resume=True,
+            progress=False,
+        )
