@@ -5,7 +5,8 @@ held-out scene seeds — the export's test range, never used for training or val
 prints the mean SA, the share of episodes grounded by the minimal query, and the median wall time on the CPU
 per ``predict`` call.
 
-    python benchmarks/grounder_sa.py --grounder hifics-sim --level 3 --episodes 40
+    python benchmarks/grounder_sa.py --grounder hifics-sim --level 3 --episodes 100
+    python benchmarks/grounder_sa.py --arg checkpoint=run/hifics.safetensors --arg threshold=0.3
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from grounding import load_grounder
+from grounding.evaluate import grounder_argument
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
 from hifics_sim.export import SPLIT_SEED_BASE
 
@@ -32,10 +34,19 @@ def main() -> None:
     parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument(
+        "--arg",
+        dest="grounder_args",
+        action="append",
+        type=grounder_argument,
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword argument for the grounder, repeatable (e.g. checkpoint=run/hifics.safetensors threshold=0.3)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
 
-    grounder = load_grounder(args.grounder)
+    grounder = load_grounder(args.grounder, **dict(args.grounder_args))
     env = HiFiCSGraspEnv(level=args.level)
     sa, minimal, ious, predict_times = [], [], [], []
     with tqdm(range(args.episodes), unit="episode") as bar:

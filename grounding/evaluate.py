@@ -117,7 +117,8 @@ def write_report(report: EvalReport, path: str | Path) -> Path:
     return path
 
 
-def _grounder_arg(text: str) -> tuple[str, object]:
+def grounder_argument(text: str) -> tuple[str, object]:
+    """argparse type of ``--arg KEY=VALUE``: VALUE parsed as JSON when it can be, else kept as a string."""
     key, sep, value = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
@@ -138,7 +139,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--arg",
         dest="grounder_args",
         action="append",
-        type=_grounder_arg,
+        type=grounder_argument,
         default=[],
         metavar="KEY=VALUE",
         help="keyword argument for the grounder factory, repeatable (e.g. checkpoint=out/hifics.safetensors); "

@@ -445,8 +445,9 @@ class HiFiCSGrounder(BaseGrounder):
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
-# Chosen on val, never on test: for the shipped model, val level 3 mIoU 0.749 at 0.3, 0.746 at 0.4, 0.731 at 0.5.
-SIM_THRESHOLD = 0.3
+# Chosen on val, never on test. The shipped model (trained with a Dice term) is flat around it: val level 3
+# (2,778 queries) mIoU 0.780 / 0.782 / 0.782 / 0.782 at 0.3 / 0.4 / 0.5 / 0.6, P@50 highest (0.857) at 0.3-0.4.
+SIM_THRESHOLD = 0.4
 
 
 def load_sim_grounder(

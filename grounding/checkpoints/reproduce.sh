@@ -31,16 +31,31 @@ common=(--data "$DATA" --cache "$RUNS/cache/train" "${backbone[@]}" --warmup 40)
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/decoder_every" --film every --steps 3000 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_every/train_state.pt")
 
-# 4. The shipped model: the same decoder with the image-guided upsampler, started from step 3's decoder
+# 4. The same decoder with the image-guided upsampler, started from step 3's decoder
 #    and trained on a larger export (500 scenes per level; DATA's scenes are among them, same seeds, same split).
 hifics-sim export-dataset --out "$LARGE_DATA" --levels 1 2 3 --scenes 500
 hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large" "${backbone[@]}" --warmup 100 \
   --image-guided-upsample --init-decoder "$RUNS/decoder_every/hifics.safetensors" \
   --out "$RUNS/decoder_guided" --film every --steps 3000 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_guided/train_state.pt")
-cp "$RUNS/decoder_guided/hifics.safetensors" "$HERE/hifics-sim.safetensors"
 
-# 5. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
+# 5. The shipped model: step 4's decoder trained further with a per-sample Dice term beside the BCE, on
+#    the backbone exactly as step 4 stored it (float16, position embeddings already at 320 px).
+python - "$RUNS/decoder_guided/hifics.safetensors" "$RUNS/backbone_320.safetensors" <<'PY'
+import sys
+from safetensors.torch import save_file
+from grounding.hifics import HiFiCS
+clip = HiFiCS.load(sys.argv[1]).clip
+save_file({k: v.float().contiguous() for k, v in clip.state_dict().items()}, sys.argv[2])
+PY
+hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
+  --pretrained "$RUNS/backbone_320.safetensors" --image-guided-upsample --lr 5e-4 --warmup 50 --dice-weight 1.0 \
+  --init-decoder "$RUNS/decoder_guided/hifics.safetensors" \
+  --out "$RUNS/decoder_dice" --film every --steps 1400 --eval-splits val,test \
+  $(resume_if "$RUNS/decoder_dice/train_state.pt")
+cp "$RUNS/decoder_dice/hifics.safetensors" "$HERE/hifics-sim.safetensors"
+
+# 6. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_every" --film every --steps 800 --eval-splits test \
   $(resume_if "$RUNS/ablation_every/train_state.pt")
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_first" --film first --steps 800 --eval-splits test \
