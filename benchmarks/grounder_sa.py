@@ -21,7 +21,7 @@ import numpy as np
 from tqdm import tqdm
 
 from grounding import load_grounder
-from grounding.evaluate import grounder_argument
+from grounding.evaluate import add_grounder_args_option
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
 from hifics_sim.export import SPLIT_SEED_BASE
 
@@ -34,15 +34,7 @@ def main() -> None:
     parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
-    parser.add_argument(
-        "--arg",
-        dest="grounder_args",
-        action="append",
-        type=grounder_argument,
-        default=[],
-        metavar="KEY=VALUE",
-        help="keyword argument for the grounder, repeatable (e.g. checkpoint=run/hifics.safetensors threshold=0.3)",
-    )
+    add_grounder_args_option(parser)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()
 

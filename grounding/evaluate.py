@@ -117,7 +117,7 @@ def write_report(report: EvalReport, path: str | Path) -> Path:
     return path
 
 
-def grounder_argument(text: str) -> tuple[str, object]:
+def _grounder_arg(text: str) -> tuple[str, object]:
     """argparse type of ``--arg KEY=VALUE``: VALUE parsed as JSON when it can be, else kept as a string."""
     key, sep, value = text.partition("=")
     if not sep or not key:
@@ -128,6 +128,20 @@ def grounder_argument(text: str) -> tuple[str, object]:
         return key, value  # a bare string such as a path
 
 
+def add_grounder_args_option(parser: argparse.ArgumentParser) -> None:
+    """``--arg KEY=VALUE`` (repeatable), collected as ``args.grounder_args`` for ``load_grounder(name, **dict(...))``."""
+    parser.add_argument(
+        "--arg",
+        dest="grounder_args",
+        action="append",
+        type=_grounder_arg,
+        default=[],
+        metavar="KEY=VALUE",
+        help="keyword argument for the grounder factory, repeatable (e.g. checkpoint=out/hifics.safetensors); "
+        "VALUE is parsed as JSON when it can be",
+    )
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``hifics-sim eval-grounder``."""
     parser.add_argument("--data", required=True, type=Path, help="exported dataset directory")
@@ -135,16 +149,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--grounder", default="hifics", help="registered grounder name or plug-in 'package.module:ClassName'"
     )
-    parser.add_argument(
-        "--arg",
-        dest="grounder_args",
-        action="append",
-        type=grounder_argument,
-        default=[],
-        metavar="KEY=VALUE",
-        help="keyword argument for the grounder factory, repeatable (e.g. checkpoint=out/hifics.safetensors); "
-        "VALUE is parsed as JSON when it can be",
-    )
+    add_grounder_args_option(parser)
     parser.add_argument("--batch-size", type=int, default=8, help="images per predict_batch call")
     parser.add_argument("--limit", type=int, default=None, help="evaluate only the first N records")
     parser.add_argument("--out", type=Path, default=None, help="write the report (scores + per-sample IoU) as JSON")
