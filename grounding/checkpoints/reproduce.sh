@@ -60,3 +60,12 @@ hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_every" --film eve
   $(resume_if "$RUNS/ablation_every/train_state.pt")
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_first" --film first --steps 800 --eval-splits test \
   $(resume_if "$RUNS/ablation_first/train_state.pt")
+
+# 7. The same ablation on the larger export and the shipped backbone, 400 steps each (evaluated at threshold 0.2).
+for film in every first; do
+  hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
+    --pretrained "$RUNS/backbone_320.safetensors" --warmup 40 --out "$RUNS/ablation_large_$film" --film "$film" \
+    --steps 400 --eval-splits "" $(resume_if "$RUNS/ablation_large_$film/train_state.pt")
+  hifics-sim eval-grounder --grounder hifics --arg checkpoint="$RUNS/ablation_large_$film/hifics.safetensors" \
+    --arg threshold=0.2 --data "$LARGE_DATA" --split test --out "$RUNS/ablation_large_$film/eval_test_t02.json"
+done
