@@ -2,8 +2,9 @@
 
 As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
 decay. Optionally (``--dice-weight``) a per-sample soft Dice term is added, so that a small target
-weighs as much as a large one. CPU-friendly: the frozen backbone's activations are cached once per image and the text
-embeddings once per unique text (``grounding.features``), and the decoder trains on the cache.
+weighs as much as a large one. CPU-friendly: the frozen backbone's activations are cached once per
+image and the text embeddings once per unique text (``grounding.features``), and the decoder trains
+on the cache.
 
 Writes to ``--out``: ``train_state.pt`` (decoder, optimiser, RNG states, losses; every
 ``--save-every`` steps, for ``--resume``), ``hifics.safetensors`` (the model, see ``HiFiCS.save``),

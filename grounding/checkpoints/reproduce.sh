@@ -41,6 +41,7 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large"
 
 # 5. The shipped model: step 4's decoder trained further with a per-sample Dice term beside the BCE, on
 #    the backbone exactly as step 4 stored it (float16, position embeddings already at 320 px).
+#    Flags after "${backbone[@]}" (--pretrained, --lr) override the array's: argparse keeps the last.
 python - "$RUNS/decoder_guided/hifics.safetensors" "$RUNS/backbone_320.safetensors" <<'PY'
 import sys
 from safetensors.torch import save_file
