@@ -35,12 +35,14 @@ def main() -> None:
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
     add_grounder_args_option(parser)
-    parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="write the figures, and each episode's queries and IoUs, as JSON"
+    )
     args = parser.parse_args()
 
     grounder = load_grounder(args.grounder, **dict(args.grounder_args))
     env = HiFiCSGraspEnv(level=args.level)
-    sa, minimal, ious, predict_times = [], [], [], []
+    sa, minimal, ious, predict_times, episodes = [], [], [], [], []
     with tqdm(range(args.episodes), unit="episode") as bar:
         for k in bar:
             obs, info = env.reset(seed=HELD_OUT_SEED_BASE + 1000 * args.level + k)
@@ -53,6 +55,15 @@ def main() -> None:
             sa.append(info["sa"])
             minimal.append(info["correct_round"] == 0)
             ious.extend(info["iou"])
+            episodes.append(
+                {
+                    "seed": HELD_OUT_SEED_BASE + 1000 * args.level + k,
+                    "target": info["target_name"],
+                    "sa": info["sa"],
+                    "queries": [q["text"] for q in info["queries"]],
+                    "iou": info["iou"],
+                }
+            )
             bar.set_postfix(SA=f"{np.mean(sa):.1f}")
     env.close()
     figures = {
@@ -66,7 +77,7 @@ def main() -> None:
     }
     print(json.dumps(figures, indent=1))
     if args.out:
-        args.out.write_text(json.dumps(figures, indent=1))
+        args.out.write_text(json.dumps({**figures, "per_episode": episodes}, indent=1))
 
 
 if __name__ == "__main__":

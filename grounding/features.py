@@ -9,6 +9,8 @@ model input, soft values 0..255) once per unique mask file. A cache directory ho
     texts.npy  (N_texts, C) float32               masks.npy  (N_masks, S, S) uint8
     index.npz  image_of, text_of, mask_of (N_records,)
     meta.json  written last; names the cache format, the backbone fingerprint and the split file's digest
+    text_states.npy (N_texts, L, W) float16, text_valid.npy (N_texts, L) bool: the text tower's token
+               states, added to a cache the first time a ``text_tokens`` model asks for them
 
 and is reused only when all three match, rebuilt otherwise. Size per image: K * (1 + N) * W * 2 bytes of
 activations, e.g. 3.7 MB for ViT-B/16 at 352 px with K = 5, plus 6 * S * S bytes of input.
@@ -41,6 +43,7 @@ class DecoderBatch:
     inputs: torch.Tensor | None  # (B, 3, S, S) normalised model input; None unless asked for
     texts: torch.Tensor  # (B, C) text embeddings
     targets: torch.Tensor  # (B, 1, S, S) in [0, 1]
+    text_states: tuple[torch.Tensor, torch.Tensor] | None = None  # (B, L, W) float32, (B, L) bool; if asked for
 
 
 @dataclass(frozen=True)
@@ -54,16 +57,27 @@ class FeatureCache:
     image_of: np.ndarray  # (N_records,) index into images and inputs
     text_of: np.ndarray  # (N_records,) index into texts
     mask_of: np.ndarray  # (N_records,) index into masks
+    text_states: np.ndarray | None = None  # (N_texts, L, W) float16 token states, when cached
+    text_valid: np.ndarray | None = None  # (N_texts, L) bool, True at real tokens
 
     def __len__(self) -> int:
         return len(self.image_of)
 
-    def batch(self, indices: np.ndarray, device: str | torch.device = "cpu", with_inputs: bool = True) -> DecoderBatch:
+    def batch(
+        self,
+        indices: np.ndarray,
+        device: str | torch.device = "cpu",
+        with_inputs: bool = True,
+        with_text_states: bool = False,
+    ) -> DecoderBatch:
         """The decoder's inputs and targets for the records at ``indices``.
 
-        ``with_inputs=False`` leaves out the model inputs (only image-guided decoders read them).
+        ``with_inputs=False`` leaves out the model inputs (only image-guided decoders read them);
+        ``with_text_states`` adds the text token states (only text-token decoders read them).
         """
         indices = np.asarray(indices)
+        if with_text_states and (self.text_states is None or self.text_valid is None):
+            raise ValueError("this cache holds no text token states: build it with a text_tokens model")
 
         def rows(array: np.ndarray, of: np.ndarray) -> torch.Tensor:
             return torch.from_numpy(np.ascontiguousarray(array[of[indices]])).to(device)
@@ -73,6 +87,9 @@ class FeatureCache:
             inputs=rows(self.inputs, self.image_of).float() if with_inputs else None,
             texts=rows(self.texts, self.text_of),
             targets=rows(self.masks, self.mask_of).float().div_(255.0)[:, None],
+            text_states=(rows(self.text_states, self.text_of).float(), rows(self.text_valid, self.text_of))
+            if with_text_states
+            else None,
         )
 
 
@@ -104,7 +121,10 @@ def load_feature_cache(cache_dir: str | Path, fingerprint: str, split_digest: st
     ):
         return None
     index = np.load(cache_dir / "index.npz")
+    has_states = (cache_dir / "text_states.npy").is_file() and (cache_dir / "text_valid.npy").is_file()
     return FeatureCache(
+        text_states=np.load(cache_dir / "text_states.npy", mmap_mode="r") if has_states else None,
+        text_valid=np.load(cache_dir / "text_valid.npy") if has_states else None,
         images=np.load(cache_dir / "images.npy", mmap_mode="r"),
         inputs=np.load(cache_dir / "inputs.npy", mmap_mode="r"),
         texts=np.load(cache_dir / "texts.npy"),
@@ -129,14 +149,17 @@ def build_feature_cache(
     cache_dir, data_dir = Path(cache_dir), Path(data_dir)
     records = read_split(data_dir, split)
     fingerprint, split_digest = model.backbone_fingerprint(), _split_digest(data_dir, split)
+    texts = list(dict.fromkeys(r.text for r in records))
     cached = load_feature_cache(cache_dir, fingerprint, split_digest)
     if cached is not None:
+        if model.config.text_tokens and cached.text_states is None:
+            _add_text_states(model, texts, cache_dir)
+            return load_feature_cache(cache_dir, fingerprint, split_digest)
         return cached
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
     cache_dir.mkdir(parents=True)
     image_paths = list(dict.fromkeys(r.rgb_path for r in records))
-    texts = list(dict.fromkeys(r.text for r in records))
     mask_paths = list(dict.fromkeys(r.mask_path for r in records))
     image_row = {p: i for i, p in enumerate(image_paths)}
     text_row = {t: i for i, t in enumerate(texts)}
@@ -204,6 +227,16 @@ def build_feature_cache(
         "n_texts": len(texts),
         "n_masks": len(mask_paths),
     }
+    if model.config.text_tokens:
+        _add_text_states(model, texts, cache_dir)
     (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
     del images, inputs, masks
     return load_feature_cache(cache_dir, fingerprint, split_digest)
+
+
+def _add_text_states(model: HiFiCS, texts: list[str], cache_dir: Path) -> None:
+    """Write the token states of ``texts`` (the cache's text rows, in order) next to the cache."""
+    states, valid = zip(*(model.encode_text_states(texts[s : s + 64]) for s in range(0, len(texts), 64)), strict=True)
+    # valid last: load_feature_cache reads the states only when both files exist.
+    np.save(cache_dir / "text_states.npy", torch.cat(states).cpu().numpy().astype(np.float16))
+    np.save(cache_dir / "text_valid.npy", torch.cat(valid).cpu().numpy())

@@ -11,6 +11,11 @@ where alpha_i, beta_i are linear maps of the text embedding Q and T_i is the i-t
 block; the output T_K(D_K) loses its class token, is laid out on the patch grid and a transposed
 convolution (kernel = stride = patch size) brings it to the input resolution as one logit per pixel.
 
+``text_tokens`` adds to Q, before the FiLM maps, an attention-pooled summary of the text tower's token
+states (``TextTokenPool``). A small CLIP trained contrastively on object crops can map "the smaller red
+apple" and "the larger red apple" to the same pooled embedding (crops carry no relative size), while the
+token states at the differing word still differ; the pool lets the decoder read them.
+
 Two finer upsamplers are options: CLIPSeg's two-stage transposed convolution (``complex_upsample``), and
 on top of its first stage ``image_guided``, which takes mask edges from the input image itself
 (``ImageGuidedRefinement``): the patch grid fixes *which* object, the pixels fix *where its edge is*.
@@ -34,6 +39,41 @@ class FiLM(nn.Module):
     def forward(self, x: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         # x: (B, L, D) tokens, cond: (B, C) text embedding, broadcast over the tokens.
         return self.alpha(cond)[:, None, :] * x + self.beta(cond)[:, None, :]
+
+
+class TextTokenPool(nn.Module):
+    """A correction to the text embedding from the text tower's token states: multi-head attention pooling
+    with learned queries, then a linear map to the embedding's width.
+
+    The output map starts at zero, so a decoder warm-started from one without the pool begins exactly where
+    that one was and learns how much of the token states to use.
+    """
+
+    def __init__(self, token_width: int, text_dim: int, heads: int = 4):
+        super().__init__()
+        if token_width % heads:
+            raise ValueError(f"token_width ({token_width}) must be divisible by heads ({heads})")
+        self.heads = heads
+        self.queries = nn.Parameter(torch.randn(heads, token_width // heads) * (token_width // heads) ** -0.5)
+        self.keys = nn.Linear(token_width, token_width)
+        self.values = nn.Linear(token_width, token_width)
+        self.out = nn.Linear(token_width, text_dim)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, states: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """(B, text_dim) from token states (B, L, W) and ``valid`` (B, L) bool, True at real tokens."""
+        if states.ndim != 3 or valid.shape != states.shape[:2] or valid.dtype != torch.bool:
+            raise ValueError(
+                f"text states must be (B, L, W) with a (B, L) bool mask, got {tuple(states.shape)} and "
+                f"{tuple(valid.shape)} {valid.dtype}"
+            )
+        batch, length, width = states.shape
+        keys = self.keys(states).view(batch, length, self.heads, -1)
+        values = self.values(states).view(batch, length, self.heads, -1)
+        scores = torch.einsum("blhd,hd->bhl", keys, self.queries) / keys.shape[-1] ** 0.5
+        weights = scores.masked_fill(~valid[:, None, :], float("-inf")).softmax(dim=-1)
+        return self.out(torch.einsum("bhl,blhd->bhd", weights, values).reshape(batch, width))
 
 
 class ImageGuidedRefinement(nn.Module):
@@ -86,6 +126,7 @@ class HiFiCSDecoder(nn.Module):
         film_all_blocks: bool = True,
         complex_upsample: bool = False,
         image_guided: bool = False,
+        text_token_width: int | None = None,
     ):
         super().__init__()
         if image_guided and not complex_upsample:
@@ -133,6 +174,7 @@ class HiFiCSDecoder(nn.Module):
         else:
             self.upsample = nn.ConvTranspose2d(reduce_dim, 1, patch_size, stride=patch_size)
         self.refine = ImageGuidedRefinement(reduce_dim // 2) if image_guided else None
+        self.text_pool = TextTokenPool(text_token_width, text_dim) if text_token_width is not None else None
 
     def forward(
         self,
@@ -140,15 +182,20 @@ class HiFiCSDecoder(nn.Module):
         text: torch.Tensor,
         grid: tuple[int, int],
         image: torch.Tensor | None = None,
+        text_states: tuple[torch.Tensor, torch.Tensor] | None = None,
     ) -> torch.Tensor:
         """Logits (B, 1, grid_h * patch, grid_w * patch) from activations (B, K, 1 + grid_h * grid_w, W).
 
         ``activations[:, k]`` is the k-th extracted vision block in network order (shallow to deep).
         ``image`` is the normalised model input (B, 3, S, S); only the image-guided decoder needs it.
+        ``text_states`` (token states (B, L, W), valid (B, L) bool): only the text-token decoder needs it.
         """
         if (self.refine is not None) != (image is not None):
             need = "needs the model input image" if self.refine is not None else "takes no image"
             raise ValueError(f"this decoder {need} (image_guided={self.refine is not None})")
+        if (self.text_pool is not None) != (text_states is not None):
+            need = "needs the text token states" if self.text_pool is not None else "takes no text token states"
+            raise ValueError(f"this decoder {need} (text_tokens={self.text_pool is not None})")
         num_layers = len(self.blocks)
         batch, k, tokens, _ = activations.shape
         if k != num_layers or tokens != 1 + grid[0] * grid[1]:
@@ -157,6 +204,11 @@ class HiFiCSDecoder(nn.Module):
             )
         if text.shape[0] != batch:
             raise ValueError(f"text must have one embedding per image ({batch}), got {tuple(text.shape)}")
+        if self.text_pool is not None:
+            states, valid = text_states
+            if states.shape[0] != batch:
+                raise ValueError(f"text states must have one row per image ({batch}), got {tuple(states.shape)}")
+            text = text + self.text_pool(states, valid)
         x = None
         for i, (reduce, block) in enumerate(zip(self.reduces, self.blocks, strict=True)):
             projection = reduce(activations[:, num_layers - 1 - i])  # deepest first, as the public code

@@ -32,6 +32,7 @@ from torch import nn
 
 from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
 from grounding.film import HiFiCSDecoder
+from grounding.regions import most_probable_region
 
 _METADATA_KEY = "hifics_config"
 
@@ -55,6 +56,7 @@ class HiFiCSConfig:
     film_all_blocks: bool = True  # False: the ablation with FiLM before the first block only
     complex_upsample: bool = False  # CLIPSeg's two-stage transposed convolution instead of one
     image_guided: bool = False  # refine complex_upsample's first stage with the input image's pixels
+    text_tokens: bool = False  # the FiLM condition also reads the text tower's token states (film.TextTokenPool)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -67,6 +69,7 @@ class HiFiCSConfig:
         data.setdefault("film_all_blocks", True)
         data.setdefault("complex_upsample", False)
         data.setdefault("image_guided", False)
+        data.setdefault("text_tokens", False)
         if set(data) != expected:
             raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
         for key in ("extract_layers", "mean", "std"):
@@ -165,6 +168,12 @@ class HiFiCS(nn.Module):
             parameter.requires_grad_(False)
         self.clip.eval()
         self.grid = (config.input_size // patch, config.input_size // patch)
+        token_width = None
+        if config.text_tokens:
+            text_tower = getattr(clip_model, "transformer", None)
+            if getattr(clip_model, "token_embedding", None) is None or text_tower is None:
+                raise ValueError(f"text_tokens needs open_clip's CLIP text tower; {config.arch!r} has none")
+            token_width = int(text_tower.width)
         self.decoder = HiFiCSDecoder(
             vision_width=visual.transformer.width,
             text_dim=int(config.open_clip_config["embed_dim"]),
@@ -177,6 +186,7 @@ class HiFiCS(nn.Module):
             film_all_blocks=config.film_all_blocks,
             complex_upsample=config.complex_upsample,
             image_guided=config.image_guided,
+            text_token_width=token_width,
         )
         self.register_buffer("mean", torch.tensor(config.mean).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(config.std).view(1, 3, 1, 1), persistent=False)
@@ -199,6 +209,7 @@ class HiFiCS(nn.Module):
         film_all_blocks: bool = True,
         complex_upsample: bool = False,
         image_guided: bool = False,
+        text_tokens: bool = False,
     ) -> HiFiCS:
         """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
 
@@ -232,6 +243,7 @@ class HiFiCS(nn.Module):
                 film_all_blocks=film_all_blocks,
                 complex_upsample=complex_upsample,
                 image_guided=image_guided,
+                text_tokens=text_tokens,
             )
             model = cls(clip_model, open_clip.get_tokenizer(arch), config)
         return model.to(device)
@@ -278,25 +290,50 @@ class HiFiCS(nn.Module):
     @torch.no_grad()
     def encode_text(self, texts: Sequence[str]) -> torch.Tensor:
         """Text embeddings (B, embed_dim), unnormalised as in the public code."""
+        return self.clip.encode_text(self._tokens(texts)).float()
+
+    def _tokens(self, texts: Sequence[str]) -> torch.Tensor:
         if isinstance(texts, str):
             raise ValueError("texts must be a sequence of strings, not one string")
         for i, text in enumerate(texts):
             check_query(text, f"texts[{i}]")
-        return self.clip.encode_text(self.tokenizer(list(texts)).to(self.device)).float()
+        return self.tokenizer(list(texts)).to(self.device)
 
-    def decode(self, activations: torch.Tensor, text: torch.Tensor, images: torch.Tensor | None = None) -> torch.Tensor:
+    @torch.no_grad()
+    def encode_text_states(self, texts: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The text tower's final token states (B, L, W) float32 and which are real tokens (B, L) bool.
+
+        The same pass as ``encode_text`` up to its last layer norm, before pooling to one embedding.
+        """
+        tokens = self._tokens(texts)
+        clip = self.clip
+        x = clip.token_embedding(tokens) + clip.positional_embedding
+        x = clip.ln_final(clip.transformer(x, attn_mask=clip.attn_mask))
+        return x.float(), tokens != 0  # open_clip's tokenizer pads with 0
+
+    def decode(
+        self,
+        activations: torch.Tensor,
+        text: torch.Tensor,
+        images: torch.Tensor | None = None,
+        text_states: tuple[torch.Tensor, torch.Tensor] | None = None,
+    ) -> torch.Tensor:
         """Logits (B, 1, S, S) from ``encode_image`` activations and ``encode_text`` embeddings.
 
         ``images`` (the ``preprocess`` output the activations came from) is needed by, and only used
-        by, an ``image_guided`` decoder.
+        by, an ``image_guided`` decoder; ``text_states`` (``encode_text_states``) by a ``text_tokens`` one.
         """
         if self.config.image_guided and images is None:
             raise ValueError("this model's decoder is image_guided: pass the preprocessed images to decode")
+        if self.config.text_tokens and text_states is None:
+            raise ValueError("this model's decoder reads text tokens: pass encode_text_states(texts) to decode")
         guide = images.float() if self.config.image_guided else None
-        return self.decoder(activations.float(), text.float(), self.grid, guide)
+        states = (text_states[0].float(), text_states[1]) if self.config.text_tokens else None
+        return self.decoder(activations.float(), text.float(), self.grid, guide, states)
 
     def forward(self, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
-        return self.decode(self.encode_image(images), self.encode_text(texts), images)
+        states = self.encode_text_states(texts) if self.config.text_tokens else None
+        return self.decode(self.encode_image(images), self.encode_text(texts), images, states)
 
     def backbone_fingerprint(self) -> str:
         """A digest of the frozen backbone's weights and of what is extracted (keys feature caches)."""
@@ -382,19 +419,28 @@ class HiFiCSGrounder(BaseGrounder):
     """Grounder around a HiFiCS model: resize to the model input, CLIP-normalise, threshold the
     probability at ``threshold``, and bring the mask back to each image's (H, W).
 
+    ``single_region`` keeps only the connected region above ``threshold`` with the most probability
+    mass (``grounding.regions.most_probable_region``): a referring query names one object, so stray
+    blobs on look-alikes are dropped. Off by default, which is the paper's plain thresholded mask.
+
     ``num_threads`` sets torch's intra-op threads (process-wide); None keeps torch's choice, capped at
     the CPUs this process may use. On a CPU shared with other busy processes, 1 is often fastest for
     small models (thread hand-offs stall when a sibling thread is descheduled).
     """
 
-    def __init__(self, model: HiFiCS, threshold: float = 0.5, num_threads: int | None = None):
+    def __init__(
+        self, model: HiFiCS, threshold: float = 0.5, num_threads: int | None = None, single_region: bool = False
+    ):
         if not isinstance(model, HiFiCS):
             raise ValueError(f"model must be a HiFiCS, got {type(model).__name__}")
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"threshold must be in (0, 1), got {threshold}")
+        if not isinstance(single_region, bool):
+            raise ValueError(f"single_region must be True or False, got {single_region!r}")
         _set_torch_threads(num_threads)
         self.model = model.eval()
         self.threshold = threshold
+        self.single_region = single_region
 
     @classmethod
     def from_checkpoint(
@@ -404,6 +450,7 @@ class HiFiCSGrounder(BaseGrounder):
         threshold: float = 0.5,
         device: str = "cpu",
         num_threads: int | None = None,
+        single_region: bool = False,
     ) -> HiFiCSGrounder:
         """The registry's ``hifics``: a model saved by ``HiFiCS.save`` / ``train-grounder``."""
         if checkpoint is None:
@@ -411,7 +458,8 @@ class HiFiCSGrounder(BaseGrounder):
                 "the hifics grounder needs checkpoint=PATH to a .safetensors file written by "
                 "'hifics-sim train-grounder' or HiFiCS.save"
             )
-        return cls(HiFiCS.load(checkpoint, pretrained=pretrained, device=device), threshold, num_threads)
+        model = HiFiCS.load(checkpoint, pretrained=pretrained, device=device)
+        return cls(model, threshold, num_threads, single_region)
 
     def predict_proba_batch(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[np.ndarray]:
         """Per-pixel probabilities (H, W) float32 of each image belonging to its query's object."""
@@ -439,24 +487,32 @@ class HiFiCSGrounder(BaseGrounder):
         cameras: Sequence[Camera | None] | None = None,
     ) -> list[np.ndarray]:
         check_batch(rgbs, queries, depths, cameras)
-        return [p > self.threshold for p in self.predict_proba_batch(rgbs, queries)]
+        probabilities = self.predict_proba_batch(rgbs, queries)
+        if self.single_region:
+            return [most_probable_region(p, self.threshold) for p in probabilities]
+        return [p > self.threshold for p in probabilities]
 
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
-# Chosen on val, never on test. The shipped model (trained with a Dice term) is flat around it: val level 3
-# (2,778 queries) mIoU 0.780 / 0.782 / 0.782 / 0.782 at 0.3 / 0.4 / 0.5 / 0.6, P@50 highest (0.857) at 0.3-0.4.
-SIM_THRESHOLD = 0.4
+# Chosen on val, never on test, for the single-region masks hifics-sim returns. Val level 3 (2,778 queries),
+# mIoU / P@50: 83.9 / 89.1 at 0.1, 83.7 / 88.8 at 0.2, 83.4 / 88.5 at 0.3, 83.1 / 88.3 at 0.4; all val levels
+# 85.5 at 0.1-0.2. Without the region rule the best was 78.2 / 85.7 (at 0.4).
+SIM_THRESHOLD = 0.1
 
 
 def load_sim_grounder(
-    checkpoint: str | Path | None = None, threshold: float = SIM_THRESHOLD, num_threads: int | None = None
+    checkpoint: str | Path | None = None,
+    threshold: float = SIM_THRESHOLD,
+    num_threads: int | None = None,
+    single_region: bool = True,
 ) -> HiFiCSGrounder:
     """The registry's ``hifics-sim``: the committed offline checkpoint (sim-pretrained CLIP + decoder).
 
-    No network: the backbone's weights are inside the file. ``grounding/checkpoints/README.md``
-    says how it was trained and how to reproduce it.
+    No network: the backbone's weights are inside the file. It returns the single most probable region
+    (``single_region=False`` gives the plain thresholded mask). ``grounding/checkpoints/README.md`` says
+    how it was trained and how to reproduce it.
     """
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
     if not path.is_file():
@@ -464,4 +520,4 @@ def load_sim_grounder(
             f"no HiFi-CS checkpoint at {path}; build one with the commands in grounding/checkpoints/README.md "
             "(hifics-sim export-dataset, pretrain-clip, train-grounder --include-backbone --half)"
         )
-    return HiFiCSGrounder(HiFiCS.load(path), threshold, num_threads)
+    return HiFiCSGrounder(HiFiCS.load(path), threshold, num_threads, single_region)

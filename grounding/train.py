@@ -122,8 +122,10 @@ def train_decoder(
             for group in optimizer.param_groups:
                 group["lr"] = lr
             indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
-            batch = cache.batch(indices, model.device, with_inputs=model.config.image_guided)
-            logits = model.decode(batch.activations, batch.texts, batch.inputs)
+            batch = cache.batch(
+                indices, model.device, with_inputs=model.config.image_guided, with_text_states=model.config.text_tokens
+            )
+            logits = model.decode(batch.activations, batch.texts, batch.inputs, batch.text_states)
             loss = segmentation_loss(logits, batch.targets, settings.dice_weight)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
@@ -242,6 +244,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="refine --complex-upsample's first stage with the input image, for mask edges at pixel precision",
     )
     parser.add_argument(
+        "--text-tokens",
+        action="store_true",
+        help="condition FiLM also on the text tower's token states (attention-pooled), not only its pooled embedding",
+    )
+    parser.add_argument(
         "--init-decoder",
         type=Path,
         default=None,
@@ -333,6 +340,7 @@ def run(args: argparse.Namespace) -> int:
         film_all_blocks=args.film == "every",
         complex_upsample=args.complex_upsample,
         image_guided=args.image_guided_upsample,
+        text_tokens=args.text_tokens,
     )
     if args.init_decoder is not None and not args.resume:
         fresh = init_decoder_from(model, args.init_decoder)

@@ -411,3 +411,49 @@ def test_a_run_saved_before_dice_weight_existed_resumes_with_its_default(data_di
             resume=True,
             progress=False,
         )
+
+
+def test_text_token_decoder_starts_where_the_pooled_one_was_and_reads_each_word(data_dir, tmp_path):
+    plain = _tiny_model(seed=3)
+    path = plain.save(tmp_path / "plain.safetensors", include_backbone=True)
+    model = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=3, text_tokens=True, **DECODER)
+    fresh = train.init_decoder_from(model, path)
+    assert fresh and all(name.startswith("text_pool.") for name in fresh)
+    plain.eval(), model.eval()
+    images = model.preprocess([np.zeros((*IMAGE_SHAPE, 3), np.uint8)] * 2)
+    texts = ["the smaller red square", "the larger red square"]
+    with torch.no_grad():
+        # The pool's output map starts at zero: warm-started, the decoder is the one it came from.
+        torch.testing.assert_close(model(images, texts), plain(images, texts), rtol=0, atol=0)
+        states, valid = model.encode_text_states(texts)
+        assert states.shape == (2, TINY_CFG["text_cfg"]["context_length"], 32) and valid.dtype == torch.bool
+        assert valid.sum(1).tolist() == [6, 6]  # start, 4 words, end
+        torch.nn.init.normal_(model.decoder.text_pool.out.weight)
+        pooled = model.decoder.text_pool(states, valid)
+        assert not torch.allclose(pooled[0], pooled[1])  # one differing word moves the FiLM condition
+        with pytest.raises(ValueError, match="pass encode_text_states"):
+            model.decode(model.encode_image(images), model.encode_text(texts), images)
+
+    # A cache built for a pooled-only model gains the token states without recomputing the images.
+    cache_dir = tmp_path / "cache"
+    plain_cache = build_feature_cache(plain, data_dir, "train", cache_dir, progress=False)
+    with pytest.raises(ValueError, match="no text token states"):
+        plain_cache.batch(np.array([0]), with_text_states=True)
+    images_written = (cache_dir / "images.npy").stat().st_mtime_ns
+    cache = build_feature_cache(model, data_dir, "train", cache_dir, progress=False)
+    assert (cache_dir / "images.npy").stat().st_mtime_ns == images_written
+    assert cache.text_states.shape[:2] == cache.text_valid.shape == (len(cache.texts), 16)
+    batch = cache.batch(np.array([0, 1]), with_text_states=True)
+    record = dataset.read_split(data_dir, "train")[1]
+    torch.testing.assert_close(
+        batch.text_states[0][1], model.encode_text_states([record.text])[0][0], atol=1e-2, rtol=0
+    )
+
+    keys_before = model.decoder.text_pool.keys.weight.detach().clone()
+    losses = train_decoder(model, cache, TrainSettings(steps=20, batch_size=4, lr=3e-3, warmup=3), tmp_path / "s.pt")
+    assert np.mean(losses[-5:]) < np.mean(losses[:5])
+    assert not torch.equal(model.decoder.text_pool.keys.weight, keys_before)  # the pool learns, not only its output
+    loaded = HiFiCS.load(model.save(tmp_path / "tokens.safetensors", include_backbone=True)).eval()
+    assert loaded.config.text_tokens
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(images, texts), model.eval()(images, texts), rtol=0, atol=0)
