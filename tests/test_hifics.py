@@ -145,11 +145,11 @@ class _InterruptedCache:
     def __len__(self):
         return len(self.cache)
 
-    def batch(self, indices, device="cpu", with_inputs=True):
+    def batch(self, indices, device="cpu", with_inputs=True, with_text_states=False):
         self.calls -= 1
         if self.calls == 0:
             raise KeyboardInterrupt
-        return self.cache.batch(indices, device, with_inputs)
+        return self.cache.batch(indices, device, with_inputs, with_text_states)
 
 
 def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
