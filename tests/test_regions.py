@@ -50,3 +50,26 @@ def test_nothing_above_the_threshold_gives_an_empty_mask():
 def test_bad_input_is_named(probabilities, threshold, message):
     with pytest.raises(ValueError, match=message):
         most_probable_region(probabilities, threshold)
+
+
+def test_shipped_grounder_drops_the_look_alikes_on_a_held_out_scene():
+    from grounding import load_grounder
+    from grounding.metrics import mask_iou
+    from hifics_sim.env import HiFiCSGraspEnv
+
+    env = HiFiCSGraspEnv(level=3)
+    try:
+        # A held-out level-3 scene of benchmarks/grounder_sa.py: "the black spray bottle"; the plain
+        # mask also covers parts of the black computer mouse and the black charger.
+        obs, info = env.reset(seed=3_503_005)
+    finally:
+        env.close()
+    grounder = load_grounder("hifics-sim", num_threads=1)
+    probabilities = grounder.predict_proba_batch([obs["rgb"]], [obs["query"]])[0]
+    plain = probabilities > grounder.threshold
+    mask = grounder.predict(obs["rgb"], obs["query"])
+    assert ndimage.label(plain)[1] > 1 and ndimage.label(mask)[1] == 1
+    assert not (mask & ~plain).any()
+    target = info["target_mask"]
+    assert mask_iou(mask, target) > max(0.9, mask_iou(plain, target))
+    assert np.array_equal(mask, grounder.predict(obs["rgb"], obs["query"]))
