@@ -9,8 +9,8 @@ single connected region that carries the most probability mass, which is the mod
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 
 def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndarray:
@@ -26,8 +26,10 @@ def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndar
         )
     if not 0.0 <= threshold < 1.0:
         raise ValueError(f"threshold must be in [0, 1), got {threshold}")
-    labels, count = ndimage.label(probabilities > threshold)
-    if count <= 1:
-        return labels > 0
-    mass = ndimage.sum_labels(probabilities, labels, index=np.arange(1, count + 1))
-    return labels == 1 + int(np.argmax(mass))
+    foreground = np.ascontiguousarray(probabilities > threshold)
+    # OpenCV labels a 640x480 map in about 1 ms; the masses are summed over the foreground only.
+    count, labels = cv2.connectedComponents(foreground.view(np.uint8), connectivity=4)
+    if count <= 2:  # the background and at most one region
+        return foreground
+    mass = np.bincount(labels[foreground], weights=probabilities[foreground], minlength=count)
+    return labels == 1 + int(np.argmax(mass[1:]))
