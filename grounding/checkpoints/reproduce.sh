@@ -70,3 +70,10 @@ for film in every first; do
   hifics-sim eval-grounder --grounder hifics --arg checkpoint="$RUNS/ablation_large_$film/hifics.safetensors" \
     --arg threshold=0.2 --data "$LARGE_DATA" --split test --out "$RUNS/ablation_large_$film/eval_test_t02.json"
 done
+
+# 8. Tried, not shipped: step 5's model with FiLM also conditioned on the text tower's token states.
+hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
+  --pretrained "$RUNS/backbone_320.safetensors" --image-guided-upsample --text-tokens --lr 5e-4 --warmup 50 \
+  --dice-weight 1.0 --init-decoder "$RUNS/decoder_dice/hifics.safetensors" \
+  --out "$RUNS/decoder_tokens" --film every --steps 800 --eval-splits "" \
+  $(resume_if "$RUNS/decoder_tokens/train_state.pt")
