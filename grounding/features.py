@@ -237,6 +237,8 @@ def build_feature_cache(
 def _add_text_states(model: HiFiCS, texts: list[str], cache_dir: Path) -> None:
     """Write the token states of ``texts`` (the cache's text rows, in order) next to the cache."""
     states, valid = zip(*(model.encode_text_states(texts[s : s + 64]) for s in range(0, len(texts), 64)), strict=True)
-    # valid last: load_feature_cache reads the states only when both files exist.
+    # load_feature_cache reads the states only when both files exist: write the states, then the mask
+    # under a temporary name, renamed once complete, so an interrupted write is redone, not read.
     np.save(cache_dir / "text_states.npy", torch.cat(states).cpu().numpy().astype(np.float16))
-    np.save(cache_dir / "text_valid.npy", torch.cat(valid).cpu().numpy())
+    np.save(cache_dir / "text_valid.partial.npy", torch.cat(valid).cpu().numpy())
+    (cache_dir / "text_valid.partial.npy").replace(cache_dir / "text_valid.npy")
