@@ -45,7 +45,8 @@ def main() -> None:
     sa, minimal, ious, predict_times, episodes = [], [], [], [], []
     with tqdm(range(args.episodes), unit="episode") as bar:
         for k in bar:
-            obs, info = env.reset(seed=HELD_OUT_SEED_BASE + 1000 * args.level + k)
+            seed = HELD_OUT_SEED_BASE + 1000 * args.level + k
+            obs, info = env.reset(seed=seed)
             while obs["phase"] == 0:
                 camera = {"intrinsics": obs["intrinsics"], "pose": obs["camera_pose"]}
                 start = time.perf_counter()
@@ -57,7 +58,7 @@ def main() -> None:
             ious.extend(info["iou"])
             episodes.append(
                 {
-                    "seed": HELD_OUT_SEED_BASE + 1000 * args.level + k,
+                    "seed": seed,
                     "target": info["target_name"],
                     "sa": info["sa"],
                     "queries": [q["text"] for q in info["queries"]],

@@ -301,15 +301,21 @@ class HiFiCS(nn.Module):
 
     @torch.no_grad()
     def encode_text_states(self, texts: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
-        """The text tower's final token states (B, L, W) float32 and which are real tokens (B, L) bool.
+        """The text tower's final token states (B, L, W) float32 and which are real tokens (B, L) bool."""
+        return self._encode_text_and_states(texts)[1]
 
-        The same pass as ``encode_text`` up to its last layer norm, before pooling to one embedding.
-        """
+    @torch.no_grad()
+    def _encode_text_and_states(self, texts: Sequence[str]) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """``encode_text`` and ``encode_text_states`` from one pass of the text tower."""
         tokens = self._tokens(texts)
-        clip = self.clip
-        x = clip.token_embedding(tokens) + clip.positional_embedding
-        x = clip.ln_final(clip.transformer(x, attn_mask=clip.attn_mask))
-        return x.float(), tokens != 0  # open_clip's tokenizer pads with 0
+        # The token states are the output of the tower's last layer norm, just before open_clip pools them.
+        captured: list[torch.Tensor] = []
+        hook = self.clip.ln_final.register_forward_hook(lambda _module, _inputs, output: captured.append(output))
+        try:
+            embedding = self.clip.encode_text(tokens)
+        finally:
+            hook.remove()
+        return embedding.float(), (captured[0].float(), tokens != 0)  # open_clip's tokenizer pads with 0
 
     def decode(
         self,
@@ -332,8 +338,11 @@ class HiFiCS(nn.Module):
         return self.decoder(activations.float(), text.float(), self.grid, guide, states)
 
     def forward(self, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
-        states = self.encode_text_states(texts) if self.config.text_tokens else None
-        return self.decode(self.encode_image(images), self.encode_text(texts), images, states)
+        if self.config.text_tokens:
+            text, states = self._encode_text_and_states(texts)
+        else:
+            text, states = self.encode_text(texts), None
+        return self.decode(self.encode_image(images), text, images, states)
 
     def backbone_fingerprint(self) -> str:
         """A digest of the frozen backbone's weights and of what is extracted (keys feature caches)."""
