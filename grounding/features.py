@@ -8,11 +8,14 @@ model input, soft values 0..255) once per unique mask file. A cache directory ho
     images.npy (N_images, K, 1 + N, W) float16    inputs.npy (N_images, 3, S, S) float16
     texts.npy  (N_texts, C) float32               masks.npy  (N_masks, S, S) uint8
     index.npz  image_of, text_of, mask_of (N_records,)
-    meta.json  written last; names the cache format, the backbone fingerprint and the split file's digest
+    meta.json  written last; names the cache format, the image and text towers' fingerprints and the
+               split file's digest
     text_states.npy (N_texts, L, W) float16, text_valid.npy (N_texts, L) bool: the text tower's token
                states, added to a cache the first time a ``text_tokens`` model asks for them
 
-and is reused only when all three match, rebuilt otherwise. Size per image: K * (1 + N) * W * 2 bytes of
+and is reused only when all four match. When only the text tower differs (a text tower tuned on a locked
+image tower: ``pretrain-clip --lock-image``), only the text features are recomputed; otherwise the cache
+is rebuilt. Size per image: K * (1 + N) * W * 2 bytes of
 activations, e.g. 3.7 MB for ViT-B/16 at 352 px with K = 5, plus 6 * S * S bytes of input.
 """
 
@@ -32,7 +35,7 @@ from tqdm import tqdm
 from grounding.dataset import load_mask, load_rgb, read_split
 from grounding.hifics import HiFiCS
 
-CACHE_FORMAT = 2  # 2: model inputs cached, masks stored once per mask file
+CACHE_FORMAT = 3  # 2: model inputs cached, masks stored once per mask file; 3: image and text fingerprints
 
 
 @dataclass(frozen=True)
@@ -107,18 +110,26 @@ def _resize_masks(masks: list[np.ndarray], size: int) -> np.ndarray:
     return np.stack(out)
 
 
-def load_feature_cache(cache_dir: str | Path, fingerprint: str, split_digest: str) -> FeatureCache | None:
-    """The cache in ``cache_dir`` if it was built for this backbone fingerprint and split digest, else None."""
-    cache_dir = Path(cache_dir)
+def _read_meta(cache_dir: Path) -> dict | None:
     meta_path = cache_dir / "meta.json"
-    if not meta_path.is_file():
-        return None
-    meta = json.loads(meta_path.read_text())
-    if (meta.get("format"), meta.get("fingerprint"), meta.get("split_digest")) != (
+    return json.loads(meta_path.read_text()) if meta_path.is_file() else None
+
+
+def _images_match(meta: dict | None, image_fingerprint: str, split_digest: str) -> bool:
+    return meta is not None and (meta.get("format"), meta.get("image_fingerprint"), meta.get("split_digest")) == (
         CACHE_FORMAT,
-        fingerprint,
+        image_fingerprint,
         split_digest,
-    ):
+    )
+
+
+def load_feature_cache(
+    cache_dir: str | Path, image_fingerprint: str, text_fingerprint: str, split_digest: str
+) -> FeatureCache | None:
+    """The cache in ``cache_dir`` if it was built for these towers and this split digest, else None."""
+    cache_dir = Path(cache_dir)
+    meta = _read_meta(cache_dir)
+    if not _images_match(meta, image_fingerprint, split_digest) or meta.get("text_fingerprint") != text_fingerprint:
         return None
     index = np.load(cache_dir / "index.npz")
     has_states = (cache_dir / "text_states.npy").is_file() and (cache_dir / "text_valid.npy").is_file()
@@ -148,13 +159,17 @@ def build_feature_cache(
         raise ValueError(f"batch_size must be >= 1, got {batch_size}")
     cache_dir, data_dir = Path(cache_dir), Path(data_dir)
     records = read_split(data_dir, split)
-    fingerprint, split_digest = model.backbone_fingerprint(), _split_digest(data_dir, split)
+    image_fingerprint, text_fingerprint = model.image_fingerprint(), model.text_fingerprint()
+    split_digest = _split_digest(data_dir, split)
     texts = list(dict.fromkeys(r.text for r in records))
-    cached = load_feature_cache(cache_dir, fingerprint, split_digest)
-    if cached is not None:
+    meta = _read_meta(cache_dir)
+    if _images_match(meta, image_fingerprint, split_digest):
+        if meta["text_fingerprint"] != text_fingerprint:
+            _write_text_features(model, texts, cache_dir, meta, text_fingerprint)
+        cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
         if model.config.text_tokens and cached.text_states is None:
             _add_text_states(model, texts, cache_dir)
-            return load_feature_cache(cache_dir, fingerprint, split_digest)
+            return load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
         return cached
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
@@ -202,13 +217,10 @@ def build_feature_cache(
         masks[start : start + len(chunk)] = _resize_masks(chunk_masks, size)
         bar.update(len(chunk))
     bar.close()
-    text_features = np.concatenate(
-        [model.encode_text(texts[s : s + 64]).cpu().numpy() for s in range(0, len(texts), 64)]
-    ).astype(np.float32)
     images.flush()
     inputs.flush()
     masks.flush()
-    np.save(cache_dir / "texts.npy", text_features)
+    np.save(cache_dir / "texts.npy", _text_features(model, texts))
     np.savez(
         cache_dir / "index.npz",
         image_of=np.array([image_row[r.rgb_path] for r in records], dtype=np.int64),
@@ -217,7 +229,8 @@ def build_feature_cache(
     )
     meta = {
         "format": CACHE_FORMAT,
-        "fingerprint": fingerprint,
+        "image_fingerprint": image_fingerprint,
+        "text_fingerprint": text_fingerprint,
         "split_digest": split_digest,
         "arch": model.config.arch,
         "extract_layers": list(model.config.extract_layers),
@@ -231,7 +244,22 @@ def build_feature_cache(
         _add_text_states(model, texts, cache_dir)
     (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
     del images, inputs, masks
-    return load_feature_cache(cache_dir, fingerprint, split_digest)
+    return load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
+
+
+def _text_features(model: HiFiCS, texts: list[str]) -> np.ndarray:
+    return np.concatenate(
+        [model.encode_text(texts[s : s + 64]).cpu().numpy() for s in range(0, len(texts), 64)]
+    ).astype(np.float32)
+
+
+def _write_text_features(model: HiFiCS, texts: list[str], cache_dir: Path, meta: dict, text_fingerprint: str) -> None:
+    """Replace the text embeddings of a cache whose image activations still hold; the meta goes last."""
+    for name in ("text_states.npy", "text_valid.npy"):  # the old tower's, so stale: re-added when asked for
+        (cache_dir / name).unlink(missing_ok=True)
+    np.save(cache_dir / "texts.partial.npy", _text_features(model, texts))
+    (cache_dir / "texts.partial.npy").replace(cache_dir / "texts.npy")
+    (cache_dir / "meta.json").write_text(json.dumps({**meta, "text_fingerprint": text_fingerprint}, indent=1))
 
 
 def _add_text_states(model: HiFiCS, texts: list[str], cache_dir: Path) -> None:

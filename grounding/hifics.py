@@ -18,7 +18,7 @@ import json
 import logging
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -345,12 +345,25 @@ class HiFiCS(nn.Module):
         return self.decode(self.encode_image(images), text, images, states)
 
     def backbone_fingerprint(self) -> str:
-        """A digest of the frozen backbone's weights and of what is extracted (keys feature caches)."""
+        """A digest of the frozen backbone's weights and of what is extracted (keys training runs)."""
+        return self._weights_digest(lambda key: True, extracted=True)
+
+    def image_fingerprint(self) -> str:
+        """A digest of the image tower and of what is extracted: keys a feature cache's image activations."""
+        return self._weights_digest(lambda key: key.startswith("visual."), extracted=True)
+
+    def text_fingerprint(self) -> str:
+        """A digest of the text tower (every backbone weight outside ``visual.``): keys cached text features."""
+        return self._weights_digest(lambda key: not key.startswith("visual."), extracted=False)
+
+    def _weights_digest(self, include: Callable[[str], bool], extracted: bool) -> str:
         digest = hashlib.blake2b(digest_size=16)
-        digest.update(json.dumps([self.config.extract_layers, self.config.input_size]).encode())
+        if extracted:
+            digest.update(json.dumps([self.config.extract_layers, self.config.input_size]).encode())
         for key, tensor in sorted(self.clip.state_dict().items()):
-            digest.update(key.encode())
-            digest.update(tensor.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+            if include(key):
+                digest.update(key.encode())
+                digest.update(tensor.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
         return digest.hexdigest()
 
     def save(self, path: str | Path, include_backbone: bool = False, half: bool = False) -> Path:

@@ -8,6 +8,14 @@ framing, scale and resolution the grounder later sees — and the caption names 
 attributes (colour, shape, size, name or category, a coarse position on the table) in a random
 subset and order, so the text tower learns partial descriptions too. Loss: open_clip's
 ``ClipLoss``; AdamW with warm-up and cosine decay; checkpoints for ``--resume``.
+
+A second mode refines the text tower of a trained CLIP (``--init`` and ``--lock-image``: locked-image
+tuning, as in LiT). Batches then hold whole scenes (``--batch-by scene``), so two instances of one
+category meet in a batch and only their relative words, "smaller"/"larger" and "on the left"/"on the
+right", tell their captions apart; and the captions are rendered as the benchmark's queries
+(``--captions queries``), with the scene's relative attributes. Random batches of objects never need
+those words (colour and name already separate almost every pair), so the first mode's text tower
+learned to ignore them. The image tower, and so every cached image activation, stays as it was.
 """
 
 from __future__ import annotations
@@ -67,6 +75,33 @@ def caption(view: ObjectView, position: str | None, rng: np.random.Generator) ->
     return f"a photo of the {text}"
 
 
+def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
+    """A random partial description rendered as a benchmark query, with the scene's relative attributes.
+
+    Size and position, when the object has them, are kept more often than the intrinsic modifiers:
+    they are what separates it from the other instances of its category.
+    """
+    from scenes.language import TEMPLATES, Phrasing, render_query
+
+    attrs = view.attributes
+    noun_key = "name" if rng.random() < 0.75 else "category"
+    keep = {"color": 0.7, "shape": 0.4, "size": 0.8, "position": 0.8}
+    chosen = {key: attrs[key] for key, p in keep.items() if key in attrs and rng.random() < p}
+    chosen[noun_key] = attrs[noun_key]
+    phrasing = Phrasing(template=TEMPLATES[int(rng.integers(len(TEMPLATES)))], noun=attrs[noun_key])
+    return render_query(chosen, phrasing)
+
+
+def scene_batch(scenes: list[np.ndarray], batch_size: int, rng: np.random.Generator) -> np.ndarray:
+    """View indices of whole scenes, drawn at random until the next scene would overflow ``batch_size``."""
+    batch: list[int] = []
+    for s in rng.permutation(len(scenes)):
+        if len(batch) + len(scenes[s]) > batch_size:
+            break
+        batch.extend(int(i) for i in scenes[s])
+    return np.array(batch)
+
+
 def load_views(data_dir: Path, split: str) -> list[ObjectView]:
     """Every visible object of the scenes that the exported ``split`` uses."""
     from grounding.dataset import read_split
@@ -116,7 +151,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument(
-        "--image-size", type=int, default=PRETRAIN_IMAGE_SIZE, help=f"training resolution (default {PRETRAIN_IMAGE_SIZE})"
+        "--image-size",
+        type=int,
+        default=PRETRAIN_IMAGE_SIZE,
+        help=f"training resolution (default {PRETRAIN_IMAGE_SIZE})",
+    )
+    parser.add_argument("--init", type=Path, default=None, help="start from these CLIP weights (.safetensors)")
+    parser.add_argument(
+        "--lock-image", action="store_true", help="freeze the image tower (needs --init): tune the text tower only"
+    )
+    parser.add_argument(
+        "--batch-by",
+        choices=("object", "scene"),
+        default="object",
+        help="a batch is random objects, or whole scenes (same-category instances together); default object",
+    )
+    parser.add_argument(
+        "--captions",
+        choices=("attributes", "queries"),
+        default="attributes",
+        help="'a photo of the ...' attribute captions, or benchmark-style queries with relative attributes",
     )
 
 
@@ -131,6 +185,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads:
         torch.set_num_threads(args.threads)
+    if args.lock_image and args.init is None:
+        raise ValueError("--lock-image tunes the text tower of a trained CLIP: pass its weights with --init")
+    if args.init is not None and not args.init.is_file():
+        raise ValueError(f"--init {args.init} is not a file")
     args.out.mkdir(parents=True, exist_ok=True)
     state_path = args.out / "pretrain_state.pt"
     if state_path.exists() and not args.resume:
@@ -140,22 +198,66 @@ def run(args: argparse.Namespace) -> int:
     if len(train_views) < args.batch_size:
         raise ValueError(f"{args.data} has {len(train_views)} training objects, fewer than --batch-size")
     size = args.image_size
-    print(f"pretrain-clip: {len(train_views)} training and {len(val_views)} validation objects; rendering inputs ...")
-    train_images = np.stack([isolate(v, size) for v in tqdm(train_views, desc="isolate", unit="obj")])
-    val_images = np.stack([isolate(v, size) for v in val_views[:256]])
-    from grounding.dataset import load_rgb
-
-    height, width = load_rgb(train_views[0].scene_dir / "rgb.png").shape[:2]
-    positions = [coarse_position(v.bbox, width, height) for v in train_views]
 
     register_open_clip_config(SIM_CLIP_ARCH, SIM_CLIP_CONFIG)
     torch.manual_seed(args.seed)
     model = open_clip.create_model(SIM_CLIP_ARCH, force_image_size=size)
+    if args.init is not None:
+        from safetensors.torch import load_file
+
+        weights = load_file(str(args.init))
+        expected = model.visual.positional_embedding.shape
+        found = weights.get("visual.positional_embedding", torch.empty(0)).shape
+        if found != expected:
+            raise ValueError(
+                f"--init {args.init}: visual.positional_embedding has shape {tuple(found)}, but --image-size {size} "
+                f"needs {tuple(expected)}; pass the --image-size those weights were stored at"
+            )
+        model.load_state_dict({k: v.float() for k, v in weights.items()})
     tokenizer = open_clip.get_tokenizer(SIM_CLIP_ARCH)
     preprocess = open_clip.get_model_preprocess_cfg(model)
     mean = torch.tensor(preprocess["mean"]).view(1, 3, 1, 1)
     std = torch.tensor(preprocess["std"]).view(1, 3, 1, 1)
-    optimizer = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=0.1)
+
+    def to_input(images: np.ndarray) -> torch.Tensor:
+        return (torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0 - mean) / std
+
+    def image_inputs(views: list[ObjectView], desc: str) -> np.ndarray:
+        return np.stack([isolate(v, size) for v in tqdm(views, desc=desc, unit="obj", disable=len(views) < 300)])
+
+    @torch.no_grad()
+    def locked_features(views: list[ObjectView], desc: str) -> torch.Tensor:
+        # The frozen tower's normalised embeddings, computed once; chunked so no image stack is kept.
+        chunks = [views[i : i + 64] for i in range(0, len(views), 64)]
+        bar = tqdm(total=len(views), desc=desc, unit="obj")
+        out = []
+        for chunk in chunks:
+            out.append(model.encode_image(to_input(np.stack([isolate(v, size) for v in chunk])), normalize=True))
+            bar.update(len(chunk))
+        bar.close()
+        return torch.cat(out)
+
+    print(f"pretrain-clip: {len(train_views)} training and {len(val_views)} validation objects; rendering inputs ...")
+    if args.lock_image:
+        model.eval()
+        for parameter in model.visual.parameters():
+            parameter.requires_grad_(False)
+        train_features = locked_features(train_views, "image tower (locked)")
+        val_features = locked_features(val_views, "image tower, val")
+        val_views_scored = val_views
+    else:
+        train_images = image_inputs(train_views, "isolate")
+        val_views_scored = val_views[:256]
+        val_images = image_inputs(val_views_scored, "isolate val")
+    from grounding.dataset import load_rgb
+
+    height, width = load_rgb(train_views[0].scene_dir / "rgb.png").shape[:2]
+    positions = [coarse_position(v.bbox, width, height) for v in train_views]
+    scene_of = [v.scene_dir for v in train_views]
+    scenes = [np.flatnonzero([d == scene for d in scene_of]) for scene in dict.fromkeys(scene_of)]
+
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=0.1)
     loss_fn = ClipLoss()
     rng = np.random.default_rng(args.seed)
     step, log = 0, []
@@ -166,9 +268,6 @@ def run(args: argparse.Namespace) -> int:
         step, log = state["step"], state["log"]
         rng.bit_generator.state = state["rng"]
 
-    def to_input(images: np.ndarray) -> torch.Tensor:
-        return (torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0 - mean) / std
-
     def learning_rate(k: int) -> float:
         if k < args.warmup:
             return args.lr * (k + 1) / args.warmup
@@ -176,20 +275,39 @@ def run(args: argparse.Namespace) -> int:
         return args.lr * 0.5 * (1 + math.cos(math.pi * progress))
 
     def save_state() -> None:
-        state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "log": log,
-                 "rng": rng.bit_generator.state}
+        state = {
+            "model": model.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "step": step,
+            "log": log,
+            "rng": rng.bit_generator.state,
+        }
         torch.save(state, state_path.with_suffix(".tmp"))
         state_path.with_suffix(".tmp").replace(state_path)
 
     start = time.perf_counter()
-    model.train()
+    if args.lock_image:
+        model.transformer.train()
+    else:
+        model.train()
     bar = tqdm(total=args.steps, initial=step, desc="pretrain-clip", unit="step")
     while step < args.steps:
-        batch = rng.choice(len(train_views), size=args.batch_size, replace=False)
-        texts = [caption(train_views[i], positions[i], rng) for i in batch]
+        if args.batch_by == "scene":
+            batch = scene_batch(scenes, args.batch_size, rng)
+        else:
+            batch = rng.choice(len(train_views), size=args.batch_size, replace=False)
+        if args.captions == "queries":
+            texts = [query_caption(train_views[i], rng) for i in batch]
+        else:
+            texts = [caption(train_views[i], positions[i], rng) for i in batch]
         for group in optimizer.param_groups:
             group["lr"] = learning_rate(step)
-        image_features, text_features, logit_scale = model(to_input(train_images[batch]), tokenizer(texts))
+        if args.lock_image:
+            image_features = train_features[batch]
+            text_features = model.encode_text(tokenizer(texts), normalize=True)
+            logit_scale = model.logit_scale.exp()
+        else:
+            image_features, text_features, logit_scale = model(to_input(train_images[batch]), tokenizer(texts))
         loss = loss_fn(image_features, text_features, logit_scale)
         optimizer.zero_grad()
         loss.backward()
@@ -203,18 +321,27 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
 
     model.eval()
-    accuracy = retrieval_accuracy(model, tokenizer, to_input(val_images), val_views[: len(val_images)])
+    with torch.no_grad():
+        if not args.lock_image:
+            val_features = model.encode_image(to_input(val_images), normalize=True)
+    accuracy = retrieval_accuracy(model, tokenizer, val_features, val_views_scored)
+    same_category = same_category_accuracy(model, tokenizer, val_features, val_views_scored)
     weights = {name: tensor.detach().contiguous() for name, tensor in model.state_dict().items()}
     save_file(weights, str(args.out / "clip.safetensors"))
     report = {
         "arch": SIM_CLIP_ARCH,
         "config": SIM_CLIP_CONFIG,
         "pretrain_image_size": size,
+        "init": str(args.init) if args.init else None,
+        "lock_image": args.lock_image,
+        "batch_by": args.batch_by,
+        "captions": args.captions,
         "steps": step,
         "batch_size": args.batch_size,
         "train_objects": len(train_views),
         "final_loss": log[-1]["loss"] if log else None,
         "val_image_to_text_top1": accuracy,
+        "val_same_category_top1": same_category,
         "wall_time_s_this_run": time.perf_counter() - start,
     }
     (args.out / "pretrain_report.json").write_text(json.dumps(report, indent=1))
@@ -223,8 +350,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def retrieval_accuracy(model, tokenizer, images, views: list[ObjectView], chunk: int = 64) -> float:
-    """Image -> text top-1 among the chunk's full captions (colour, shape, name): a sanity figure."""
+def retrieval_accuracy(model, tokenizer, image_features, views: list[ObjectView], chunk: int = 64) -> float:
+    """Image -> text top-1 among the chunk's full captions (colour, shape, name): a sanity figure.
+
+    ``image_features`` (len(views), embed_dim) are the views' normalised image embeddings.
+    """
     import torch
 
     correct = total = 0
@@ -235,9 +365,38 @@ def retrieval_accuracy(model, tokenizer, images, views: list[ObjectView], chunk:
                 f"a photo of the {v.attributes['color']} {v.attributes['shape']} {v.attributes['name']}" for v in part
             ]
             unique = sorted(set(texts))
-            image_features = model.encode_image(images[start : start + len(part)], normalize=True)
             text_features = model.encode_text(tokenizer(unique), normalize=True)
-            best = (image_features @ text_features.T).argmax(dim=1)
+            best = (image_features[start : start + len(part)] @ text_features.T).argmax(dim=1)
             correct += sum(unique[int(b)] == t for b, t in zip(best, texts, strict=True))
             total += len(part)
     return correct / max(1, total)
+
+
+def same_category_accuracy(model, tokenizer, image_features, views: list[ObjectView]) -> float | None:
+    """Image -> text top-1 among the instances of the object's own category in its scene.
+
+    Each instance's text is the query naming all its attributes ("Pick the smaller red apple on the
+    left."), so only the relative words can pick the right one: the figure the scene mode trains for.
+    None when no scene has two instances of a category.
+    """
+    import torch
+
+    from scenes.language import Phrasing, render_query
+
+    groups: dict[tuple[Path, str], list[int]] = {}
+    for i, view in enumerate(views):
+        groups.setdefault((view.scene_dir, view.attributes["category"]), []).append(i)
+    correct = total = 0
+    with torch.no_grad():
+        for members in groups.values():
+            texts = []
+            for i in members:
+                attrs = {k: v for k, v in views[i].attributes.items() if k != "category"}
+                texts.append(render_query(attrs, Phrasing("Pick the {}.", attrs["name"])))
+            if len(members) < 2 or len(set(texts)) < len(texts):
+                continue
+            text_features = model.encode_text(tokenizer(texts), normalize=True)
+            best = (image_features[members] @ text_features.T).argmax(dim=1)
+            correct += int((best == torch.arange(len(members))).sum())
+            total += len(members)
+    return correct / total if total else None

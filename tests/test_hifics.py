@@ -356,6 +356,25 @@ def test_cache_keeps_each_mask_once(data_dir, tmp_path):
     assert (batch.targets[0, 0] > 0.5).float().mean() == pytest.approx(expected.mean(), abs=0.02)
 
 
+def test_cache_recomputes_only_the_text_features_when_only_the_text_tower_changed(data_dir, tmp_path):
+    model = _tiny_model()
+    cache_dir = tmp_path / "cache"
+    before = build_feature_cache(model, data_dir, "train", cache_dir, progress=False)
+    images_written = (cache_dir / "images.npy").stat().st_mtime_ns
+    old_texts = np.array(before.texts)
+    with torch.no_grad():
+        model.clip.token_embedding.weight.add_(0.5 * torch.randn_like(model.clip.token_embedding.weight))
+    after = build_feature_cache(model, data_dir, "train", cache_dir, progress=False)
+    assert (cache_dir / "images.npy").stat().st_mtime_ns == images_written
+    assert not np.allclose(after.texts, old_texts)
+    record = dataset.read_split(data_dir, "train")[0]
+    np.testing.assert_allclose(after.texts[after.text_of[0]], model.encode_text([record.text])[0], atol=1e-5)
+    with torch.no_grad():  # an image-tower change invalidates the activations: the cache is rebuilt
+        model.clip.visual.conv1.weight.mul_(1.5)
+    build_feature_cache(model, data_dir, "train", cache_dir, progress=False)
+    assert (cache_dir / "images.npy").stat().st_mtime_ns != images_written
+
+
 def test_init_decoder_copies_the_tensors_both_decoders_share(tmp_path):
     plain = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=5, complex_upsample=True, **DECODER)
     path = plain.save(tmp_path / "plain.safetensors", include_backbone=True)
