@@ -76,16 +76,19 @@ def caption(view: ObjectView, position: str | None, rng: np.random.Generator) ->
 
 
 def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
-    """A random partial description rendered as a benchmark query, with the scene's relative attributes.
+    """A random partial description rendered as a benchmark query, with the scene's relative size.
 
-    Size and position, when the object has them, are kept more often than the intrinsic modifiers:
-    they are what separates it from the other instances of its category.
+    Size, when the object has it, is kept more often than the intrinsic modifiers: it is what separates
+    it from the other instances of its category. Position is left out: the locked image tower's embedding
+    of an isolated object barely says where the object lies, so position words cannot be matched, and a
+    run that kept them taught the text tower to ignore "left" and "right" (cosine of the two queries 0.982
+    before, 1.000 after), which the decoder reads.
     """
     from scenes.language import TEMPLATES, Phrasing, render_query
 
     attrs = view.attributes
     noun_key = "name" if rng.random() < 0.75 else "category"
-    keep = {"color": 0.7, "shape": 0.4, "size": 0.8, "position": 0.8}
+    keep = {"color": 0.7, "shape": 0.4, "size": 0.8}
     chosen = {key: attrs[key] for key, p in keep.items() if key in attrs and rng.random() < p}
     chosen[noun_key] = attrs[noun_key]
     phrasing = Phrasing(template=TEMPLATES[int(rng.integers(len(TEMPLATES)))], noun=attrs[noun_key])
@@ -242,8 +245,17 @@ def run(args: argparse.Namespace) -> int:
         model.eval()
         for parameter in model.visual.parameters():
             parameter.requires_grad_(False)
-        train_features = locked_features(train_views, "image tower (locked)")
-        val_features = locked_features(val_views, "image tower, val")
+        features_path = args.out / "locked_image_features.pt"
+        if features_path.is_file():  # written by an earlier start of this run: the tower has not changed
+            saved = torch.load(features_path, weights_only=True)
+            train_features, val_features = saved["train"], saved["val"]
+        else:
+            train_features = locked_features(train_views, "image tower (locked)")
+            val_features = locked_features(val_views, "image tower, val")
+            torch.save({"train": train_features, "val": val_features}, features_path.with_suffix(".tmp"))
+            features_path.with_suffix(".tmp").replace(features_path)
+        if (len(train_features), len(val_features)) != (len(train_views), len(val_views)):
+            raise ValueError(f"{features_path} holds features of another data set: delete it, or choose a new --out")
         val_views_scored = val_views
     else:
         train_images = image_inputs(train_views, "isolate")
@@ -255,6 +267,9 @@ def run(args: argparse.Namespace) -> int:
     positions = [coarse_position(v.bbox, width, height) for v in train_views]
     scene_of = [v.scene_dir for v in train_views]
     scenes = [np.flatnonzero([d == scene for d in scene_of]) for scene in dict.fromkeys(scene_of)]
+    largest = max(len(members) for members in scenes)
+    if args.batch_by == "scene" and largest > args.batch_size:
+        raise ValueError(f"--batch-by scene needs --batch-size >= {largest}, the most objects in one scene")
 
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=args.lr, weight_decay=0.1)
