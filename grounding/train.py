@@ -159,8 +159,9 @@ def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
 
     For warm-starting a decoder variant (e.g. ``image_guided``) from a trained one on the same backbone;
     returns the names of the decoder tensors left at their initial values. The checkpoint must have been
-    trained on the same backbone (weights equal up to float16 rounding, extracted blocks, input size) and
-    decoder width.
+    trained on the same image tower (weights equal up to float16 rounding, extracted blocks, input size) and
+    decoder width. Its text tower may differ: a decoder moved onto a text tower tuned on that image tower
+    (``pretrain-clip --lock-image``) keeps everything it learned about the image.
     """
     source = HiFiCS.load(path)
     same = ("arch", "open_clip_config", "extract_layers", "input_size", "reduce_dim", "n_heads", "ff_dim")
@@ -172,8 +173,9 @@ def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
     if any(
         not torch.allclose(v.float(), ours[k].float(), rtol=1e-3, atol=1e-5)
         for k, v in source.clip.state_dict().items()
+        if k.startswith("visual.")
     ):
-        raise ValueError(f"cannot initialise from {path}: its backbone's weights differ from this model's")
+        raise ValueError(f"cannot initialise from {path}: its image tower's weights differ from this model's")
     target = model.decoder.state_dict()
     taken = {k: v for k, v in source.decoder.state_dict().items() if k in target and v.shape == target[k].shape}
     model.decoder.load_state_dict(taken, strict=False)

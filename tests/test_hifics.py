@@ -389,7 +389,7 @@ def test_init_decoder_copies_the_tensors_both_decoders_share(tmp_path):
         if name not in fresh:
             assert torch.equal(value, source[name]), name
     other_backbone = _guided_model(seed=6)
-    with pytest.raises(ValueError, match="backbone's weights differ"):
+    with pytest.raises(ValueError, match="image tower's weights differ"):
         train.init_decoder_from(other_backbone, path)
 
 
