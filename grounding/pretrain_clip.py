@@ -49,6 +49,8 @@ class ObjectView:
     index: int
     attributes: dict[str, str]
     bbox: tuple[int, int, int, int]
+    nouns: tuple[str, ...] = ()  # the asset's ways to name it (ObjectAsset.nouns), for query captions
+    category_nouns: tuple[str, ...] = ()  # and its category (ObjectAsset.category_nouns)
 
 
 def coarse_position(bbox: tuple[int, int, int, int], width: int, height: int) -> str | None:
@@ -78,8 +80,9 @@ def caption(view: ObjectView, position: str | None, rng: np.random.Generator) ->
 def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
     """A random partial description rendered as a benchmark query, with the scene's relative size.
 
-    Size, when the object has it, is kept more often than the intrinsic modifiers: it is what separates
-    it from the other instances of its category. Position is left out: the locked image tower's embedding
+    The noun is any of the asset's synonyms for its name or category. Size, when the object has it, is
+    kept more often than the intrinsic modifiers: it is what separates it from the other instances of its
+    category. Position is left out: the locked image tower's embedding
     of an isolated object barely says where the object lies, so position words cannot be matched, and a
     run that kept them taught the text tower to ignore "left" and "right" (cosine of the two queries 0.982
     before, 1.000 after), which the decoder reads.
@@ -91,7 +94,11 @@ def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
     keep = {"color": 0.7, "shape": 0.4, "size": 0.8}
     chosen = {key: attrs[key] for key, p in keep.items() if key in attrs and rng.random() < p}
     chosen[noun_key] = attrs[noun_key]
-    phrasing = Phrasing(template=TEMPLATES[int(rng.integers(len(TEMPLATES)))], noun=attrs[noun_key])
+    # Any of the asset's synonyms, as the benchmark's queries use them: a tower tuned on the name alone
+    # lets the other nouns ("coca cola", "battery") drift.
+    nouns = (view.nouns if noun_key == "name" else view.category_nouns) or (attrs[noun_key],)
+    noun = nouns[int(rng.integers(len(nouns)))]
+    phrasing = Phrasing(template=TEMPLATES[int(rng.integers(len(TEMPLATES)))], noun=noun)
     return render_query(chosen, phrasing)
 
 
@@ -107,6 +114,7 @@ def scene_batch(scenes: list[np.ndarray], batch_size: int, rng: np.random.Genera
 
 def load_views(data_dir: Path, split: str) -> list[ObjectView]:
     """Every visible object of the scenes that the exported ``split`` uses."""
+    from assets.catalog import get_asset
     from grounding.dataset import read_split
 
     scene_dirs = sorted({(data_dir / record.rgb_path).parent for record in read_split(data_dir, split)})
@@ -117,7 +125,17 @@ def load_views(data_dir: Path, split: str) -> list[ObjectView]:
             raise ValueError(f"{scene_dir} has no scene.json: export it with hifics-sim export-dataset")
         scene = json.loads(scene_json.read_text())
         for obj in scene["objects"]:
-            views.append(ObjectView(scene_json.parent, obj["index"], obj["attributes"], tuple(obj["bbox"])))
+            asset = get_asset(obj["variant"])
+            views.append(
+                ObjectView(
+                    scene_json.parent,
+                    obj["index"],
+                    obj["attributes"],
+                    tuple(obj["bbox"]),
+                    asset.nouns,
+                    asset.category_nouns,
+                )
+            )
     return views
 
 

@@ -21,14 +21,17 @@ def level3_data(tmp_path_factory) -> Path:
 
 
 def _view(**attributes: str) -> ObjectView:
-    return ObjectView(Path("scene"), 0, {"category": "apple", "name": "apple", **attributes}, (0, 0, 1, 1))
+    attributes = {"category": "soda can", "name": "coke can", **attributes}
+    return ObjectView(Path("scene"), 0, attributes, (0, 0, 1, 1), ("coke can", "coca cola"), ("soda can", "drink"))
 
 
-def test_query_captions_are_benchmark_queries_with_size_and_never_position():
+def test_query_captions_are_benchmark_queries_with_size_synonyms_and_never_position():
     rng = np.random.default_rng(0)
-    view = _view(color="red", shape="round", size="smaller", position="left")
+    view = _view(color="red", shape="cylindrical", size="smaller", position="left")
     captions = [query_caption(view, rng) for _ in range(200)]
-    assert all(c.endswith((".", "?")) and "apple" in c for c in captions)
+    assert all(c.endswith((".", "?")) for c in captions)
+    for noun in ("coke can", "coca cola", "soda can", "drink"):  # every synonym of the name and category
+        assert any(noun in c for c in captions), noun
     assert not any("left" in c for c in captions)
     assert 0.7 < np.mean(["smaller" in c for c in captions]) < 0.9
 

@@ -39,8 +39,8 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large"
   --out "$RUNS/decoder_guided" --film every --steps 3000 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_guided/train_state.pt")
 
-# 5. The shipped model: step 4's decoder trained further with a per-sample Dice term beside the BCE, on
-#    the backbone exactly as step 4 stored it (float16, position embeddings already at 320 px).
+# 5. Step 4's decoder trained further with a per-sample Dice term beside the BCE, on the backbone exactly
+#    as step 4 stored it (float16, position embeddings already at 320 px).
 #    Flags after "${backbone[@]}" (--pretrained, --lr) override the array's: argparse keeps the last.
 python - "$RUNS/decoder_guided/hifics.safetensors" "$RUNS/backbone_320.safetensors" <<'PY'
 import sys
@@ -54,7 +54,6 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_
   --init-decoder "$RUNS/decoder_guided/hifics.safetensors" \
   --out "$RUNS/decoder_dice" --film every --steps 1400 --eval-splits val,test \
   $(resume_if "$RUNS/decoder_dice/train_state.pt")
-cp "$RUNS/decoder_dice/hifics.safetensors" "$HERE/hifics-sim.safetensors"
 
 # 6. The ablation: FiLM before every block vs before the first block only, same data, seed and 800 steps.
 hifics-sim train-grounder "${common[@]}" --out "$RUNS/ablation_every" --film every --steps 800 --eval-splits test \
@@ -77,3 +76,31 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_
   --dice-weight 1.0 --init-decoder "$RUNS/decoder_dice/hifics.safetensors" \
   --out "$RUNS/decoder_tokens" --film every --steps 800 --eval-splits "" \
   $(resume_if "$RUNS/decoder_tokens/train_state.pt")
+
+# 9. Step 5's text tower tuned on its locked image tower (LiT) with whole-scene batches and query captions, so
+#    "smaller" and "larger" no longer embed alike; then step 5's decoder trained on it. The image tower is
+#    unchanged, so the feature cache recomputes only its text embeddings.
+#    Step 9's tuning named objects by name and category only (query_caption then had no synonyms); rerun
+#    today, its captions also draw the asset's synonyms, as step 10's did.
+hifics-sim pretrain-clip --data "$LARGE_DATA" --out "$RUNS/clip_lit" --init "$RUNS/backbone_320.safetensors" \
+  --image-size 320 --lock-image --batch-by scene --captions queries --steps 600 --batch-size 64 --lr 2e-4 \
+  --warmup 30 $(resume_if "$RUNS/clip_lit/pretrain_state.pt")
+hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
+  --pretrained "$RUNS/clip_lit/clip.safetensors" --image-guided-upsample --lr 5e-4 --warmup 50 --dice-weight 1.0 \
+  --init-decoder "$RUNS/decoder_dice/hifics.safetensors" \
+  --out "$RUNS/decoder_lit" --film every --steps 1000 --eval-splits "" \
+  $(resume_if "$RUNS/decoder_lit/train_state.pt")
+
+# 10. The shipped model. Step 9's text tower tuned 300 more steps with captions that name each object by any
+#     of its asset's synonyms, then step 9's decoder trained 400 more steps on it (a warm restart, seed 1).
+mkdir -p "$RUNS/clip_lit_nouns"
+cp -n "$RUNS/clip_lit/locked_image_features.pt" "$RUNS/clip_lit_nouns/" || true  # the same locked tower
+hifics-sim pretrain-clip --data "$LARGE_DATA" --out "$RUNS/clip_lit_nouns" --init "$RUNS/clip_lit/clip.safetensors" \
+  --image-size 320 --lock-image --batch-by scene --captions queries --steps 300 --batch-size 64 --lr 1e-4 \
+  --warmup 20 $(resume_if "$RUNS/clip_lit_nouns/pretrain_state.pt")
+hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
+  --pretrained "$RUNS/clip_lit_nouns/clip.safetensors" --image-guided-upsample --lr 3e-4 --warmup 20 \
+  --dice-weight 1.0 --seed 1 --init-decoder "$RUNS/decoder_lit/hifics.safetensors" \
+  --out "$RUNS/decoder_lit_nouns" --film every --steps 400 --eval-splits "" \
+  $(resume_if "$RUNS/decoder_lit_nouns/train_state.pt")
+cp "$RUNS/decoder_lit_nouns/hifics.safetensors" "$HERE/hifics-sim.safetensors"
