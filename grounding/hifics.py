@@ -518,9 +518,9 @@ class HiFiCSGrounder(BaseGrounder):
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
-# Chosen on val, never on test, for the single-region masks hifics-sim returns. Val level 3 (2,778 queries),
-# mIoU / P@50: 83.9 / 89.1 at 0.1, 83.7 / 88.8 at 0.2, 83.4 / 88.5 at 0.3, 83.1 / 88.3 at 0.4; all val levels
-# 85.5 at 0.1-0.2. Without the region rule the best was 78.2 / 85.7 (at 0.4).
+# Chosen on val, never on test, for the single-region masks hifics-sim returns. Shipped model, val level 3
+# (2,778 queries), mIoU / P@50: 87.8 / 93.0 at 0.1, 87.7 / 92.7 at 0.2, 87.5 / 92.5 at 0.3, 87.4 / 92.5 at
+# 0.4; all val levels 89.7 at 0.1. The plain thresholded mask: 84.0 / 92.1 at 0.4 (level 3: 80.8 / 89.2).
 SIM_THRESHOLD = 0.1
 
 
