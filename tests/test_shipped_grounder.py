@@ -7,7 +7,7 @@ from grounding.metrics import mask_iou
 from hifics_sim.env import HiFiCSGraspEnv
 
 
-@pytest.mark.parametrize(("seed", "noun"), [(3_503_003, "apple"), (3_503_014, "charger adapter")])
+@pytest.mark.parametrize(("seed", "noun"), [(3_503_003, "apple"), (3_503_035, "food container")])
 def test_smaller_and_larger_mark_different_look_alikes(seed, noun):
     # Held-out level-3 episodes of benchmarks/grounder_sa.py whose minimal query is "the smaller <noun>".
     # With the first CLIP's text tower both queries embedded alike and marked the same object.
