@@ -11,11 +11,11 @@ subset and order, so the text tower learns partial descriptions too. Loss: open_
 
 A second mode refines the text tower of a trained CLIP (``--init`` and ``--lock-image``: locked-image
 tuning, as in LiT). Batches then hold whole scenes (``--batch-by scene``), so two instances of one
-category meet in a batch and only their relative words, "smaller"/"larger" and "on the left"/"on the
-right", tell their captions apart; and the captions are rendered as the benchmark's queries
-(``--captions queries``), with the scene's relative attributes. Random batches of objects never need
-those words (colour and name already separate almost every pair), so the first mode's text tower
-learned to ignore them. The image tower, and so every cached image activation, stays as it was.
+category meet in a batch and only their relative size, "smaller" or "larger", tells their captions
+apart; and the captions are rendered as the benchmark's queries (``--captions queries``), with the
+scene's relative size and the asset's synonyms (position is left out: ``query_caption``). Random batches
+of objects never need those words (colour and name already separate almost every pair), so the first
+mode's text tower learned to ignore them. The image tower, and so every cached image activation, stays as it was.
 """
 
 from __future__ import annotations
@@ -283,8 +283,10 @@ def run(args: argparse.Namespace) -> int:
 
     height, width = load_rgb(train_views[0].scene_dir / "rgb.png").shape[:2]
     positions = [coarse_position(v.bbox, width, height) for v in train_views]
-    scene_of = [v.scene_dir for v in train_views]
-    scenes = [np.flatnonzero([d == scene for d in scene_of]) for scene in dict.fromkeys(scene_of)]
+    members_of: dict[Path, list[int]] = {}
+    for i, view in enumerate(train_views):
+        members_of.setdefault(view.scene_dir, []).append(i)
+    scenes = [np.array(members) for members in members_of.values()]
     largest = max(len(members) for members in scenes)
     if args.batch_by == "scene" and largest > args.batch_size:
         raise ValueError(f"--batch-by scene needs --batch-size >= {largest}, the most objects in one scene")
