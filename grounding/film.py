@@ -23,9 +23,30 @@ on top of its first stage ``image_guided``, which takes mask edges from the inpu
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import torch
 import torch.nn.functional as F
 from torch import nn
+
+
+@contextlib.contextmanager
+def _attention_by_sdpa() -> Iterator[None]:
+    """Run ``nn.TransformerEncoderLayer`` through its regular path, whose attention is
+    ``scaled_dot_product_attention``, instead of torch's fused inference path.
+
+    The fused path computes attention as bmm + softmax; at the decoder's 401 tokens on a CPU that takes
+    about 7 of a ~40 ms ``predict``, against about 1.5 ms for SDPA's kernel. The two agree to float
+    rounding (probabilities within 2e-6 on the shipped model). The switch is process-wide, so it is
+    restored on exit; training never takes the fused path.
+    """
+    enabled = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)
+    try:
+        yield
+    finally:
+        torch.backends.mha.set_fastpath_enabled(enabled)
 
 
 class FiLM(nn.Module):
@@ -98,16 +119,18 @@ class ImageGuidedRefinement(nn.Module):
 
     def forward(self, features: torch.Tensor, image: torch.Tensor) -> torch.Tensor:
         """Logits (B, 1, S, S) from features (B, F, S/4, S/4) and image (B, 3, S, S)."""
-        half = self.image_half(image)
+        # Channels-last convolutions and interpolation on the CPU: a 640x480 predict's refinement takes
+        # about 8 instead of 11 ms, with logits equal to float rounding.
+        half = self.image_half(image.contiguous(memory_format=torch.channels_last))
         quarter = self.image_quarter(half)
         if quarter.shape[2:] != features.shape[2:]:
             raise ValueError(
                 f"image {tuple(image.shape)} does not match the decoder's {tuple(features.shape[2:])} quarter grid"
             )
-        x = self.fuse_quarter(torch.cat([features, quarter], dim=1))
+        x = self.fuse_quarter(torch.cat([features.contiguous(memory_format=torch.channels_last), quarter], dim=1))
         x = F.interpolate(x, size=half.shape[2:], mode="bilinear", align_corners=False)
         logits = self.fuse_half(torch.cat([x, half], dim=1))
-        return F.interpolate(logits, size=image.shape[2:], mode="bilinear", align_corners=False)
+        return F.interpolate(logits, size=image.shape[2:], mode="bilinear", align_corners=False).contiguous()
 
 
 class HiFiCSDecoder(nn.Module):
@@ -210,12 +233,13 @@ class HiFiCSDecoder(nn.Module):
                 raise ValueError(f"text states must have one row per image ({batch}), got {tuple(states.shape)}")
             text = text + self.text_pool(states, valid)
         x = None
-        for i, (reduce, block) in enumerate(zip(self.reduces, self.blocks, strict=True)):
-            projection = reduce(activations[:, num_layers - 1 - i])  # deepest first, as the public code
-            x = projection if x is None else projection + x
-            if self.film_all_blocks or i == 0:
-                x = self.films[i](x, text)
-            x = block(x)
+        with _attention_by_sdpa():
+            for i, (reduce, block) in enumerate(zip(self.reduces, self.blocks, strict=True)):
+                projection = reduce(activations[:, num_layers - 1 - i])  # deepest first, as the public code
+                x = projection if x is None else projection + x
+                if self.film_all_blocks or i == 0:
+                    x = self.films[i](x, text)
+                x = block(x)
         patches = x[:, 1:].transpose(1, 2).reshape(batch, -1, grid[0], grid[1])
         if self.refine is None:
             return self.upsample(patches)

@@ -490,11 +490,13 @@ class HiFiCSGrounder(BaseGrounder):
             return []
         with torch.inference_mode():
             logits = self.model(self.model.preprocess(rgbs), queries)
-            probabilities = []
-            for rgb, logit in zip(rgbs, logits, strict=True):
-                logit = F.interpolate(logit[None], size=rgb.shape[:2], mode="bilinear", align_corners=False)
-                probabilities.append(torch.sigmoid(logit)[0, 0].cpu().numpy())
-        return probabilities
+            return probabilities_at_image_size(logits, [rgb.shape[:2] for rgb in rgbs])
+
+    def masks_from_probabilities(self, probabilities: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The returned masks: the most probable region, or every pixel above the threshold."""
+        if self.single_region:
+            return [most_probable_region(p, self.threshold) for p in probabilities]
+        return [p > self.threshold for p in probabilities]
 
     def predict(
         self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
@@ -509,10 +511,16 @@ class HiFiCSGrounder(BaseGrounder):
         cameras: Sequence[Camera | None] | None = None,
     ) -> list[np.ndarray]:
         check_batch(rgbs, queries, depths, cameras)
-        probabilities = self.predict_proba_batch(rgbs, queries)
-        if self.single_region:
-            return [most_probable_region(p, self.threshold) for p in probabilities]
-        return [p > self.threshold for p in probabilities]
+        return self.masks_from_probabilities(self.predict_proba_batch(rgbs, queries))
+
+
+def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int, int]]) -> list[np.ndarray]:
+    """Per-pixel probabilities (H, W) float32 from model logits (B, 1, S, S), each resized to its (H, W)."""
+    probabilities = []
+    for size, logit in zip(sizes, logits, strict=True):
+        logit = F.interpolate(logit[None], size=tuple(size), mode="bilinear", align_corners=False)
+        probabilities.append(torch.sigmoid(logit)[0, 0].cpu().numpy())
+    return probabilities
 
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"

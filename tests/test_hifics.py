@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 
@@ -341,6 +342,23 @@ def test_image_guided_decoder_takes_edges_from_the_pixels(data_dir, tmp_path):
     assert loaded.config.image_guided
     with torch.no_grad():
         torch.testing.assert_close(loaded(images, ["a", "b"]), model(images, ["a", "b"]), rtol=0, atol=0)
+
+
+def test_inference_gives_the_fused_attention_paths_logits_and_leaves_its_switch_as_it_was(monkeypatch):
+    # For speed, inference runs the decoder blocks' attention through SDPA rather than torch's fused
+    # inference path; the logits must stay those of the fused path, to float rounding.
+    model = _guided_model(seed=3).eval()
+    rng = np.random.default_rng(4)
+    images = model.preprocess([rng.integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8) for _ in range(2)])
+    texts = ["the red square", "the blue disc on the left"]
+    with torch.inference_mode():
+        logits = model(images, texts)
+        assert torch.backends.mha.get_fastpath_enabled()
+        monkeypatch.setattr("grounding.film._attention_by_sdpa", contextlib.nullcontext)
+        fused = model(images, texts)
+    assert logits.is_contiguous()
+    torch.testing.assert_close(logits, fused, rtol=0, atol=1e-4)
+    assert not torch.equal(logits[0], logits[1])
 
 
 def test_cache_keeps_each_mask_once(data_dir, tmp_path):
