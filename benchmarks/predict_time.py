@@ -4,7 +4,8 @@ Resets ``HiFiCS-Grasp-v0`` on held-out level-3 scene seeds (those of ``grounder_
 episode's first query, and times ``predict`` on every image, ``--repeats`` times over. After each
 ``predict`` it runs the same steps one by one, timing each: resize and normalise, image tower, text
 tower, decoder, logits to probabilities at the image's size, and the mask (threshold, one region).
-The medians of the steps add up to about the ``predict`` median; the rest is call overhead.
+The medians of the steps add up to about the ``predict`` median; the rest is call overhead. Times are
+wall-clock; the process CPU time per ``predict`` (all of torch's threads together) is printed beside them.
 
     python benchmarks/predict_time.py
     python benchmarks/predict_time.py --arg num_threads=1 --images 40
@@ -83,11 +84,12 @@ def main() -> None:
         parser.error(f"{args.grounder} is a {type(grounder).__name__}; this script times HiFi-CS grounders")
     images = held_out_images(args.images)
     grounder.predict(*images[0])  # warm-up: the first call allocates
-    predict, steps = [], {}
+    predict, cpu, steps = [], [], {}
     for rgb, query in tqdm(images * args.repeats, unit="predict"):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         grounder.predict(rgb, query)
         predict.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
         for name, seconds in time_steps(grounder, rgb, query).items():
             steps.setdefault(name, []).append(seconds)
 
@@ -98,11 +100,13 @@ def main() -> None:
         "calls": len(predict),
         "median_predict_ms": 1000 * statistics.median(predict),
         "p90_predict_ms": 1000 * float(np.percentile(predict, 90)),
+        "median_predict_process_cpu_ms": 1000 * statistics.median(cpu),
         "median_step_ms": step_ms,
         "sum_of_step_medians_ms": sum(step_ms.values()),
     }
     print(f"{args.grounder}, {figures['calls']} calls, torch threads {figures['torch_threads']}")
     print(f"  predict: median {figures['median_predict_ms']:.1f} ms, p90 {figures['p90_predict_ms']:.1f} ms")
+    print(f"  process CPU time per predict, all threads together: median {figures['median_predict_process_cpu_ms']:.1f} ms")
     for name, ms in step_ms.items():
         print(f"  {name:<20} {ms:6.1f} ms")
     print(f"  {'sum of the steps':<20} {figures['sum_of_step_medians_ms']:6.1f} ms")
