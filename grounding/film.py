@@ -36,9 +36,9 @@ def _attention_by_sdpa() -> Iterator[None]:
     """Run ``nn.TransformerEncoderLayer`` through its regular path, whose attention is
     ``scaled_dot_product_attention``, instead of torch's fused inference path.
 
-    The fused path computes attention as bmm + softmax; at the decoder's 401 tokens on a CPU that takes
-    about 7 of a ~40 ms ``predict``, against about 1.5 ms for SDPA's kernel. The two agree to float
-    rounding (probabilities within 2e-6 on the shipped model). The switch is process-wide, so it is
+    The fused path computes attention as bmm + softmax; at the decoder's 401 tokens on a 2-core CPU that
+    took 7.3 ms per 640x480 ``predict``, against about 2 ms for SDPA's kernel. The two agree to float
+    rounding (probabilities within 3.5e-6 on the shipped model). The switch is process-wide, so it is
     restored on exit; training never takes the fused path.
     """
     enabled = torch.backends.mha.get_fastpath_enabled()
