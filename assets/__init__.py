@@ -6,13 +6,14 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from assets.catalog import add_object_body, catalog, get_asset  # noqa: E402
-from assets.object_asset import CATEGORIES, ObjectAsset, VisualPart  # noqa: E402
+from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart  # noqa: E402
 from assets.panda import PandaAssetsError, panda_dir  # noqa: E402
 
 __all__ = [
     "CATEGORIES",
     "ObjectAsset",
     "PandaAssetsError",
+    "SPLITS",
     "VisualPart",
     "add_object_body",
     "catalog",

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import trimesh
 
-from assets.object_asset import CATEGORIES, ObjectAsset, VisualPart
+from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart
 
 OBJECTS_DIR = Path(__file__).resolve().parent / "objects"
 CATALOG_FILE = OBJECTS_DIR / "catalog.json"
@@ -29,6 +29,8 @@ def _record_to_asset(record: dict) -> ObjectAsset:
         raise ValueError(
             f"{CATALOG_FILE}: category {record['category']!r} of {record['variant']!r} not in {CATEGORIES}"
         )
+    if record["split"] not in SPLITS:
+        raise ValueError(f"{CATALOG_FILE}: split {record['split']!r} of {record['variant']!r} not in {SPLITS}")
     return ObjectAsset(
         variant=record["variant"],
         name=record["name"],
@@ -43,6 +45,7 @@ def _record_to_asset(record: dict) -> ObjectAsset:
         visual_parts=tuple(VisualPart(OBJECTS_DIR / p["mesh"], tuple(p["rgba"])) for p in record["visual_parts"]),
         collision_meshes=tuple(OBJECTS_DIR / path for path in record["collision_meshes"]),
         upright=bool(record["upright"]),
+        split=record["split"],
     )
 
 

@@ -85,6 +85,7 @@ class Variant:
     category_nouns: tuple[str, ...]
     build: Callable[[], Model]
     upright: bool = True
+    split: str = "seen"
 
 
 # ---------------------------------------------------------------- solid helpers (centimetres)
@@ -456,6 +457,7 @@ def build_variant(variant: Variant, out_dir: Path) -> dict:
         ],
         "collision_meshes": [f"{variant.variant}/collision_{k}.obj" for k in range(len(hulls))],
         "upright": variant.upright,
+        "split": variant.split,
     }
 
 

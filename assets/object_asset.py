@@ -6,6 +6,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 CATEGORIES: tuple[str, ...] = ("fruit", "soda can", "food container", "spray bottle", "hardware")
+# Open-vocabulary splits (OCID-VLG's idea): training data holds "seen" objects only; a novel
+# instance is an unseen variant of a seen name, a novel class a name no seen object uses.
+SPLITS: tuple[str, ...] = ("seen", "novel-instance", "novel-class")
 
 
 @dataclass(frozen=True)
@@ -37,3 +40,4 @@ class ObjectAsset:
     visual_parts: tuple[VisualPart, ...]
     collision_meshes: tuple[Path, ...]  # convex parts
     upright: bool = True  # rests on its base (a banana or a lying charger may be False)
+    split: str = "seen"  # one of SPLITS
