@@ -8,6 +8,7 @@ in torch.
 from __future__ import annotations
 
 import importlib
+import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -20,10 +21,13 @@ Camera = Mapping[str, np.ndarray]  # {"intrinsics": K (3, 3), "pose": world-from
 class Grounder(Protocol):
     """Maps an RGB image and a referring query to a mask of the referred object.
 
-    ``predict`` returns an (H, W) bool mask at the resolution of ``rgb``; ``depth`` (H, W) float32
-    metres and ``camera`` (``{"intrinsics", "pose"}``) are there for grounders that use geometry and
-    may be ignored. ``predict_batch`` does the same for several images at once (faster for models
-    that batch).
+    ``predict`` returns an (H, W) binary mask at the resolution of ``rgb``: bool, or integers or
+    floats holding only 0 and 1 (see ``check_mask``). A probability map is not a mask: a model that
+    scores pixels must threshold them itself (e.g. ``probs > 0.5``); values strictly between 0 and 1,
+    NaN or inf are refused. ``depth`` (H, W) float32 metres and ``camera`` (``{"intrinsics",
+    "pose"}``) are there for grounders that use geometry and may be ignored. ``predict_batch`` does
+    the same for several images at once (faster for models that batch); a plug-in may leave it out,
+    ``load_grounder`` then gives it ``BaseGrounder``'s loop over ``predict``.
     """
 
     def predict(
@@ -66,6 +70,34 @@ def check_rgb(rgb: np.ndarray, name: str = "rgb") -> np.ndarray:
     if array.dtype != np.uint8:
         raise ValueError(f"{name} must be uint8 (0..255), got dtype {array.dtype}")
     return array
+
+
+def check_mask(mask: Any, shape: tuple[int, ...], name: str = "mask") -> np.ndarray:
+    """Return ``mask`` as a bool array of ``shape``, or raise ValueError saying what is wrong.
+
+    Accepted: bool; any integer dtype holding only 0 and 1; any float dtype holding exactly 0.0 and
+    1.0. Refused: other dtypes (object, str, complex, ...), NaN or inf, any other value, and in
+    particular a probability map (values strictly between 0 and 1), which its grounder must threshold.
+    """
+    array = np.asarray(mask)
+    if array.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {array.shape}")
+    if array.dtype == np.bool_:
+        return array
+    if not (np.issubdtype(array.dtype, np.integer) or np.issubdtype(array.dtype, np.floating)):
+        raise ValueError(f"{name} must be a bool, integer or float array holding only 0 and 1, got dtype {array.dtype}")
+    if np.issubdtype(array.dtype, np.floating):
+        nan, inf = int(np.isnan(array).sum()), int(np.isinf(array).sum())
+        if nan or inf:
+            raise ValueError(f"{name} ({array.dtype}) holds {nan} NaN and {inf} inf of {array.size} values; a mask is 0 or 1")
+        if ((array > 0) & (array < 1)).any():
+            raise ValueError(
+                f"{name} holds values strictly between 0 and 1 (min {array.min():g}, max {array.max():g}): a "
+                "probability map, not a mask; the grounder must threshold it (e.g. probs > 0.5) and return 0/1"
+            )
+    if ((array != 0) & (array != 1)).any():
+        raise ValueError(f"{name} values must be 0 or 1, got min {array.min():g}, max {array.max():g}")
+    return array.astype(bool)
 
 
 def check_query(query: str, name: str = "query") -> str:
@@ -124,6 +156,8 @@ def load_grounder(name: str, **kwargs: Any) -> Grounder:
     """Build the grounder registered as ``name``, or a plug-in given as ``"package.module:ClassName"``.
 
     ``kwargs`` go to the factory (e.g. ``load_grounder("hifics", checkpoint="model.safetensors")``).
+    What it builds needs a callable ``predict``; one without ``predict_batch`` is given
+    ``BaseGrounder.predict_batch`` (the loop over ``predict``) as a method of its own.
     """
     if not isinstance(name, str) or not name:
         raise ValueError(f"grounder name must be a non-empty string, got {name!r}")
@@ -139,8 +173,19 @@ def load_grounder(name: str, **kwargs: Any) -> Grounder:
     if isinstance(factory, str):
         factory = _import_attribute(factory)
     grounder = factory(**kwargs)
-    if not isinstance(grounder, Grounder):
-        raise ValueError(f"{name!r} built a {type(grounder).__name__}, which lacks predict/predict_batch")
+    if not callable(getattr(grounder, "predict", None)):
+        raise ValueError(
+            f"{name!r} built a {type(grounder).__name__}, which has no callable predict method; a grounder needs "
+            "predict(rgb, query, depth=None, camera=None) returning an (H, W) binary mask"
+        )
+    if not callable(getattr(grounder, "predict_batch", None)):
+        try:
+            grounder.predict_batch = types.MethodType(BaseGrounder.predict_batch, grounder)
+        except AttributeError as error:  # __slots__ or a frozen dataclass: no attribute can be added
+            raise ValueError(
+                f"{name!r} built a {type(grounder).__name__}, which has predict but no predict_batch, and takes no "
+                "new attribute to hold the loop over predict; subclass grounding.BaseGrounder or define predict_batch"
+            ) from error
     return grounder
 
 

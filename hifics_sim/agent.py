@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from grasping import GraspSampler, compute_grasp_plan
+from grounding.base import check_mask
 from hifics_sim.env import NO_GRASP
 
 
@@ -16,8 +17,10 @@ class RGSAgent:
     Grounding phase: the grounder turns each view's image and the query into a mask. Grasp phase:
     the top view's mask for the query the env reports (``obs["query"]``) goes with the top view's
     depth to the grasp planner; the best grasp becomes the action, or ``NO_GRASP`` when the plan is
-    empty. Only an oracle grounder (class attribute ``uses_target_mask``) is given
-    ``info["target_mask"]``; every other grounder sees the observation alone.
+    empty. A mask that is not binary (``grounding.base.check_mask``: e.g. a probability map, NaN)
+    raises ValueError naming the grounder. Only an oracle grounder (class attribute
+    ``uses_target_mask``) is given ``info["target_mask"]``; every other grounder sees the
+    observation alone.
     """
 
     def __init__(self, grounder: Any, sampler: GraspSampler | None = None, seed: int = 0) -> None:
@@ -38,7 +41,7 @@ class RGSAgent:
             target = info["target_mask"]
             kwargs["target_mask"] = target if view is None else target[view]
         mask = self.grounder.predict(rgb, obs["query"], depth=depth, camera=camera, **kwargs)
-        return np.asarray(mask, dtype=bool)
+        return check_mask(mask, rgb.shape[:2], f"mask returned by {type(self.grounder).__name__}.predict")
 
     def act(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, np.ndarray]:
         views = obs["rgb"].shape[0] if obs["rgb"].ndim == 4 else None

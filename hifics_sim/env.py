@@ -79,10 +79,13 @@ class HiFiCSGraspEnv(gym.Env):
     view axis (top, front, back, left, right). In the grasp phase ``query`` is the query that
     grounded the top view (or the last one tried).
 
-    **Action** (dict): ``mask`` (H,W) uint8 in {0,1} (per view with ``views=5``), read in the
-    grounding phase; ``grasp`` (8,) float: TCP xyz (world), hand quaternion wxyz (hand z =
-    approach, y = finger closing axis), opening width in [0, 0.08] m, read in the grasp phase.
-    An all-zero quaternion (``NO_GRASP``) means "no grasp found": a failed attempt, ``no_points``.
+    **Action** (dict): ``mask`` (H,W) binary (per view with ``views=5``), read in the grounding
+    phase: uint8 or any integer or float dtype holding only 0 and 1, or bool; NaN, inf, other values
+    and other dtypes raise ValueError, and so does a probability map (values strictly between 0 and
+    1), which the grounder must threshold itself. ``grasp`` (8,) float: TCP xyz (world), hand
+    quaternion wxyz (hand z = approach, y = finger closing axis), opening width in [0, 0.08] m,
+    read in the grasp phase. An all-zero quaternion (``NO_GRASP``) means "no grasp found": a
+    failed attempt, ``no_points``.
 
     **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
 

@@ -3,12 +3,25 @@
 Layout of ``--out``::
 
     scenes/L{level}_S{seed}/rgb.png, depth.npy, mask_{k}.png, scene.json   (one folder per scene)
-    train.json, val.json, test.json   (HiFi-CS format: rgb_path, mask_path, text + extras)
+    train.json, val.json, test.json                                        (--layout native, the default)
+    datasets/final_dataset/{split}/roborefit_{split}.json                  (--layout hifics)
+
+Both layouts index the same scene folders with the same records; only the index files differ.
+``native`` is :mod:`grounding.dataset`'s format (what ``train-grounder`` and ``eval-grounder``
+read). ``hifics`` is what the HiFi-CS repository's ``VGDataLoader`` reads, so the paper's own
+``training.py`` runs on the export unchanged: its config names
+``./datasets/final_dataset/train/roborefit_train.json``, each record gains their ``num`` key (its
+position in the split) and keeps every other key. Their loader opens ``rgb_path`` and
+``mask_path`` relative to the current directory, not to the JSON file, and ``training.py`` must
+run with its checkout's ``experiments/`` under that same directory anyway; so the index names the
+scene files relative to the export root (the directory their script runs from) and no image is
+copied. Masks are already what it reads: 8-bit greyscale, 255 on the object, 0 elsewhere.
 
 Splits by seed range, so held-out scenes are never seen in training: train seeds start at
 ``SPLIT_SEED_BASE["train"]``, val and test at their own bases. Every object of a scene is asked
 about with every query of its ladder (templates and synonyms drawn per object). A scene folder
-is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable).
+is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable), whatever
+the layout, and rewrites the index of the layout asked for.
 """
 
 from __future__ import annotations
@@ -23,6 +36,8 @@ import numpy as np
 
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
 SPLIT_FRACTIONS = {"train": 0.8, "val": 0.1, "test": 0.1}
+LAYOUTS = ("native", "hifics")
+HIFICS_INDEX = "datasets/final_dataset/{split}/roborefit_{split}.json"  # the path HiFi-CS's training config names
 
 
 def split_sizes(scenes: int) -> dict[str, int]:
@@ -90,15 +105,37 @@ def _records(folder_name: str, scene: dict):
             )
 
 
-def export_dataset(out: Path, levels: list[int], scenes: int, image_size: tuple[int, int] = (640, 480)) -> dict[str, int]:
-    """Render ``scenes`` scenes per level and split; returns the number of records per split."""
+def _write_index(records: list, out: Path, split: str, layout: str) -> Path:
+    """Write one split's index of ``records`` in ``layout`` under ``out``; returns its path."""
+    from grounding.dataset import write_split
+
+    if layout == "native":
+        return write_split(records, out, split)
+    # Their loader only fails mid-training on a missing file; say which one now, as write_split does.
+    for record in records:
+        for name in (record.rgb_path, record.mask_path, record.depth_path):
+            if not (out / name).is_file():
+                raise OSError(f"{name} is missing under {out}: delete its scene folder and rerun to render it again")
+    path = out / HIFICS_INDEX.format(split=split)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps([{"num": num, **r.to_json()} for num, r in enumerate(records)], indent=1) + "\n")
+    os.replace(temporary, path)
+    return path
+
+
+def export_dataset(
+    out: Path, levels: list[int], scenes: int, image_size: tuple[int, int] = (640, 480), layout: str = "native"
+) -> dict[str, int]:
+    """Render ``scenes`` scenes per level and split, index them in ``layout``; returns the records per split."""
     from tqdm import tqdm
 
-    from grounding.dataset import write_split
     from hifics_sim.robot import CameraConfig, SceneConfig
     from hifics_sim.world import TabletopWorld
     from scenes import sample_scene
 
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
         raise OSError(f"output folder {out} is not writable")
@@ -129,7 +166,7 @@ def export_dataset(out: Path, levels: list[int], scenes: int, image_size: tuple[
         if world is not None:
             world.close()
     for split, records in by_split.items():
-        write_split(records, out, split)
+        _write_index(records, out, split, layout)
     return {split: len(records) for split, records in by_split.items()}
 
 
@@ -138,11 +175,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
     parser.add_argument("--scenes", type=int, default=100, help="scenes per level, split 80/10/10 (default 100)")
     parser.add_argument("--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)")
+    parser.add_argument(
+        "--layout",
+        choices=LAYOUTS,
+        default="native",
+        help="index format: native (train.json ...) or hifics (datasets/final_dataset/<split>/roborefit_<split>.json, "
+        "for the HiFi-CS repository's training.py run from --out; default native)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
     if args.scenes < 3:
         raise ValueError(f"--scenes must be >= 3 (one each for train, val and test), got {args.scenes}")
-    counts = export_dataset(args.out, list(args.levels), args.scenes, tuple(args.image_size))
-    print(" ".join(f"{split}: {n} queries" for split, n in counts.items()), f"-> {args.out}")
+    counts = export_dataset(args.out, list(args.levels), args.scenes, tuple(args.image_size), args.layout)
+    print(" ".join(f"{split}: {n} queries" for split, n in counts.items()), f"-> {args.out} ({args.layout} layout)")
     return 0

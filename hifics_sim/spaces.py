@@ -8,6 +8,7 @@ from collections.abc import Mapping
 import numpy as np
 from gymnasium import spaces
 
+from grounding.base import check_mask
 from hifics_sim.robot import MAX_OPENING, TABLE_TOP_Z, WORKSPACE_X, WORKSPACE_Y
 
 QUERY_CHARSET = string.ascii_letters + string.digits + " .,?!'-"
@@ -56,9 +57,10 @@ def action_space(width: int, height: int, views: int) -> spaces.Dict:
 def validate_action(action: object, space: spaces.Dict) -> tuple[np.ndarray, np.ndarray]:
     """Check a whole action against ``space``; return (mask as bool, grasp as float64).
 
-    Accepted: ``mask`` uint8 or bool holding only 0/1 with the space's shape; ``grasp`` a float
-    array of shape (8,), finite, inside the Box. Anything else raises ``ValueError`` naming the
-    field and what was expected.
+    Accepted: ``mask`` of the space's shape, bool or integers or floats holding only 0 and 1 (a
+    probability map, NaN or inf are refused: ``grounding.base.check_mask``); ``grasp`` a float array
+    of shape (8,), finite, inside the Box. Anything else raises ``ValueError`` naming the field and
+    what was expected.
     """
     if not isinstance(action, Mapping):
         raise ValueError(f"action must be a dict with keys 'mask' and 'grasp', got {type(action).__name__}")
@@ -67,14 +69,7 @@ def validate_action(action: object, space: spaces.Dict) -> tuple[np.ndarray, np.
     if missing or extra:
         raise ValueError(f"action must have exactly the keys 'mask' and 'grasp' (missing {sorted(missing)}, extra {sorted(extra)})")
 
-    mask_space = space["mask"]
-    mask = np.asarray(action["mask"])
-    if mask.shape != mask_space.shape:
-        raise ValueError(f"action['mask'] must have shape {mask_space.shape}, got {mask.shape}")
-    if mask.dtype != np.uint8 and mask.dtype != np.bool_:
-        raise ValueError(f"action['mask'] must be uint8 (or bool) with values in {{0, 1}}, got dtype {mask.dtype}")
-    if mask.dtype == np.uint8 and mask.max(initial=0) > 1:
-        raise ValueError(f"action['mask'] values must be 0 or 1, got max {int(mask.max())}")
+    mask = check_mask(action["mask"], space["mask"].shape, "action['mask']")
 
     grasp_space = space["grasp"]
     grasp = np.asarray(action["grasp"])
@@ -91,4 +86,4 @@ def validate_action(action: object, space: spaces.Dict) -> tuple[np.ndarray, np.
         # float32 bounds: allow their rounding error
         if value < low - 1e-6 or value > high + 1e-6:
             raise ValueError(f"action['grasp'] field {name} must be in [{low:.3f}, {high:.3f}], got {value:.4f}")
-    return mask.astype(bool), grasp
+    return mask, grasp

@@ -1,8 +1,10 @@
 """export-dataset on real simulated scenes, then a tiny HiFi-CS trained on it through the CLI."""
 
 import json
+import os
 
 import numpy as np
+from PIL import Image
 
 from grounding import dataset, load_grounder, train
 from hifics_sim.cli import main as cli_main
@@ -49,3 +51,34 @@ def test_export_four_scenes_then_train_and_predict(tmp_path):
     rgb = dataset.load_rgb(data / first.rgb_path)
     predicted = grounder.predict(rgb, first.text)
     assert predicted.dtype == bool and predicted.shape == (120, 160)
+
+
+def test_hifics_layout_reads_the_way_their_loader_does(tmp_path, monkeypatch):
+    """The index where HiFi-CS's training config looks, read the way their VGDataLoader reads it."""
+    data = tmp_path / "data"
+    argv = ["export-dataset", "--out", str(data), "--levels", "1", "--scenes", "3", "--image-size", "96", "72"]
+    assert cli_main([*argv, "--layout", "hifics"]) == 0
+    scene_files = sorted(p for p in data.rglob("*") if p.is_file() and "scenes" in p.parts)
+    stamps = [p.stat().st_mtime_ns for p in scene_files]
+    # the native index of the same export: a resumed run that renders nothing
+    assert cli_main(argv) == 0
+    assert [p.stat().st_mtime_ns for p in scene_files] == stamps
+    assert sorted(p for p in data.rglob("*") if p.is_file() and "scenes" in p.parts) == scene_files
+    # the hifics index names the scene files, it copies none
+    assert {p.suffix for p in data.rglob("*") if p.is_file() and "scenes" not in p.parts} == {".json"}
+
+    monkeypatch.chdir(data)  # their loader opens paths relative to the current directory
+    for split in ("train", "val", "test"):
+        with open(f"./datasets/final_dataset/{split}/roborefit_{split}.json") as f:
+            items = json.load(f)
+        native = dataset.read_split(data, split)
+        assert [item["num"] for item in items] == list(range(len(native)))
+        # every native key and value kept, paths included (they are relative to the export root)
+        assert [{k: v for k, v in item.items() if k != "num"} for item in items] == [r.to_json() for r in native]
+        for item, record in zip(items, native, strict=True):
+            rgb = Image.open("./" + "/" + item["rgb_path"].replace("\\", "/")).convert("RGB")
+            mask = np.asarray(Image.open("./" + "/" + item["mask_path"].replace("\\", "/")).convert("L"))
+            assert rgb.size == (96, 72) and mask.shape == (72, 96)
+            assert set(np.unique(mask)) == {0, 255}  # white object on black
+            assert np.array_equal(mask == 255, dataset.load_mask(data / record.mask_path))
+            assert not os.path.isabs(item["rgb_path"]) and not os.path.isabs(item["mask_path"])
