@@ -16,8 +16,10 @@ from PIL import Image, ImageSequence
 from grounding.oracle import OracleGrounder
 from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed, plan_episodes, run_benchmark
 from hifics_sim.bench.cli import main
+from hifics_sim.bench.plan import Episode
 from hifics_sim.bench.runner import prepare_output, read_results
 from hifics_sim.bench.tables import table3, table5
+from hifics_sim.bench.worker import EpisodeServer
 
 SMALL = (160, 120)
 MARKER_ENV = "HIFICS_TEST_FLAKY_DIR"
@@ -37,6 +39,20 @@ class FlakyGrounder(OracleGrounder):
         return super().predict(rgb, query, depth, camera, target_mask=target_mask)
 
 
+class RaisingGrounder:
+    """A plug-in (predict only) whose every call raises, with a message over two lines."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        raise RuntimeError("grounder exploded\nsecond line of the message")
+
+
+class NaNMaskGrounder:
+    """A plug-in (predict only) that returns a float mask full of NaN."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.full(rgb.shape[:2], np.nan)
+
+
 THREAD_VARIABLES = ("LP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -49,7 +65,7 @@ class EnvironmentReportingGrounder(OracleGrounder):
         return super().predict(rgb, query, depth, camera, target_mask=target_mask)
 
 
-def record(level, category, index, sa, ga, ious, counts, failure=None, error=None, grounder="oracle"):
+def record(level, category, index, sa, ga, ious, counts, failure=None, error=None, error_type=None, grounder="oracle"):
     return {
         "grounder": grounder,
         "level": level,
@@ -63,6 +79,7 @@ def record(level, category, index, sa, ga, ious, counts, failure=None, error=Non
         "ga": ga,
         "failure": "error" if error else failure,
         "error": error,
+        "error_type": error_type,
         "timings": {} if error else {"episode_s": 1.0},
     }
 
@@ -96,7 +113,7 @@ def test_summary_and_tables_from_known_records():
         record(1, "fruit", 0, 100.0, 100.0, [1.0], [1]),
         record(1, "fruit", 1, 75.0, 0.0, [0.2, 0.9], [1, 2], failure="missed"),
         record(2, "soda can", 0, 0.0, 0.0, [0.1, 0.3, 0.4, 0.45], [2, 3, 4, 5], failure="slipped"),
-        record(2, "fruit", 0, 0.0, 0.0, [], [], error="worker process died (exit code 3)"),
+        record(2, "fruit", 0, 0.0, 0.0, [], [], error="worker process died (exit code 3)", error_type="worker_died"),
     ]
     summary = build_summary(records, config, {"config": config.to_json()})
     shuffled = records[::-1]
@@ -114,13 +131,14 @@ def test_summary_and_tables_from_known_records():
     assert [groups[a]["miou"] for a in "1234"] == pytest.approx([0.6, 0.5, 0.3, 0.425])
     assert oracle["precision"]["P@50"] == pytest.approx(2 / 7) and oracle["precision"]["P@90"] == pytest.approx(2 / 7)
     assert oracle["failures"] == {"error": 1, "missed": 1, "none": 1, "slipped": 1}
+    assert oracle["errors_by_type"] == {"worker_died": 1}
 
     rows = table5(summary).splitlines()
     assert "| Method | Level | Fruit SA | Fruit GA | Soda SA | Soda GA | Ov-SA | Ov-GA |" in rows
     assert "| `oracle` | 1 | 87.5 | 50.0 | – | – | 87.5 | 50.0 |" in rows
     assert "| `oracle` | 2 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |" in rows
     assert "| `oracle` | Ov | 58.3 | 33.3 | 0.0 | 0.0 | 43.8 | 25.0 |" in rows
-    assert any("1 episode(s) crashed or timed out" in row for row in rows)
+    assert "`oracle`: 1 episode(s) crashed or timed out (scored SA = GA = 0): worker_died 1; tracebacks in errors.log." in rows
     assert (
         "| `oracle` | 47.86 | 60.00 (2) | 50.00 (2) | 30.00 (1) | 42.50 (2) | 28.57 | 28.57 | 28.57 | 28.57 | 28.57 |"
         in (table3(summary).splitlines())
@@ -208,10 +226,69 @@ def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path
     by_category = {r["category"]: r for r in read_results(tmp_path / "run" / "results.jsonl")}
     assert "worker process died (exit code 3)" in by_category["fruit"]["error"]
     assert "timed out after 8 s" in by_category["soda can"]["error"]
+    assert by_category["fruit"]["error_type"] == "worker_died" and by_category["soda can"]["error_type"] == "timeout"
     for category in ("fruit", "soda can"):
         assert by_category[category]["sa"] == 0.0 and by_category[category]["failure"] == "error"
     assert by_category["food container"]["error"] is None and by_category["food container"]["sa"] == 100.0
+    assert by_category["food container"]["error_type"] is None
     assert summary["test_bench:FlakyGrounder"]["overall"]["errors"] == 2
+    assert summary["test_bench:FlakyGrounder"]["errors_by_type"] == {"timeout": 1, "worker_died": 1}
+    log = (tmp_path / "run" / "errors.log").read_text()
+    assert "level 1 fruit #0" in log and "worker process died (exit code 3)" in log and "timed out after 8 s" in log
+
+
+def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, capfd):
+    raising, nan_mask = "test_bench:RaisingGrounder", "test_bench:NaNMaskGrounder"
+    out = tmp_path / "run"
+    args = ["--grounder", raising, nan_mask, "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "2"]
+    args += ["--image-size", "160", "120", "--workers", "2", "--no-progress", "--out", str(out)]
+    assert main(args) == 0
+    console = capfd.readouterr()
+    assert "Traceback" not in console.out + console.err
+    failed = [line for line in console.err.splitlines() if line.startswith("hifics-bench: episode failed: ")]
+    assert len(failed) == 4
+    seeds = [episode_seed(0, 1, "fruit", index) for index in range(2)]
+    for grounder in (raising, nan_mask):
+        for index, seed in enumerate(seeds):
+            assert sum(f"{grounder} level 1 fruit #{index} seed {seed}: " in line for line in failed) == 1
+    assert sum(line.endswith("RuntimeError: grounder exploded second line of the message") for line in failed) == 2
+    assert "errors 2 (RuntimeError 2)" in console.out and "errors 2 (ValueError 2)" in console.out
+
+    records = {(r["grounder"], r["index"]): r for r in read_results(out / "results.jsonl")}
+    assert {r["error_type"] for k, r in records.items() if k[0] == raising} == {"RuntimeError"}
+    nan_record = records[(nan_mask, 0)]
+    assert nan_record["failure"] == "error" and nan_record["error_type"] == "ValueError" and nan_record["sa"] == 0.0
+    assert nan_record["error"].startswith("ValueError: mask returned by NaNMaskGrounder.predict (float64) holds 19200 NaN")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary[raising]["errors_by_type"] == {"RuntimeError": 2}
+    assert summary[nan_mask]["errors_by_type"] == {"ValueError": 2}
+    assert "crashed or timed out (scored SA = GA = 0): ValueError 2" in (out / "table.md").read_text()
+
+    log = (out / "errors.log").read_text()
+    assert log.count("Traceback (most recent call last)") == 4
+    assert log.count('raise RuntimeError("grounder exploded') == 2 and "second line of the message" in log
+    assert log.count("ValueError: mask returned by NaNMaskGrounder.predict") == 2
+
+    # --resume appends to errors.log: drop the last record, and only that episode runs again
+    lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
+    (out / "results.jsonl").write_text("".join(lines[:-1]))
+    assert main([*args, "--resume"]) == 0
+    assert capfd.readouterr().err.count("hifics-bench: episode failed: ") == 1
+    resumed_log = (out / "errors.log").read_text()
+    assert resumed_log.startswith(log) and resumed_log.count("Traceback (most recent call last)") == 5
+
+
+def test_a_grounder_that_fails_to_load_in_the_worker_fails_each_episode_with_its_traceback():
+    server = EpisodeServer(views=1, image_size=SMALL)
+    try:
+        for index in range(2):
+            episode = Episode("no_such_module:Grounder", 1, "fruit", index, episode_seed(0, 1, "fruit", index))
+            record, clip, details = server.run(episode)
+            assert record["error"].startswith("grounder 'no_such_module:Grounder' failed to load: ValueError: cannot")
+            assert record["error_type"] == "ValueError" and record["failure"] == "error" and clip is None
+            assert details.startswith("Traceback (most recent call last)") and "ModuleNotFoundError" in details
+    finally:
+        server.close()
 
 
 def test_workers_start_with_thread_limits_and_keep_the_users(tmp_path, monkeypatch):

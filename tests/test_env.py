@@ -122,7 +122,6 @@ def test_same_seed_same_observation_and_info():
         ("not a dict", "must be a dict"),
         ({"mask": np.zeros((120, 160), np.uint8)}, "missing"),
         ({"mask": np.zeros((120, 161), np.uint8), "grasp": NO_GRASP}, r"mask'\] must have shape"),
-        ({"mask": np.zeros((120, 160), np.float32), "grasp": NO_GRASP}, "uint8"),
         ({"mask": np.full((120, 160), 2, np.uint8), "grasp": NO_GRASP}, "0 or 1"),
         ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.zeros(7, np.float32)}, r"shape \(8,\)"),
         ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([np.nan, 0, 0.1, 1, 0, 0, 0, 0.05])}, "x must be finite"),
@@ -135,6 +134,47 @@ def test_malformed_actions_raise_value_error(env, action, match):
     env.reset(seed=6)
     with pytest.raises(ValueError, match=match):
         env.step(action)
+
+
+def full(value, dtype):
+    return np.full((120, 160), value, dtype=dtype)
+
+
+@pytest.mark.parametrize(
+    "mask, match",
+    [
+        (full(np.nan, np.float32), r"action\['mask'\] \(float32\) holds 19200 NaN and 0 inf of 19200 values"),
+        (full(np.inf, np.float64), "holds 0 NaN and 19200 inf"),
+        (full(0.5, np.float32), r"strictly between 0 and 1 \(min 0.5, max 0.5\).*the grounder must threshold it"),
+        (full(2, np.int64), r"action\['mask'\] values must be 0 or 1, got min 2, max 2"),
+        (full(0, object), "must be a bool, integer or float array holding only 0 and 1, got dtype object"),
+        (full("1", str), "got dtype <U1"),
+        (full(1, np.complex64), "got dtype complex64"),
+    ],
+    ids=["nan", "inf", "probability", "two", "object", "str", "complex"],
+)
+def test_non_binary_masks_raise_value_error(env, mask, match):
+    env.reset(seed=6)
+    with pytest.raises(ValueError, match=match):
+        env.step({"mask": mask, "grasp": NO_GRASP.copy()})
+
+
+@pytest.mark.parametrize("dtype", [bool, np.uint8, np.int64, np.float32, np.float64])
+def test_binary_masks_of_any_numeric_dtype_are_accepted(env, dtype):
+    obs, info = env.reset(seed=2)
+    obs, reward, _, _, info = env.step({"mask": info["target_mask"].astype(dtype), "grasp": NO_GRASP.copy()})
+    assert info["iou"] == [1.0] and info["sa"] == 100.0
+
+
+class _NaNGrounder:
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.full(rgb.shape[:2], np.nan)
+
+
+def test_agent_rejects_a_non_binary_mask_naming_the_grounder(env):
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"mask returned by _NaNGrounder.predict \(float64\) holds 19200 NaN"):
+        RGSAgent(_NaNGrounder()).act(obs, info)
 
 
 def test_impossible_grasps_are_failed_attempts(env):

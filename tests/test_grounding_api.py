@@ -12,6 +12,7 @@ import pytest
 
 import grounding
 from grounding import dataset, evaluate, metrics
+from grounding.base import check_mask
 from grounding.dataset import GroundingRecord
 
 
@@ -60,12 +61,65 @@ def test_registry_names_plugins_and_errors():
         grounding.load_grounder("no_such_package.module:Thing")
     with pytest.raises(ValueError, match="has no attribute 'Missing'"):
         grounding.load_grounder("grounding.oracle:Missing")
-    with pytest.raises(ValueError, match="lacks predict"):
+    with pytest.raises(ValueError, match="dict, which has no callable predict method"):
         grounding.load_grounder("builtins:dict")
     with pytest.raises(ValueError, match="already registered"):
         grounding.register_grounder("oracle", grounding.OracleGrounder)
     with pytest.raises(ValueError, match="needs checkpoint=PATH"):
         grounding.load_grounder("hifics")
+
+
+PLUGIN_SOURCE = """
+import numpy as np
+
+
+class PredictOnly:
+    \"\"\"The README's minimal plug-in: predict and nothing else.\"\"\"
+
+    def __init__(self, fill=True):
+        self.fill = fill
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.full(rgb.shape[:2], self.fill)
+
+
+class PredictNotCallable:
+    predict = "not a method"
+
+
+class SlottedPredictOnly:
+    __slots__ = ()
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.ones(rgb.shape[:2], bool)
+"""
+
+
+def test_a_plugin_needs_only_predict(tmp_path, monkeypatch):
+    (tmp_path / "predict_only_plugin.py").write_text(PLUGIN_SOURCE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    grounder = grounding.load_grounder("predict_only_plugin:PredictOnly", fill=True)
+    assert type(grounder).__name__ == "PredictOnly"  # the plug-in's own object, not a wrapper
+    assert isinstance(grounder, grounding.Grounder)
+    rgbs = [np.zeros((4, 5, 3), np.uint8), np.zeros((2, 3, 3), np.uint8)]
+    masks = grounder.predict_batch(rgbs, ["a", "b"])
+    assert [m.shape for m in masks] == [(4, 5), (2, 3)] and all(m.all() for m in masks)
+    with pytest.raises(ValueError, match="one entry per image"):  # BaseGrounder's loop, batch checks included
+        grounder.predict_batch(rgbs, ["a", "b"], depths=[None])
+    with pytest.raises(ValueError, match="PredictNotCallable, which has no callable predict method"):
+        grounding.load_grounder("predict_only_plugin:PredictNotCallable")
+    with pytest.raises(ValueError, match="SlottedPredictOnly, which has predict but no predict_batch.*BaseGrounder"):
+        grounding.load_grounder("predict_only_plugin:SlottedPredictOnly")
+
+
+def test_check_mask_accepts_binary_and_says_what_is_wrong():
+    shape = (3, 4)
+    for good in (np.ones(shape, bool), np.ones(shape, np.uint8), np.ones(shape, np.int64), np.ones(shape, np.float32)):
+        mask = check_mask(good, shape)
+        assert mask.dtype == bool and mask.all()
+    probabilities = np.full(shape, 0.5)
+    with pytest.raises(ValueError, match="the_mask holds values strictly between 0 and 1.*must threshold it"):
+        check_mask(probabilities, shape, "the_mask")
 
 
 def test_register_grounder_callable():

@@ -147,11 +147,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, section in summary.items():
         if name != "meta":
             overall = section["overall"]
+            by_type = ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
             print(
                 f"{name}: SA {overall['sa']:.1f}  GA {overall['ga']:.1f}  episodes {overall['episodes']}"
-                f"  errors {overall['errors']}"
+                f"  errors {overall['errors']}" + (f" ({by_type})" if by_type else "")
             )
-    print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, plots/")
+    print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
     return 0
 
 

@@ -2,8 +2,9 @@
 
 ``concurrent.futures`` cannot stop a task that hangs, so the supervisor here hands one episode at
 a time to each worker, watches a deadline per episode, and replaces a worker that dies or runs
-past it; that episode is recorded as failed (``error`` set) and the run goes on. Two kinds of
-worker: a spawned local process (``LocalWorker``) and a Ray actor (``RayWorker``).
+past it; that episode is recorded as failed (``error`` set, ``error_type`` "timeout" or
+"worker_died") and the run goes on. Two kinds of worker: a spawned local process
+(``LocalWorker``) and a Ray actor (``RayWorker``).
 """
 
 from __future__ import annotations
@@ -18,7 +19,13 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 from hifics_sim.bench.plan import Episode
-from hifics_sim.bench.worker import EpisodeServer, error_record, worker_environment
+from hifics_sim.bench.worker import (
+    TIMEOUT_ERROR,
+    WORKER_DIED_ERROR,
+    EpisodeServer,
+    error_record,
+    worker_environment,
+)
 
 # Building the env (and, with 5 views, the views' IK) and loading a grounder precede a worker's
 # first episode; they get their own, longer allowance than the per-episode timeout.
@@ -28,11 +35,15 @@ POLL_INTERVAL_S = 0.02
 
 @dataclass(frozen=True)
 class Event:
-    """What a worker reports: ``started`` (setup done), ``done`` (record, clip) or ``dead`` (message)."""
+    """What a worker reports: ``started`` (setup done), ``done`` (record, clip, details) or ``dead`` (message).
+
+    ``details`` is the traceback of an episode that raised (``EpisodeServer.run``), else "".
+    """
 
     kind: str
     record: dict[str, Any] | None = None
     clip: bytes | None = None
+    details: str = ""
     message: str = ""
 
 
@@ -52,10 +63,14 @@ def supervise(
     workers: int,
     views: int,
     timeout_s: float,
-    on_result: Callable[[dict[str, Any], bytes | None], None],
+    on_result: Callable[[dict[str, Any], bytes | None, str], None],
     video_keys: frozenset = frozenset(),
 ) -> None:
-    """Run every episode once, calling ``on_result(record, clip)`` as each finishes (in the caller's process)."""
+    """Run every episode once, calling ``on_result(record, clip, details)`` in the caller's process as each finishes.
+
+    ``details`` is the full traceback of an episode that raised; "" otherwise, and for a timeout or
+    a dead worker, whose record's message says all there is.
+    """
     pending = deque(episodes)
     handles: list[Worker] = [start_worker() for _ in range(min(workers, len(pending)))]
     busy: dict[int, tuple[Episode, float, bool]] = {}  # slot -> (episode, deadline, started)
@@ -74,19 +89,20 @@ def supervise(
                     progressed = True
                 elif event is not None and event.kind == "done":
                     del busy[slot]
-                    on_result(event.record, event.clip)
+                    on_result(event.record, event.clip, event.details)
                     progressed = True
                 elif event is not None or time.monotonic() > deadline:
                     if event is not None:
-                        message = event.message
+                        message, error_type = event.message, WORKER_DIED_ERROR
                     elif started:
-                        message = f"timed out after {timeout_s:g} s; worker killed"
+                        message, error_type = f"timed out after {timeout_s:g} s; worker killed", TIMEOUT_ERROR
                     else:
                         message = f"worker setup (env + grounder) took over {SETUP_TIMEOUT_S:g} s; worker killed"
+                        error_type = TIMEOUT_ERROR
                     handles[slot].kill()
                     handles[slot] = start_worker()
                     del busy[slot]
-                    on_result(error_record(episode, views, message), None)
+                    on_result(error_record(episode, views, message, error_type), None, "")
                     progressed = True
             if not progressed:
                 time.sleep(POLL_INTERVAL_S)
@@ -112,8 +128,8 @@ def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, views: i
             if task is None:
                 return
             episode, video = task
-            record, clip = server.run(episode, video, started=lambda: events.put(("started",)))
-            events.put(("done", record, clip))
+            record, clip, details = server.run(episode, video, started=lambda: events.put(("started",)))
+            events.put(("done", record, clip, details))
     finally:
         server.close()
 
@@ -152,7 +168,7 @@ class LocalWorker:
                 return Event("dead", message=f"worker process died (exit code {self._process.exitcode})")
         if message[0] == "started":
             return Event("started")
-        return Event("done", record=message[1], clip=message[2])
+        return Event("done", record=message[1], clip=message[2], details=message[3])
 
     def kill(self) -> None:
         self._process.kill()
@@ -207,11 +223,11 @@ class RayWorker:
         if not ray.wait([self._run], timeout=0)[0]:
             return None
         try:
-            record, clip = ray.get(self._run)
+            record, clip, details = ray.get(self._run)
         except ray.exceptions.RayError as error:
             summary = str(error).strip().splitlines()[0]  # Ray appends pages of actor and node details
             return Event("dead", message=f"Ray actor died: {type(error).__name__}: {summary}")
-        return Event("done", record=record, clip=clip)
+        return Event("done", record=record, clip=clip, details=details)
 
     def kill(self) -> None:
         self._ray.kill(self._actor, no_restart=True)

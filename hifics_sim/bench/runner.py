@@ -3,7 +3,8 @@
 DIR/config.json pins the run's config; DIR/results.jsonl gets one line per finished episode,
 written by this process only (append, flush, fsync), so a run killed at any moment loses at most
 the episodes in flight and ``resume=True`` runs exactly those that are missing. summary.json,
-table.md and plots/ are recomputed from results.jsonl alone.
+table.md and plots/ are recomputed from results.jsonl alone. A failed episode also gets one line on
+the console and its full traceback in DIR/errors.log (appended, flushed as it comes).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from hifics_sim.bench.tables import table_markdown
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
+ERRORS_FILE = "errors.log"
 
 
 class BenchError(ValueError):
@@ -157,13 +159,21 @@ def run_benchmark(
     errors, count = sum(r["error"] is not None for r in done), len(done)
     bar = tqdm(total=len(episodes), initial=len(done), desc="hifics-bench", unit="ep", disable=not progress)
     start = time.perf_counter()
-    with (out / RESULTS_FILE).open("a") as results:
+    with (out / RESULTS_FILE).open("a") as results, (out / ERRORS_FILE).open("a") as error_log:
 
-        def on_result(record: dict[str, Any], clip: bytes | None) -> None:
+        def on_result(record: dict[str, Any], clip: bytes | None, details: str) -> None:
             nonlocal sa_total, ga_total, errors, count
             results.write(json.dumps(record, sort_keys=True) + "\n")
             results.flush()
             os.fsync(results.fileno())
+            if record["error"] is not None:
+                # The console gets one line per failure (a traceback each would bury the progress);
+                # the traceback goes to errors.log, flushed now so a crash of this process keeps it.
+                stamp = time.strftime("%Y-%m-%d %H:%M:%S")
+                error_log.write(f"=== {stamp} {episode_label(record)}: {record['error_type']} ===\n")
+                error_log.write((details or record["error"]).rstrip("\n") + "\n\n")
+                error_log.flush()
+                bar.write(f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}", file=sys.stderr)
             if clip is not None:
                 (out / "videos").mkdir(exist_ok=True)
                 (out / "videos" / clip_name(record)).write_bytes(clip)
@@ -197,6 +207,13 @@ def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> 
     _write_atomic(out / TABLE_FILE, table_markdown(summary))
     write_plots(summary, out / "plots")
     return summary
+
+
+def episode_label(record: dict[str, Any]) -> str:
+    """Which episode a record is, for people: grounder, level, category, index and seed."""
+    return (
+        f"{record['grounder']} level {record['level']} {record['category']} #{record['index']} seed {record['seed']}"
+    )
 
 
 def clip_name(record: dict[str, Any]) -> str:

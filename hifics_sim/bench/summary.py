@@ -20,6 +20,7 @@ import numpy as np
 from assets import CATEGORIES
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
 from hifics_sim.bench.plan import BenchConfig, record_key
+from hifics_sim.bench.worker import TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 MAX_ATTRIBUTE_BIN = 4  # queries with 4 or more attributes share the paper's "A = 4" column
 
@@ -34,6 +35,9 @@ DEFINITIONS = {
     "precision": "P@X: fraction of the asked queries' IoUs >= X/100",
     "overall": "mean over all episodes of the grounder (not a mean of cell means)",
     "errors": "episodes that crashed or timed out; scored SA = GA = 0, no IoU",
+    "errors_by_type": "the errors by cause: the exception's class name (raised in the episode or loading its "
+    f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance) or '{WORKER_DIED_ERROR}' "
+    "(the worker process or Ray actor died), 'unknown' for records older than error_type; tracebacks are in errors.log",
 }
 VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "torch", "open_clip_torch", "ray")
 
@@ -84,8 +88,11 @@ def summarize_grounder(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     precision = precision_at(ious, DEFAULT_THRESHOLDS) if ious else {}
     timing_keys = sorted({key for r in records for key in r["timings"]})
     timed = [r for r in records if r["timings"]]
+    # Records written before error_type existed (a run resumed across versions) count as "unknown".
+    error_types = Counter(r.get("error_type", "unknown") for r in records if r["error"] is not None)
     return {
         "overall": scores(records),
+        "errors_by_type": dict(sorted(error_types.items())),
         "by_level": {str(level): scores([r for r in records if r["level"] == level]) for level in levels},
         "by_category": {c: scores([r for r in records if r["category"] == c]) for c in categories},
         "by_cell": {

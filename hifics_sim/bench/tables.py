@@ -91,7 +91,9 @@ def table_markdown(summary: dict[str, Any]) -> str:
 
 def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:
     notes = [
-        f"`{name}`: {section['overall']['errors']} episode(s) crashed or timed out (scored SA = GA = 0)."
+        f"`{name}`: {section['overall']['errors']} episode(s) crashed or timed out (scored SA = GA = 0): "
+        + ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
+        + "; tracebacks in errors.log."
         for name, section in sections.items()
         if section["overall"]["errors"]
     ]

@@ -2,7 +2,8 @@
 
 A record is the JSON-ready line results.jsonl holds for one finished episode. ``EpisodeServer`` is
 what a local worker process or a Ray actor runs; an exception inside an episode becomes an error
-record and the server stays usable.
+record (its one-line message and type; the full traceback travels beside it, for errors.log) and
+the server stays usable.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ from typing import Any
 from hifics_sim.bench.plan import Episode
 
 ERROR_FAILURE = "error"
+# ``error_type`` of the failures that are not an exception raised inside the episode.
+TIMEOUT_ERROR, WORKER_DIED_ERROR = "timeout", "worker_died"
+# results.jsonl and the console get the message on one line, cut here; errors.log has it whole.
+MESSAGE_LIMIT = 300
 
 
 def worker_environment(threads: int) -> dict[str, str]:
@@ -31,8 +36,17 @@ def worker_environment(threads: int) -> dict[str, str]:
     return {name: value for name, value in limits.items() if name not in os.environ}
 
 
-def error_record(episode: Episode, views: int, message: str) -> dict[str, Any]:
-    """The record of an episode that did not finish: scored SA = GA = 0, with the reason in ``error``."""
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """``text`` with its whitespace runs (newlines included) made single spaces, cut to ``limit`` characters."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 1] + "…"
+
+
+def error_record(episode: Episode, views: int, message: str, error_type: str) -> dict[str, Any]:
+    """The record of an episode that did not finish: scored SA = GA = 0, the reason on one line in ``error``.
+
+    ``error_type`` is the exception's class name, ``TIMEOUT_ERROR`` or ``WORKER_DIED_ERROR``.
+    """
     return {
         **_episode_fields(episode, views),
         "target_name": None,
@@ -45,7 +59,8 @@ def error_record(episode: Episode, views: int, message: str) -> dict[str, Any]:
         "ga": 0.0,
         "failure": ERROR_FAILURE,
         "grasp_detail": "",
-        "error": message,
+        "error": one_line(message),
+        "error_type": error_type,
         "timings": {},
     }
 
@@ -74,7 +89,7 @@ class EpisodeServer:
         self.threads = threads
         self._env = None
         self._grounders: dict[str, Any] = {}
-        self._load_errors: dict[str, str] = {}
+        self._load_errors: dict[str, tuple[str, str, str]] = {}  # grounder -> (message, type, traceback)
 
     def prepare(self, grounder: str) -> None:
         """Build the env and load ``grounder`` if not done yet; a load failure is kept for ``run`` to report."""
@@ -83,26 +98,29 @@ class EpisodeServer:
         try:
             self._load(grounder)
         except Exception as error:
-            traceback.print_exc()
-            self._load_errors[grounder] = f"{type(error).__name__}: {error}"
+            message = f"grounder {grounder!r} failed to load: {type(error).__name__}: {error}"
+            self._load_errors[grounder] = (message, type(error).__name__, traceback.format_exc())
 
     def run(self, episode: Episode, video: bool = False, started: Callable[[], None] | None = None):
-        """(record, clip) for ``episode``; ``clip`` is GIF bytes when ``video``, else None.
+        """(record, clip, details) for ``episode``; ``clip`` is GIF bytes when ``video``, else None.
+
+        ``details`` is the full traceback when the episode (or loading its grounder) raised, else "".
 
         ``started`` is called once setup is over and the episode proper begins (the supervisor's
         per-episode timeout starts there).
         """
         self.prepare(episode.grounder)
         if episode.grounder in self._load_errors:
-            message = f"grounder {episode.grounder!r} failed to load: {self._load_errors[episode.grounder]}"
-            return error_record(episode, self.views, message), None
+            message, error_type, details = self._load_errors[episode.grounder]
+            return error_record(episode, self.views, message, error_type), None, details
         if started is not None:
             started()
         try:
-            return self._episode(episode, video)
+            record, clip = self._episode(episode, video)
         except Exception as error:
-            traceback.print_exc()
-            return error_record(episode, self.views, f"{type(error).__name__}: {error}"), None
+            message = f"{type(error).__name__}: {error}"
+            return error_record(episode, self.views, message, type(error).__name__), None, traceback.format_exc()
+        return record, clip, ""
 
     def close(self) -> None:
         if self._env is not None:
@@ -168,6 +186,7 @@ class EpisodeServer:
             "failure": info["failure"],
             "grasp_detail": info["grasp_detail"],
             "error": None,
+            "error_type": None,
             "timings": timings,
         }
         return record, clip
