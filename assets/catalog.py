@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import math
 from collections.abc import Sequence
@@ -58,6 +59,12 @@ def _load() -> tuple[ObjectAsset, ...]:
 def catalog() -> list[ObjectAsset]:
     """All object variants, in catalog order (a fresh list; the records themselves are immutable)."""
     return list(_load())
+
+
+@functools.cache
+def catalog_version() -> str:
+    """A short content hash of catalog.json: run configs pin it, as the same seed gives other scenes on another catalog."""
+    return hashlib.sha256(CATALOG_FILE.read_bytes()).hexdigest()[:12]
 
 
 def get_asset(variant: str) -> ObjectAsset:
