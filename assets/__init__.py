@@ -5,7 +5,7 @@ import os
 # Headless rendering needs the GL backend chosen before mujoco is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from assets.catalog import add_object_body, catalog, get_asset  # noqa: E402
+from assets.catalog import add_object_body, catalog, catalog_version, check_splits, get_asset  # noqa: E402
 from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart  # noqa: E402
 from assets.panda import PandaAssetsError, panda_dir  # noqa: E402
 
@@ -17,6 +17,8 @@ __all__ = [
     "VisualPart",
     "add_object_body",
     "catalog",
+    "catalog_version",
+    "check_splits",
     "get_asset",
     "panda_dir",
 ]

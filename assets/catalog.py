@@ -23,6 +23,11 @@ COLLISION_GROUP = 3  # hidden by default: hulls take part in contacts only
 CONDIM = 4  # sliding + torsional friction: a pinched object resists spinning about the finger axis
 TORSIONAL_FRICTION = 0.005  # metres (MuJoCo's default)
 ROLLING_FRICTION = 0.0001
+# Split rules (``check_splits``).
+MIN_SEEN_PER_CATEGORY = 3  # a level-3 scene of seen objects only
+MIN_NOVEL_INSTANCES_PER_CATEGORY = 2
+MIN_NOVEL_CLASS_NAMES_PER_CATEGORY = 2
+MIN_NOVEL_FRACTION = 0.25
 
 
 def _record_to_asset(record: dict) -> ObjectAsset:
@@ -32,6 +37,16 @@ def _record_to_asset(record: dict) -> ObjectAsset:
         )
     if record["split"] not in SPLITS:
         raise ValueError(f"{CATALOG_FILE}: split {record['split']!r} of {record['variant']!r} not in {SPLITS}")
+    parts = tuple(
+        VisualPart(
+            mesh=OBJECTS_DIR / p["mesh"],
+            rgba=tuple(p["rgba"]),
+            texture=None if p["texture"] is None else OBJECTS_DIR / p["texture"],
+            specular=float(p["specular"]),
+            shininess=float(p["shininess"]),
+        )
+        for p in record["visual_parts"]
+    )
     return ObjectAsset(
         variant=record["variant"],
         name=record["name"],
@@ -43,27 +58,81 @@ def _record_to_asset(record: dict) -> ObjectAsset:
         friction=float(record["friction"]),
         nouns=tuple(record["nouns"]),
         category_nouns=tuple(record["category_nouns"]),
-        visual_parts=tuple(VisualPart(OBJECTS_DIR / p["mesh"], tuple(p["rgba"])) for p in record["visual_parts"]),
+        visual_parts=parts,
         collision_meshes=tuple(OBJECTS_DIR / path for path in record["collision_meshes"]),
         upright=bool(record["upright"]),
         split=record["split"],
     )
 
 
+def check_splits(assets: Sequence[ObjectAsset]) -> None:
+    """Raise a ``ValueError`` listing every way ``assets`` breaks the open-vocabulary split rules.
+
+    - a ``novel-instance`` carries the name of a seen object of its category and differs from every
+      seen object of that name in colour, shape or size;
+    - a ``novel-class`` name, and each of its nouns, is no seen object's name or noun and no category
+      noun, so no query word that training used refers to it;
+    - per category: at least ``MIN_SEEN_PER_CATEGORY`` seen variants (a level-3 scene of seen objects),
+      ``MIN_NOVEL_INSTANCES_PER_CATEGORY`` novel instances and ``MIN_NOVEL_CLASS_NAMES_PER_CATEGORY``
+      novel-class names (a novel target in every category);
+    - at least ``MIN_NOVEL_FRACTION`` of all objects are novel.
+    """
+    problems = []
+    seen = [a for a in assets if a.split == "seen"]
+    seen_words = {a.name for a in seen} | {noun for a in seen for noun in a.nouns}
+    category_words = {noun for a in assets for noun in a.category_nouns}
+    for asset in assets:
+        if asset.split == "novel-instance":
+            same_name = [a for a in seen if a.name == asset.name and a.category == asset.category]
+            if not same_name:
+                problems.append(f"novel instance {asset.variant!r}: no seen {asset.category} is named {asset.name!r}")
+            for twin in same_name:
+                if (twin.color, twin.shape, twin.size_cm) == (asset.color, asset.shape, asset.size_cm):
+                    problems.append(
+                        f"novel instance {asset.variant!r} has the colour, shape and size of seen {twin.variant!r}"
+                    )
+        elif asset.split == "novel-class":
+            clashes = sorted(({asset.name} | set(asset.nouns)) & (seen_words | category_words))
+            if clashes:
+                problems.append(f"novel class {asset.variant!r}: {clashes} already name seen objects or a category")
+    for category in CATEGORIES:
+        members = [a for a in assets if a.category == category]
+        seen_count = sum(a.split == "seen" for a in members)
+        instances = sum(a.split == "novel-instance" for a in members)
+        class_names = {a.name for a in members if a.split == "novel-class"}
+        if seen_count < MIN_SEEN_PER_CATEGORY:
+            problems.append(f"{category}: {seen_count} seen variants, a level-3 scene needs {MIN_SEEN_PER_CATEGORY}")
+        if instances < MIN_NOVEL_INSTANCES_PER_CATEGORY:
+            problems.append(f"{category}: {instances} novel instances, at least {MIN_NOVEL_INSTANCES_PER_CATEGORY} needed")
+        if len(class_names) < MIN_NOVEL_CLASS_NAMES_PER_CATEGORY:
+            problems.append(
+                f"{category}: novel-class names {sorted(class_names)}, at least {MIN_NOVEL_CLASS_NAMES_PER_CATEGORY} needed"
+            )
+    novel = sum(a.split != "seen" for a in assets)
+    if assets and novel < MIN_NOVEL_FRACTION * len(assets):
+        problems.append(f"{novel} of {len(assets)} objects are novel, at least {MIN_NOVEL_FRACTION:.0%} needed")
+    if problems:
+        raise ValueError("object splits break the rules:\n  " + "\n  ".join(problems))
+
+
 @functools.cache
 def _load() -> tuple[ObjectAsset, ...]:
-    records = json.loads(CATALOG_FILE.read_text())
-    return tuple(_record_to_asset(record) for record in records)
+    assets = tuple(_record_to_asset(record) for record in json.loads(CATALOG_FILE.read_text()))
+    check_splits(assets)
+    return assets
 
 
-def catalog() -> list[ObjectAsset]:
-    """All object variants, in catalog order (a fresh list; the records themselves are immutable)."""
-    return list(_load())
+def catalog(split: str | None = None) -> list[ObjectAsset]:
+    """The object variants of ``split`` (one of ``SPLITS``; None: all), in catalog order (a fresh
+    list; the records themselves are immutable)."""
+    if split is not None and split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS} or None, got {split!r}")
+    return [asset for asset in _load() if split is None or asset.split == split]
 
 
 @functools.cache
 def catalog_version() -> str:
-    """A short content hash of catalog.json: run configs pin it, as the same seed gives other scenes on another catalog."""
+    """A short content hash of the catalog file, for run configs to pin the objects they used."""
     return hashlib.sha256(CATALOG_FILE.read_bytes()).hexdigest()[:12]
 
 
@@ -101,8 +170,8 @@ def add_object_body(
 
     ``pos`` is where the asset's frame goes: its resting face is at the frame's z = 0, so a body at
     the table-top height rests on the table.  Every element added (geoms, the free joint, meshes)
-    is named with the prefix ``f"{name}/"``.  Visual geoms (``visual_<k>``) are in geom group 2 and
-    collide with nothing; collision hulls (``collision_<k>``) are in group 3, which renderers hide,
+    is named with the prefix ``f"{name}/"``.  Visual geoms (``visual_<k>``) are in geom group 2,
+    carry their material (and texture) and collide with nothing; collision hulls (``collision_<k>``) are in group 3, which renderers hide,
     and carry the asset's friction and all of its mass (split by hull volume).
     """
     if not isinstance(name, str) or not name:
@@ -121,11 +190,23 @@ def add_object_body(
     for k, part in enumerate(asset.visual_parts):
         mesh = f"{asset.variant}_visual_{k}"
         child.add_mesh(name=mesh, file=str(part.mesh))
+        # The geom keeps MuJoCo's default rgba, so the material's colour applies: a textured part's
+        # material is white (the texture carries the colours), a plain part's is its colour.
+        material = child.add_material(
+            name=mesh,
+            rgba=(1.0, 1.0, 1.0, 1.0) if part.texture is not None else part.rgba,
+            specular=part.specular,
+            shininess=part.shininess,
+            reflectance=0.0,
+        )
+        if part.texture is not None:
+            child.add_texture(name=mesh, type=mujoco.mjtTexture.mjTEXTURE_2D, file=str(part.texture))
+            material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = mesh
         body.add_geom(
             name=f"visual_{k}",
             type=mujoco.mjtGeom.mjGEOM_MESH,
             meshname=mesh,
-            rgba=part.rgba,
+            material=mesh,
             group=VISUAL_GROUP,
             contype=0,
             conaffinity=0,

@@ -13,10 +13,18 @@ SPLITS: tuple[str, ...] = ("seen", "novel-instance", "novel-class")
 
 @dataclass(frozen=True)
 class VisualPart:
-    """One visual mesh of an object, with its colour (multi-colour objects have several)."""
+    """One visual mesh of an object (multi-part objects have several).
+
+    ``rgba`` is the part's dominant colour; a part with a ``texture`` (a PNG mapped by the mesh's
+    texture coordinates: a printed label, a fruit's skin) shows the texture's colours instead.
+    ``specular`` and ``shininess`` (MuJoCo material, 0-1) set how glossy it looks.
+    """
 
     mesh: Path
     rgba: tuple[float, float, float, float]
+    texture: Path | None = None
+    specular: float = 0.5
+    shininess: float = 0.5
 
 
 @dataclass(frozen=True)
