@@ -7,7 +7,8 @@ Layout of a data directory (what ``hifics-sim export-dataset`` writes)::
 
 A record holds the HiFi-CS repository's keys ``rgb_path``, ``mask_path`` and ``text`` (so its
 loaders read our splits unchanged, with the data directory as their ``./datasets``), plus
-``depth_path``, ``attributes``, ``count``, ``level``, ``category``, ``name`` and ``seed``. Files:
+``depth_path``, ``attributes``, ``count``, ``level``, ``category``, ``name``, ``seed`` and ``split``
+(the target's object split: ``seen``, ``novel-instance`` or ``novel-class``). Files:
 RGB as 8-bit RGB PNG; mask as 8-bit greyscale PNG, 255 on the referred object and 0 elsewhere
 (read back as ``> 127``); depth as float32 ``.npy`` in metres (planar z). Paths are relative
 POSIX paths inside the data directory.
@@ -45,6 +46,7 @@ class GroundingRecord:
     category: str | None = None  # the target's category
     name: str | None = None  # the target's name
     seed: int | None = None  # the scene seed
+    split: str | None = None  # the target's object split (assets.SPLITS)
 
     def __post_init__(self) -> None:
         for key in ("rgb_path", "mask_path", "depth_path"):
@@ -66,7 +68,7 @@ class GroundingRecord:
             value = getattr(self, key)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
                 raise ValueError(f"{key} must be a non-negative int or None, got {value!r}")
-        for key in ("category", "name"):
+        for key in ("category", "name", "split"):
             value = getattr(self, key)
             if value is not None and not isinstance(value, str):
                 raise ValueError(f"{key} must be a string or None, got {value!r}")
@@ -83,6 +85,7 @@ class GroundingRecord:
             "category": self.category,
             "name": self.name,
             "seed": self.seed,
+            "split": self.split,
         }
 
     @classmethod
@@ -100,6 +103,7 @@ class GroundingRecord:
             "category",
             "name",
             "seed",
+            "split",
         }
         unknown = sorted(set(data) - known)
         missing = sorted({"rgb_path", "mask_path", "text"} - set(data))

@@ -10,7 +10,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from assets import CATEGORIES
+from assets import CATEGORIES, SPLITS
 from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
 from hifics_sim.rendering import CameraFrame, CameraRenderer
@@ -64,7 +64,10 @@ class HiFiCSGraspEnv(gym.Env):
 
     **Randomizations.** Per seed: which catalog variants appear (same-name distractors in at least
     half of the level-2/3 scenes), the target, object positions and yaws (collision-free, settled
-    by physics), the query templates and noun synonyms.
+    by physics), the query templates and noun synonyms. The object split ``objects`` decides where
+    the target comes from: ``"seen"`` scenes hold seen objects only, as training data does;
+    ``"novel-instance"`` and ``"novel-class"`` scenes have a target of that split among distractors
+    of every split (``reset(options={"objects": ...})`` overrides it for one episode).
 
     **Success conditions.** Grounding: IoU(mask, target mask) >= ``iou_threshold``. SA = 100 - 25 x
     (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
@@ -91,7 +94,7 @@ class HiFiCSGraspEnv(gym.Env):
 
     ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
     ``queries`` (text, count, attributes), ``level``, ``seed``, ``target_category``,
-    ``target_name``, ``target_variant``, ``failure``, ``timings`` and ``target_mask``: the
+    ``target_name``, ``target_variant``, ``target_split``, ``failure``, ``timings`` and ``target_mask``: the
     target's ground-truth mask — PRIVILEGED information for the oracle grounder and for scoring
     scripts; an agent that claims to ground from the image must not read it.
     """
@@ -105,9 +108,12 @@ class HiFiCSGraspEnv(gym.Env):
         image_size: tuple[int, int] = (640, 480),
         iou_threshold: float = 0.5,
         render_mode: str | None = None,
+        objects: str = "seen",
     ) -> None:
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
+        if objects not in SPLITS:
+            raise ValueError(f"objects must be one of {SPLITS}, got {objects!r}")
         if views not in (1, 5):
             raise ValueError(f"views must be 1 or 5, got {views!r}")
         if (
@@ -121,6 +127,7 @@ class HiFiCSGraspEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.level = int(level)
+        self.objects = objects
         self.views = int(views)
         self.width, self.height = int(image_size[0]), int(image_size[1])
         self.iou_threshold = float(iou_threshold)
@@ -143,19 +150,22 @@ class HiFiCSGraspEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"level", "target_category"}
+        unknown = set(options) - {"level", "target_category", "objects"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category'")
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category', 'objects'")
         level = options.get("level", self.level)
         if level not in LEVELS:
             raise ValueError(f"options['level'] must be one of {LEVELS}, got {level!r}")
         category = options.get("target_category")
         if category is not None and category not in CATEGORIES:
             raise ValueError(f"options['target_category'] must be one of {CATEGORIES}, got {category!r}")
+        objects = options.get("objects", self.objects)
+        if objects not in SPLITS:
+            raise ValueError(f"options['objects'] must be one of {SPLITS}, got {objects!r}")
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
 
         start = time.perf_counter()
-        self.scene = sample_scene(level, scene_seed, target_category=category, world=self.world)
+        self.scene = sample_scene(level, scene_seed, target_category=category, objects=objects, world=self.world)
         self._frames = self._render_views()
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
         ladder = self.scene.ladder or []
@@ -290,6 +300,7 @@ class HiFiCSGraspEnv(gym.Env):
             "target_category": target.asset.category,
             "target_name": target.asset.name,
             "target_variant": target.asset.variant,
+            "target_split": target.asset.split,
             "failure": episode["failure"],
             "grasp_detail": episode.get("grasp_detail", ""),
             "timings": replace(episode["timings"]),

@@ -2,8 +2,8 @@
 
 Layout of ``--out``::
 
-    scenes/L{level}_S{seed}/rgb.png, depth.npy, mask_{k}.png, scene.json   (one folder per scene)
-    train.json, val.json, test.json                                        (--layout native, the default)
+    scenes/L{level}_S{seed}[_{objects}]/rgb.png, depth.npy, mask_{k}.png, scene.json   (one folder per scene)
+    train.json, val.json, test.json, test_novel-instance.json, test_novel-class.json   (--layout native, the default)
     datasets/final_dataset/{split}/roborefit_{split}.json                  (--layout hifics)
 
 Both layouts index the same scene folders with the same records; only the index files differ.
@@ -18,7 +18,11 @@ scene files relative to the export root (the directory their script runs from) a
 copied. Masks are already what it reads: 8-bit greyscale, 255 on the object, 0 elsewhere.
 
 Splits by seed range, so held-out scenes are never seen in training: train seeds start at
-``SPLIT_SEED_BASE["train"]``, val and test at their own bases. Every object of a scene is asked
+``SPLIT_SEED_BASE["train"]``, val and test at their own bases. Train and val scenes hold seen
+objects only (``scenes.sample_scene(..., objects="seen")``): a novel object never appears in a
+training image, not even as a distractor. The test split comes once per object split: ``test``
+(seen scenes), ``test_novel-instance`` and ``test_novel-class`` (a target of that split among
+distractors of every split, every object of the scene asked about). Every object of a scene is asked
 about with every query of its ladder (templates and synonyms drawn per object). A scene folder
 is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable), whatever
 the layout, and rewrites the index of the layout asked for.
@@ -35,6 +39,15 @@ from pathlib import Path
 import numpy as np
 
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
+# Data split -> object split of its scenes; the novel test splits reuse the test seeds (their scenes
+# differ: sample_scene draws each object split from its own stream).
+OBJECT_SPLITS = {
+    "train": "seen",
+    "val": "seen",
+    "test": "seen",
+    "test_novel-instance": "novel-instance",
+    "test_novel-class": "novel-class",
+}
 SPLIT_FRACTIONS = {"train": 0.8, "val": 0.1, "test": 0.1}
 LAYOUTS = ("native", "hifics")
 HIFICS_INDEX = "datasets/final_dataset/{split}/roborefit_{split}.json"  # the path HiFi-CS's training config names
@@ -72,6 +85,7 @@ def _write_scene(world, scene, folder: Path) -> dict:
             {
                 "index": index,
                 "variant": obj.asset.variant,
+                "split": obj.asset.split,
                 "category": obj.asset.category,
                 "name": obj.asset.name,
                 "attributes": dict(obj.attributes),
@@ -102,6 +116,7 @@ def _records(folder_name: str, scene: dict):
                 category=obj["category"],
                 name=obj["name"],
                 seed=scene["seed"],
+                split=obj["split"],
             )
 
 
@@ -140,8 +155,10 @@ def export_dataset(
     if not os.access(out, os.W_OK):
         raise OSError(f"output folder {out} is not writable")
     sizes = split_sizes(scenes)
+    sizes.update({split: sizes["test"] for split in OBJECT_SPLITS if split not in sizes})
+    seed_base = {split: SPLIT_SEED_BASE[split.partition("_")[0]] for split in OBJECT_SPLITS}
     jobs = [
-        (split, level, SPLIT_SEED_BASE[split] + index)
+        (split, level, seed_base[split] + index)
         for split, count in sizes.items()
         for level in levels
         for index in range(count)
@@ -150,7 +167,8 @@ def export_dataset(
     by_split: dict[str, list] = {split: [] for split in sizes}
     try:
         for split, level, seed in tqdm(jobs, desc="export-dataset", unit="scene"):
-            folder_name = f"L{level}_S{seed}"
+            objects = OBJECT_SPLITS[split]
+            folder_name = f"L{level}_S{seed}" if objects == "seen" else f"L{level}_S{seed}_{objects}"
             folder = out / "scenes" / folder_name
             done = folder / "scene.json"
             if done.is_file():
@@ -159,7 +177,7 @@ def export_dataset(
                 if world is None:
                     width, height = image_size
                     world = TabletopWorld(SceneConfig(camera=CameraConfig(width=width, height=height)))
-                scene = sample_scene(level, seed, world=world)
+                scene = sample_scene(level, seed, objects=objects, world=world)
                 record = _write_scene(world, scene, folder)
             by_split[split].extend(_records(folder_name, record))
     finally:
@@ -173,7 +191,13 @@ def export_dataset(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output folder (created; reruns resume)")
     parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
-    parser.add_argument("--scenes", type=int, default=100, help="scenes per level, split 80/10/10 (default 100)")
+    parser.add_argument(
+        "--scenes",
+        type=int,
+        default=100,
+        help="scenes per level, split 80/10/10 into train/val/test (seen objects), plus as many test scenes again"
+        " per novel object split (default 100)",
+    )
     parser.add_argument("--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)")
     parser.add_argument(
         "--layout",

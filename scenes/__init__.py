@@ -2,7 +2,7 @@
 
 from scenes.attributes import assign_attributes
 from scenes.ladder import AmbiguousTargetError, minimal_query_attributes, query_ladder
-from scenes.sampling import LEVELS, SceneSamplingError, default_world, sample_scene
+from scenes.sampling import LEVELS, SceneSamplingError, sample_scene
 from scenes.scene import Query, Scene, SceneObject
 from scenes.selection import choose_instances
 
@@ -15,7 +15,6 @@ __all__ = [
     "SceneSamplingError",
     "assign_attributes",
     "choose_instances",
-    "default_world",
     "minimal_query_attributes",
     "query_ladder",
     "sample_scene",

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
 
-from assets.object_asset import CATEGORIES, ObjectAsset
+from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset
 from scenes.attributes import assign_attributes
 from scenes.ladder import AmbiguousTargetError, query_ladder
 from scenes.placement import LayoutError, sample_layout, yaw_quaternion
@@ -48,42 +47,45 @@ class SceneSamplingError(RuntimeError):
     """No valid scene was found for a seed within ``MAX_ATTEMPTS`` draws."""
 
 
-@lru_cache(maxsize=1)
-def default_world() -> SceneWorld:
-    """The process-wide default physics world (compiled once, ~1 s)."""
-    # Imported here, not at module level: scenes depends on no simulator code unless it settles.
-    from hifics_sim.world import TabletopWorld
-
-    return TabletopWorld()
-
-
-def _check_args(level: object, seed: object, target_category: object) -> None:
+def _check_args(level: object, seed: object, target_category: object, objects: object) -> None:
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or int(level) not in LEVELS:
         raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
         raise ValueError(f"seed must be a non-negative int, got {seed!r}")
     if target_category is not None and target_category not in CATEGORIES:
         raise ValueError(f"target_category must be one of {CATEGORIES} or None, got {target_category!r}")
+    if objects not in SPLITS:
+        raise ValueError(f"objects must be one of {SPLITS}, got {objects!r}")
 
 
 def sample_scene(
-    level: int, seed: int, target_category: str | None = None, world: SceneWorld | None = None
+    level: int,
+    seed: int,
+    target_category: str | None = None,
+    objects: str = "seen",
+    *,
+    world: SceneWorld,
 ) -> Scene:
     """A settled level-``level`` scene for ``seed``: ``level`` instances of each category.
 
-    Deterministic: the same (level, seed, target_category) gives the same scene. Layouts that do
+    ``objects`` is the target's object split (``assets.SPLITS``): a ``"seen"`` scene holds seen
+    objects only; a novel one has a target of that split and distractors from every split
+    (``scenes.choose_instances``). Deterministic: the same (level, seed, target_category,
+    objects) gives the same scene in the same ``world`` (``hifics_sim.world.TabletopWorld``, or
+    anything with its ``SceneWorld`` methods: scenes itself has no simulator). Layouts that do
     not settle, leave the target less than half visible from ``observe`` or cut by the image
 border (less than ``MIN_TARGET_IN_FRAME`` of it in the frame), or admit no unique
     referring query are redrawn from the same seeded stream. On return ``world`` holds the
     settled scene.
     """
-    _check_args(level, seed, target_category)
-    world = world if world is not None else default_world()
+    _check_args(level, seed, target_category, objects)
     category_code = -1 if target_category is None else CATEGORIES.index(target_category)
-    rng = np.random.default_rng([int(seed), int(level), category_code + 1])
+    # Seen scenes keep version 1's stream; each novel split gets a stream of its own.
+    split_code = [] if objects == "seen" else [SPLITS.index(objects)]
+    rng = np.random.default_rng([int(seed), int(level), category_code + 1, *split_code])
     x_range, y_range = world.workspace
     for _ in range(MAX_ATTEMPTS):
-        instances, target = choose_instances(world.assets, int(level), rng, target_category)
+        instances, target = choose_instances(world.assets, int(level), rng, target_category, objects)
         try:
             footprints = sample_layout(instances, rng, x_range, y_range)
         except LayoutError:

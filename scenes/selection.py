@@ -6,7 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from assets.object_asset import CATEGORIES, ObjectAsset
+from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset
 from scenes.attributes import SIZE_RATIO, assign_attributes, volume_proxy
 from scenes.ladder import minimal_query_attributes
 
@@ -19,7 +19,11 @@ _GROUP_DRAWS = 20
 
 
 def choose_instances(
-    catalog: Sequence[ObjectAsset], level: int, rng: np.random.Generator, target_category: str | None = None
+    catalog: Sequence[ObjectAsset],
+    level: int,
+    rng: np.random.Generator,
+    target_category: str | None = None,
+    objects: str = "seen",
 ) -> tuple[list[ObjectAsset], int]:
     """``level`` distinct variants of each category (grouped by category in ``CATEGORIES`` order)
     and the index of the target among them.
@@ -32,7 +36,15 @@ def choose_instances(
     group is drawn so that the target has a unique description without its position whenever the
     catalog allows, so (names being category-specific) ``query_ladder`` cannot fail on it whatever
     the placement.
+
+    ``objects`` is the object split (``assets.SPLITS``) the target comes from. A ``"seen"`` scene
+    holds seen objects only, as training data does; in a ``"novel-instance"`` or ``"novel-class"``
+    scene the target is of that split and the distractors come from every split.
     """
+    if objects not in SPLITS:
+        raise ValueError(f"objects must be one of {SPLITS}, got {objects!r}")
+    if objects == "seen":
+        catalog = [a for a in catalog if a.split == "seen"]
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 1:
         raise ValueError(f"level must be an int >= 1, got {level!r}")
     if target_category is not None and target_category not in CATEGORIES:
@@ -41,14 +53,19 @@ def choose_instances(
     short = {category: len(pool) for category, pool in pools.items() if len(pool) < level}
     if short:
         raise ValueError(f"catalog must hold >= {level} variants per category for level {level}, has {short}")
+    lacking = [c for c in CATEGORIES if not any(a.split == objects for a in pools[c])]
+    if target_category in lacking or (target_category is None and len(lacking) == len(CATEGORIES)):
+        raise ValueError(f"the catalog has no {objects!r} object in {target_category or 'any category'}")
     if target_category is None:
-        target_category = CATEGORIES[int(rng.integers(len(CATEGORIES)))]
+        # Uniform over the categories that have a target of this split (all five on the shipped catalog).
+        eligible = [c for c in CATEGORIES if c not in lacking]
+        target_category = eligible[int(rng.integers(len(eligible)))]
 
     instances: list[ObjectAsset] = []
     target_index = -1
     for category in CATEGORIES:
         if category == target_category:
-            group = _target_group(pools[category], level, rng)
+            group = _target_group(pools[category], level, rng, objects)
             # The target's slot is random so that placement order carries no hint of it.
             slot = int(rng.integers(level))
             group.insert(slot, group.pop(0))
@@ -59,28 +76,33 @@ def choose_instances(
     return instances, target_index
 
 
-def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator) -> list[ObjectAsset]:
-    """The target's category group with the target first, redrawn (a bounded number of times) until
-    the target can be referred to without its position, so that no placement leaves it ambiguous."""
-    shared_names = sorted({a.name for a in pool if sum(b.name == a.name for b in pool) >= 2})
+def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator, split: str) -> list[ObjectAsset]:
+    """The target's category group with the target (of ``split``) first, redrawn (a bounded number
+    of times) until the target can be referred to without its position, so that no placement
+    leaves it ambiguous."""
+    eligible = [a for a in pool if a.split == split]
+    shared_names = sorted({a.name for a in eligible if sum(b.name == a.name for b in pool) >= 2})
     share_name = level >= 2 and bool(shared_names) and rng.random() < NAME_SHARING_PROBABILITY
     group: list[ObjectAsset] = []
     for _ in range(_GROUP_DRAWS):
         if share_name:
             same_name = [a for a in pool if a.name == shared_names[int(rng.integers(len(shared_names)))]]
             # Colour twins (a large and a small red apple) make "the smaller red apple" necessary.
-            twins = [a for a in same_name if sum(b.color == a.color for b in same_name) >= 2]
+            twins = [a for a in same_name if a.split == split and sum(b.color == a.color for b in same_name) >= 2]
             if twins and rng.random() < COLOR_TWIN_PROBABILITY:
                 target = twins[int(rng.integers(len(twins)))]
-                group = [target, *_pick_distinguishable([a for a in twins if a.color == target.color], 1, rng, [target])]
+                same_color = [a for a in same_name if a.color == target.color]
+                group = [target, *_pick_distinguishable(same_color, 1, rng, [target])]
             else:
-                group = [same_name[int(rng.integers(len(same_name)))]]
+                candidates = [a for a in same_name if a.split == split]
+                group = [candidates[int(rng.integers(len(candidates)))]]
             # Every distractor the name allows shares it: among three apples, colour or size alone
             # may not single one out, and "the larger red apple" is needed as in the paper.
             group += _pick_distinguishable(same_name, level - len(group), rng, chosen=group)
             group += _pick_distinguishable(pool, level - len(group), rng, chosen=group)
         else:
-            group = _pick_distinguishable(pool, level, rng, chosen=[])
+            group = [eligible[int(rng.integers(len(eligible)))]]
+            group += _pick_distinguishable(pool, level - 1, rng, chosen=group)
         # Coincident positions: assign_attributes gives no instance a position.
         if minimal_query_attributes(assign_attributes(group, np.zeros((level, 2))), 0) is not None:
             break

@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
+from assets import SPLITS
 from grounding.oracle import OracleGrounder
 from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed, plan_episodes, run_benchmark
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.plan import Episode
 from hifics_sim.bench.runner import prepare_output, read_results
-from hifics_sim.bench.tables import table3, table5
+from hifics_sim.bench.tables import split_table, table3, table5
 from hifics_sim.bench.worker import EpisodeServer
 
 SMALL = (160, 120)
@@ -65,9 +66,23 @@ class EnvironmentReportingGrounder(OracleGrounder):
         return super().predict(rgb, query, depth, camera, target_mask=target_mask)
 
 
-def record(level, category, index, sa, ga, ious, counts, failure=None, error=None, error_type=None, grounder="oracle"):
+def record(
+    level,
+    category,
+    index,
+    sa,
+    ga,
+    ious,
+    counts,
+    failure=None,
+    error=None,
+    error_type=None,
+    grounder="oracle",
+    split="seen",
+):
     return {
         "grounder": grounder,
+        "split": split,
         "level": level,
         "category": category,
         "index": index,
@@ -94,16 +109,20 @@ def strip_timings(value):
 def test_episode_seeds_are_shared_by_grounders_and_stable():
     config = BenchConfig(grounders=("oracle", "other"), episodes_per_cell=2)
     episodes = plan_episodes(config)
-    assert len(episodes) == 2 * 3 * 5 * 2
+    assert len(episodes) == 2 * 3 * 3 * 5 * 2  # grounders x object splits x levels x categories x episodes
     by_grounder = {g: {e.key[1:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
     assert by_grounder["oracle"] == by_grounder["other"]
-    assert len(set(by_grounder["oracle"].values())) == 30  # every (level, category, index) its own scene
+    # every (level, category, index) its own seed, shared by the splits (whose scenes differ all the same)
+    assert len(set(by_grounder["oracle"].values())) == 30
+    assert {split for split, *_ in by_grounder["oracle"]} == set(SPLITS)
     assert all(0 <= seed < 2**31 for seed in by_grounder["oracle"].values())
     # a run over a subset replays exactly those episodes of the full protocol; another run seed does not
     subset = plan_episodes(
-        BenchConfig(grounders=("oracle",), levels=(2,), categories=("hardware",), episodes_per_cell=2)
+        BenchConfig(
+            grounders=("oracle",), objects=("novel-class",), levels=(2,), categories=("hardware",), episodes_per_cell=2
+        )
     )
-    assert [e.seed for e in subset] == [by_grounder["oracle"][(2, "hardware", i)] for i in range(2)]
+    assert [e.seed for e in subset] == [by_grounder["oracle"][("novel-class", 2, "hardware", i)] for i in range(2)]
     assert episode_seed(1, 2, "hardware", 0) != episode_seed(0, 2, "hardware", 0)
 
 
@@ -114,13 +133,22 @@ def test_summary_and_tables_from_known_records():
         record(1, "fruit", 1, 75.0, 0.0, [0.2, 0.9], [1, 2], failure="missed"),
         record(2, "soda can", 0, 0.0, 0.0, [0.1, 0.3, 0.4, 0.45], [2, 3, 4, 5], failure="slipped"),
         record(2, "fruit", 0, 0.0, 0.0, [], [], error="worker process died (exit code 3)", error_type="worker_died"),
+        record(1, "fruit", 0, 50.0, 100.0, [0.3, 0.8], [1, 2], split="novel-class"),
     ]
     summary = build_summary(records, config, {"config": config.to_json()})
     shuffled = records[::-1]
     random.Random(0).shuffle(shuffled)
     assert build_summary(shuffled, config, {"config": config.to_json()}) == summary  # order-free
 
-    oracle = summary["oracle"]
+    # all episodes together, then the same figures per object split (none for a split without episodes)
+    assert summary["oracle"]["overall"] == pytest.approx(
+        {"sa": 45.0, "ga": 40.0, "miou": 4.45 / 9, "episodes": 5, "errors": 1}
+    )
+    assert set(summary["oracle"]["by_split"]) == {"seen", "novel-class"}
+    assert summary["oracle"]["by_split"]["novel-class"]["overall"] == pytest.approx(
+        {"sa": 50.0, "ga": 100.0, "miou": 0.55, "episodes": 1, "errors": 0}
+    )
+    oracle = summary["oracle"]["by_split"]["seen"]
     assert oracle["overall"] == pytest.approx({"sa": 43.75, "ga": 25.0, "miou": 3.35 / 7, "episodes": 4, "errors": 1})
     assert oracle["by_cell"]["1"]["fruit"]["sa"] == 87.5 and oracle["by_cell"]["1"]["fruit"]["ga"] == 50.0
     assert oracle["by_level"]["2"]["miou"] == pytest.approx(0.3125)
@@ -133,16 +161,37 @@ def test_summary_and_tables_from_known_records():
     assert oracle["failures"] == {"error": 1, "missed": 1, "none": 1, "slipped": 1}
     assert oracle["errors_by_type"] == {"worker_died": 1}
 
-    rows = table5(summary).splitlines()
+    rows = split_table(summary).splitlines()
+    header = "| Method | seen Ov-SA | seen Ov-GA | seen mIoU | novel-instance Ov-SA | novel-instance Ov-GA | "
+    assert header + "novel-instance mIoU | novel-class Ov-SA | novel-class Ov-GA | novel-class mIoU |" in rows
+    assert "| `oracle` | 43.8 | 25.0 | 47.9 | – | – | – | 50.0 | 100.0 | 55.0 |" in rows
+    assert (
+        "`oracle`: 1 episode(s) crashed or timed out (scored SA = GA = 0): worker_died 1; tracebacks in errors.log."
+        in rows
+    )
+    rows = table5(summary, "seen").splitlines()
     assert "| Method | Level | Fruit SA | Fruit GA | Soda SA | Soda GA | Ov-SA | Ov-GA |" in rows
     assert "| `oracle` | 1 | 87.5 | 50.0 | – | – | 87.5 | 50.0 |" in rows
     assert "| `oracle` | 2 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |" in rows
     assert "| `oracle` | Ov | 58.3 | 33.3 | 0.0 | 0.0 | 43.8 | 25.0 |" in rows
-    assert "`oracle`: 1 episode(s) crashed or timed out (scored SA = GA = 0): worker_died 1; tracebacks in errors.log." in rows
     assert (
         "| `oracle` | 47.86 | 60.00 (2) | 50.00 (2) | 30.00 (1) | 42.50 (2) | 28.57 | 28.57 | 28.57 | 28.57 | 28.57 |"
-        in (table3(summary).splitlines())
+        in (table3(summary, "seen").splitlines())
     )
+
+
+def test_resume_refuses_a_run_made_on_another_catalog(tmp_path):
+    config = BenchConfig(grounders=("oracle",), image_size=SMALL)
+    assert len(config.catalog) == 12 and config.to_json()["catalog"] == config.catalog
+    prepare_output(tmp_path, config, resume=False)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    (tmp_path / "config.json").write_text(json.dumps({**saved, "catalog": "0123456789ab"}))
+    with pytest.raises(ValueError, match=r"different config \(catalog: '0123456789ab' -> '[0-9a-f]{12}'\)"):
+        prepare_output(tmp_path, config, resume=True)
+    # a folder made before object splits existed is refused with the keys it lacks
+    (tmp_path / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k not in ("catalog", "objects")}))
+    with pytest.raises(ValueError, match=r"missing \['catalog', 'objects'\].*earlier version"):
+        prepare_output(tmp_path, config, resume=True)
 
 
 def test_read_results_drops_a_line_cut_by_a_kill(tmp_path):
@@ -182,6 +231,7 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     # a registered name and the same class as a plug-in: two grounders, two workers, one scene
     config = BenchConfig(
         grounders=("oracle", "grounding.oracle:OracleGrounder"),
+        objects=("seen",),
         levels=(1,),
         categories=("fruit",),
         episodes_per_cell=1,
@@ -202,10 +252,13 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     assert summary["oracle"]["overall"]["episodes"] == 1
     table = (tmp_path / "table.md").read_text()
     assert "`oracle`" in table and "`grounding.oracle:OracleGrounder`" in table and "Table 3" in table
-    for name in ("sa_ga.png", "iou_by_count.png"):
+    for name in ("splits.png", "sa_ga_seen.png", "iou_by_count.png"):
         assert Image.open(tmp_path / "plots" / name).size[0] > 300
     clips = sorted((tmp_path / "videos").iterdir())
-    assert [c.name for c in clips] == ["grounding_oracle_OracleGrounder_L1_fruit_0.gif", "oracle_L1_fruit_0.gif"]
+    assert [c.name for c in clips] == [
+        "grounding_oracle_OracleGrounder_seen_L1_fruit_0.gif",
+        "oracle_seen_L1_fruit_0.gif",
+    ]
     frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(Image.open(clips[1]))]
     assert len(frames) > 20 and frames[0].shape[1] == 640
     assert not np.array_equal(frames[len(frames) // 2], frames[-1])  # the arm moves during the grasp
@@ -217,6 +270,7 @@ def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path
     monkeypatch.setenv(MARKER_ENV, str(markers))
     config = BenchConfig(
         grounders=("test_bench:FlakyGrounder",),
+        objects=("seen",),
         levels=(1,),
         categories=("fruit", "soda can", "food container"),
         episodes_per_cell=1,
@@ -240,7 +294,8 @@ def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path
 def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, capfd):
     raising, nan_mask = "test_bench:RaisingGrounder", "test_bench:NaNMaskGrounder"
     out = tmp_path / "run"
-    args = ["--grounder", raising, nan_mask, "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "2"]
+    args = ["--grounder", raising, nan_mask, "--objects", "seen", "--levels", "1", "--categories", "fruit"]
+    args += ["--episodes-per-cell", "2"]
     args += ["--image-size", "160", "120", "--workers", "2", "--no-progress", "--out", str(out)]
     assert main(args) == 0
     console = capfd.readouterr()
@@ -258,7 +313,9 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
     assert {r["error_type"] for k, r in records.items() if k[0] == raising} == {"RuntimeError"}
     nan_record = records[(nan_mask, 0)]
     assert nan_record["failure"] == "error" and nan_record["error_type"] == "ValueError" and nan_record["sa"] == 0.0
-    assert nan_record["error"].startswith("ValueError: mask returned by NaNMaskGrounder.predict (float64) holds 19200 NaN")
+    assert nan_record["error"].startswith(
+        "ValueError: mask returned by NaNMaskGrounder.predict (float64) holds 19200 NaN"
+    )
     summary = json.loads((out / "summary.json").read_text())
     assert summary[raising]["errors_by_type"] == {"RuntimeError": 2}
     assert summary[nan_mask]["errors_by_type"] == {"ValueError": 2}
@@ -282,7 +339,7 @@ def test_a_grounder_that_fails_to_load_in_the_worker_fails_each_episode_with_its
     server = EpisodeServer(views=1, image_size=SMALL)
     try:
         for index in range(2):
-            episode = Episode("no_such_module:Grounder", 1, "fruit", index, episode_seed(0, 1, "fruit", index))
+            episode = Episode("no_such_module:Grounder", "seen", 1, "fruit", index, episode_seed(0, 1, "fruit", index))
             record, clip, details = server.run(episode)
             assert record["error"].startswith("grounder 'no_such_module:Grounder' failed to load: ValueError: cannot")
             assert record["error_type"] == "ValueError" and record["failure"] == "error" and clip is None
@@ -298,6 +355,7 @@ def test_workers_start_with_thread_limits_and_keep_the_users(tmp_path, monkeypat
     monkeypatch.setenv("MKL_NUM_THREADS", "3")
     config = BenchConfig(
         grounders=("test_bench:EnvironmentReportingGrounder",),
+        objects=("seen",),
         levels=(1,),
         categories=("fruit",),
         episodes_per_cell=1,
@@ -342,7 +400,8 @@ def running(pid):
 
 @pytest.mark.slow
 def test_resume_after_kill_equals_a_clean_run(tmp_path):
-    args = ["--grounder", "oracle", "--levels", "1", "--categories", "fruit", "soda can", "--episodes-per-cell", "2"]
+    args = ["--grounder", "oracle", "--objects", "seen", "novel-instance", "--levels", "1"]
+    args += ["--categories", "fruit", "soda can", "--episodes-per-cell", "2"]
     args += ["--image-size", "160", "120", "--no-progress"]
     clean, crashed = tmp_path / "clean", tmp_path / "crashed"
     assert main([*args, "--workers", "2", "--out", str(clean)]) == 0
@@ -381,6 +440,7 @@ def test_ray_backend_matches_the_local_backend(tmp_path):
     ray = pytest.importorskip("ray")
     config = BenchConfig(
         grounders=("oracle",),
+        objects=("novel-class",),
         levels=(2,),
         categories=("spray bottle", "hardware"),
         episodes_per_cell=1,

@@ -6,6 +6,7 @@ import os
 import numpy as np
 from PIL import Image
 
+from assets import SPLITS, get_asset
 from grounding import dataset, load_grounder, train
 from hifics_sim.cli import main as cli_main
 from hifics_sim.export import SPLIT_SEED_BASE, split_sizes
@@ -26,6 +27,16 @@ def test_export_four_scenes_then_train_and_predict(tmp_path):
     seeds = {split: {r.seed for r in recs} for split, recs in records.items()}
     assert seeds["train"] == {SPLIT_SEED_BASE["train"], SPLIT_SEED_BASE["train"] + 1}
     assert seeds["test"] == {SPLIT_SEED_BASE["test"]}
+    # A novel object never appears in a training or validation image, not even as a distractor.
+    for split in ("train", "val"):
+        for scene_file in {(data / r.rgb_path).parent / "scene.json" for r in records[split]}:
+            scene = json.loads(scene_file.read_text())
+            assert {get_asset(obj["variant"]).split for obj in scene["objects"]} == {"seen"}, scene_file
+        assert {r.split for r in records[split]} == {"seen"}
+    for split in SPLITS[1:]:
+        novel = dataset.read_split(data, f"test_{split}")
+        assert {r.seed for r in novel} == {SPLIT_SEED_BASE["test"]}
+        assert split in {r.split for r in novel}  # the scene's target, among distractors of every split
     first = records["train"][0]
     assert first.level == 2 and first.count == len(first.attributes) and first.text
     mask = dataset.load_mask(data / first.mask_path)

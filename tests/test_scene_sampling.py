@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from assets import get_asset
+from assets import CATEGORIES, SPLITS, get_asset
 from hifics_sim.robot import WORKSPACE_X, WORKSPACE_Y
 from hifics_sim.world import TabletopWorld
 from scenes import sample_scene
@@ -40,3 +40,29 @@ def test_sampled_targets_are_whole_in_the_picture(world, level):
         assert world.in_frame_fraction(scene.target) >= MIN_TARGET_IN_FRAME
         visible = world.visible_fractions()
         assert visible[scene.target] >= MIN_TARGET_VISIBLE
+
+
+@pytest.mark.parametrize("objects", SPLITS)
+def test_the_target_comes_from_the_object_split_asked_for(world, objects):
+    splits_seen = set()
+    for seed in range(3):
+        for category in CATEGORIES:
+            scene = sample_scene(3, seed, category, objects=objects, world=world)
+            splits = [obj.asset.split for obj in scene.objects]
+            assert splits[scene.target] == objects and scene.objects[scene.target].asset.category == category
+            if objects == "seen":
+                assert set(splits) == {"seen"}  # seen scenes are what training images show
+            splits_seen.update(splits)
+    if objects != "seen":
+        assert "seen" in splits_seen  # novel targets meet distractors of every split
+
+
+def test_object_splits_are_deterministic_and_distinct(world):
+    def layout(objects: str) -> list[tuple[str, tuple[float, ...]]]:
+        scene = sample_scene(2, 7, objects=objects, world=world)
+        return [(obj.asset.variant, obj.position) for obj in scene.objects]
+
+    assert layout("novel-class") == layout("novel-class")
+    assert layout("novel-class") != layout("seen")
+    with pytest.raises(ValueError, match=r"objects must be one of \('seen', 'novel-instance', 'novel-class'\)"):
+        sample_scene(1, 0, objects="unseen", world=world)

@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from assets import CATEGORIES
+from assets import CATEGORIES, SPLITS
 from hifics_sim.bench.plan import DEFAULT_EPISODES_PER_CELL, DEFAULT_GROUNDERS, PAPER_IMAGE_SIZE, BenchConfig
 from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
 
@@ -62,6 +62,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="registered grounder names or plug-ins 'package.module:ClassName' "
         f"(default: those of {', '.join(DEFAULT_GROUNDERS)} that are registered and load)",
+    )
+    parser.add_argument(
+        "--objects",
+        nargs="+",
+        choices=SPLITS,
+        default=list(SPLITS),
+        metavar="SPLIT",
+        help="object splits, each its own set of cells: seen (objects training data holds), novel-instance "
+        "(unseen variants of seen names), novel-class (names no seen object has); default: all three",
     )
     parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
     parser.add_argument(
@@ -133,6 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         config = BenchConfig(
             grounders=grounders,
+            objects=args.objects,
             levels=args.levels,
             categories=args.categories,
             episodes_per_cell=args.episodes_per_cell,
@@ -148,9 +158,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if name != "meta":
             overall = section["overall"]
             by_type = ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
+            per_split = "  ".join(
+                f"{split} SA {part['overall']['sa']:.1f} GA {part['overall']['ga']:.1f}"
+                for split, part in section["by_split"].items()
+            )
             print(
                 f"{name}: SA {overall['sa']:.1f}  GA {overall['ga']:.1f}  episodes {overall['episodes']}"
-                f"  errors {overall['errors']}" + (f" ({by_type})" if by_type else "")
+                f"  errors {overall['errors']}" + (f" ({by_type})" if by_type else "") + f"  [{per_split}]"
             )
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
     return 0

@@ -1,18 +1,20 @@
 """What a benchmark run is: its config, the episodes it consists of, and their seeds.
 
-A cell is (level, target category). Every grounder gets the same episodes: an episode's seed
-depends only on the run seed, the level, the category and the episode's index in its cell, so
-grounders are compared on identical scenes.
+A cell is (level, target category), per object split (``seen``, ``novel-instance``,
+``novel-class``: where the target comes from). Every grounder gets the same episodes: an
+episode's scene depends only on the run seed, the split, the level, the category and the
+episode's index in its cell, so grounders are compared on identical scenes.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
-from assets import CATEGORIES
+from assets import CATEGORIES, SPLITS
+from assets.catalog import catalog_version
 from scenes import LEVELS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
@@ -28,19 +30,25 @@ class BenchConfig:
     """Everything that decides a run's episodes and outcomes (not how they are executed)."""
 
     grounders: tuple[str, ...]
+    objects: tuple[str, ...] = SPLITS  # object splits, each a set of cells
     levels: tuple[int, ...] = LEVELS
     categories: tuple[str, ...] = CATEGORIES
     episodes_per_cell: int = DEFAULT_EPISODES_PER_CELL
     seed: int = 0
     views: int = 1
     image_size: tuple[int, int] = PAPER_IMAGE_SIZE
+    # The object catalog's content hash: the same seed gives other scenes on another catalog.
+    catalog: str = field(default_factory=catalog_version)
 
     def __post_init__(self) -> None:
-        for name in ("grounders", "levels", "categories", "image_size"):
+        for name in ("grounders", "objects", "levels", "categories", "image_size"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
             raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
         _check_unique("grounders", self.grounders)
+        if not self.objects or any(split not in SPLITS for split in self.objects):
+            raise ValueError(f"objects must be one or more of {SPLITS}, got {self.objects!r}")
+        _check_unique("objects", self.objects)
         if not self.levels or any(level not in LEVELS for level in self.levels):
             raise ValueError(f"levels must be one or more of {LEVELS}, got {self.levels!r}")
         _check_unique("levels", self.levels)
@@ -62,8 +70,14 @@ class BenchConfig:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> BenchConfig:
         names = {f.name for f in fields(cls)}
-        if not isinstance(data, dict) or set(data) != names:
-            raise ValueError(f"a benchmark config must have exactly the keys {sorted(names)}, got {data!r}")
+        if not isinstance(data, dict):
+            raise ValueError(f"a benchmark config must be a JSON object, got {data!r}")
+        if set(data) != names:
+            missing, extra = sorted(names - set(data)), sorted(set(data) - names)
+            raise ValueError(
+                f"a benchmark config must have exactly the keys {sorted(names)} (missing {missing}, unknown {extra});"
+                " a run folder made by an earlier version of hifics-sim cannot be resumed"
+            )
         return cls(**data)
 
 
@@ -78,18 +92,19 @@ class Episode:
     """One episode of a run; ``key`` identifies it in results.jsonl."""
 
     grounder: str
+    split: str
     level: int
     category: str
     index: int
     seed: int
 
     @property
-    def key(self) -> tuple[str, int, str, int]:
-        return (self.grounder, self.level, self.category, self.index)
+    def key(self) -> tuple[str, str, int, str, int]:
+        return (self.grounder, self.split, self.level, self.category, self.index)
 
 
-def record_key(record: dict[str, Any]) -> tuple[str, int, str, int]:
-    return (record["grounder"], record["level"], record["category"], record["index"])
+def record_key(record: dict[str, Any]) -> tuple[str, str, int, str, int]:
+    return (record["grounder"], record["split"], record["level"], record["category"], record["index"])
 
 
 def episode_seed(seed: int, level: int, category: str, index: int) -> int:
@@ -103,11 +118,16 @@ def episode_seed(seed: int, level: int, category: str, index: int) -> int:
 
 
 def plan_episodes(config: BenchConfig) -> list[Episode]:
-    """All episodes of a run; per grounder, index-major so a partial run covers every cell evenly."""
+    """All episodes of a run; per grounder, index-major so a partial run covers every cell evenly.
+
+    The splits share seeds; their scenes differ all the same, as ``scenes.sample_scene`` draws each
+    split from a stream of its own.
+    """
     return [
-        Episode(grounder, level, category, index, episode_seed(config.seed, level, category, index))
+        Episode(grounder, split, level, category, index, episode_seed(config.seed, level, category, index))
         for grounder in config.grounders
         for index in range(config.episodes_per_cell)
+        for split in config.objects
         for level in config.levels
         for category in config.categories
     ]

@@ -19,9 +19,11 @@ from hifics_sim.bench.tables import CATEGORY_HEADINGS  # noqa: E402
 LEVEL_COLORS = {"1": "#9ecae1", "2": "#4292c6", "3": "#08519c", "Ov": "#636363"}
 
 
-def plot_sa_ga(summary: dict[str, Any], path: Path) -> None:
-    """One column per grounder, rows SA and GA; bars per category, one per level and overall."""
-    sections = grounder_sections(summary)
+def plot_sa_ga(summary: dict[str, Any], path: Path, split: str | None = None) -> None:
+    """One column per grounder, rows SA and GA; bars per category, one per level and overall.
+
+    ``split``: that object split's episodes only (default: all episodes)."""
+    sections = grounder_sections(summary, split)
     config = summary["meta"]["config"]
     categories = [c for c in CATEGORIES if c in config["categories"]]
     groups = [str(level) for level in config["levels"]] + ["Ov"]
@@ -50,8 +52,9 @@ def plot_sa_ga(summary: dict[str, Any], path: Path) -> None:
             if column == 0:
                 axis.set_ylabel(f"{metric.upper()} (%)")
     figure.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=len(groups), fontsize=8)
+    objects = "" if split is None else f"{split} objects, "
     figure.suptitle(
-        f"SA and GA per category and level ({config['episodes_per_cell']} episode(s) per cell)", fontsize=11
+        f"SA and GA per category and level ({objects}{config['episodes_per_cell']} episode(s) per cell)", fontsize=11
     )
     figure.tight_layout(rect=(0, 0.05, 1, 1))
     figure.savefig(path, dpi=110)
@@ -84,10 +87,40 @@ def plot_iou_by_count(summary: dict[str, Any], path: Path) -> None:
     plt.close(figure)
 
 
+def plot_splits(summary: dict[str, Any], path: Path) -> None:
+    """Ov-SA and Ov-GA per object split, one bar per grounder: what generalisation to novel objects costs."""
+    sections = grounder_sections(summary)
+    splits = summary["meta"]["config"]["objects"]
+    figure, axes = plt.subplots(1, 2, figsize=(9.0, 3.8), sharey=True)
+    x = np.arange(len(splits))
+    width = 0.8 / max(1, len(sections))
+    for axis, metric in zip(axes, ("sa", "ga"), strict=True):
+        for offset, (name, section) in enumerate(sections.items()):
+            values = [
+                section["by_split"][split]["overall"][metric] if split in section["by_split"] else np.nan
+                for split in splits
+            ]
+            axis.bar(x + (offset - (len(sections) - 1) / 2) * width, values, width, label=name)
+        axis.set_xticks(x, splits)
+        axis.set_ylim(0, 105)
+        axis.grid(axis="y", alpha=0.3)
+        axis.set_title(f"Ov-{metric.upper()} per object split", fontsize=10)
+    axes[0].set_ylabel("percent")
+    axes[1].legend(fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+
+
 def write_plots(summary: dict[str, Any], folder: Path) -> list[Path]:
-    """Both figures into ``folder`` (created); returns their paths."""
+    """The figures into ``folder`` (created): ``splits.png``, ``sa_ga_<split>.png`` per object split and
+    ``iou_by_count.png`` (all episodes); returns their paths."""
     folder.mkdir(parents=True, exist_ok=True)
-    paths = [folder / "sa_ga.png", folder / "iou_by_count.png"]
-    plot_sa_ga(summary, paths[0])
-    plot_iou_by_count(summary, paths[1])
+    plot_splits(summary, folder / "splits.png")
+    paths = [folder / "splits.png"]
+    for split in summary["meta"]["config"]["objects"]:
+        paths.append(folder / f"sa_ga_{split}.png")
+        plot_sa_ga(summary, paths[-1], split)
+    paths.append(folder / "iou_by_count.png")
+    plot_iou_by_count(summary, paths[-1])
     return paths

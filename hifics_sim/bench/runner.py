@@ -210,16 +210,17 @@ def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> 
 
 
 def episode_label(record: dict[str, Any]) -> str:
-    """Which episode a record is, for people: grounder, level, category, index and seed."""
+    """Which episode a record is, for people: grounder, object split, level, category, index and seed."""
     return (
-        f"{record['grounder']} level {record['level']} {record['category']} #{record['index']} seed {record['seed']}"
+        f"{record['grounder']} {record['split']} level {record['level']} {record['category']} #{record['index']}"
+        f" seed {record['seed']}"
     )
 
 
 def clip_name(record: dict[str, Any]) -> str:
     grounder = re.sub(r"[^A-Za-z0-9_-]+", "_", record["grounder"])
     category = record["category"].replace(" ", "_")
-    return f"{grounder}_L{record['level']}_{category}_{record['index']}.gif"
+    return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}.gif"
 
 
 def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset, on_result) -> int:

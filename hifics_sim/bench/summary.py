@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from assets import CATEGORIES
+from assets import CATEGORIES, SPLITS
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
 from hifics_sim.bench.plan import BenchConfig, record_key
 from hifics_sim.bench.worker import TIMEOUT_ERROR, WORKER_DIED_ERROR
@@ -33,7 +33,10 @@ DEFINITIONS = {
     "by_attribute_count": "mIoU of the asked queries grouped by their attribute count A (the noun counts as one); "
     f"A >= {MAX_ATTRIBUTE_BIN} is binned into '{MAX_ATTRIBUTE_BIN}'",
     "precision": "P@X: fraction of the asked queries' IoUs >= X/100",
-    "overall": "mean over all episodes of the grounder (not a mean of cell means)",
+    "overall": "mean over all episodes of the grounder (not a mean of cell means), every object split together",
+    "by_split": "the same figures per object split (the target's): 'seen' scenes hold seen objects only (those "
+    "training exports hold); 'novel-instance' targets are unseen variants of seen names, 'novel-class' targets "
+    "have names no seen object has; novel targets stand among distractors of every split",
     "errors": "episodes that crashed or timed out; scored SA = GA = 0, no IoU",
     "errors_by_type": "the errors by cause: the exception's class name (raised in the episode or loading its "
     f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance) or '{WORKER_DIED_ERROR}' "
@@ -43,12 +46,12 @@ VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "tor
 
 
 def sort_records(records: Iterable[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
-    """Records in the config's order: grounder as listed, then level, category (paper order), index."""
+    """Records in the config's order: grounder as listed, object split, then level, category (paper order), index."""
     grounder_rank = {name: i for i, name in enumerate(config.grounders)}
 
     def rank(record: dict[str, Any]) -> tuple:
-        grounder, level, category, index = record_key(record)
-        return (grounder_rank[grounder], level, CATEGORIES.index(category), index)
+        grounder, split, level, category, index = record_key(record)
+        return (grounder_rank[grounder], SPLITS.index(split), level, CATEGORIES.index(category), index)
 
     return sorted(records, key=rank)
 
@@ -111,19 +114,27 @@ def summarize_grounder(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: dict[str, Any]) -> dict[str, Any]:
-    """summary.json: ``meta`` plus one entry per grounder of the config that has records."""
+    """summary.json: ``meta`` plus one entry per grounder of the config that has records: its figures
+    over all of its episodes, and the same figures per object split under ``by_split``."""
     ordered = sort_records(records, config)
     summary: dict[str, Any] = {"meta": {**meta, "definitions": DEFINITIONS}}
     for grounder in config.grounders:
         mine = [r for r in ordered if r["grounder"] == grounder]
         if mine:
-            summary[grounder] = summarize_grounder(mine)
+            by_split = {split: [r for r in mine if r["split"] == split] for split in config.objects}
+            summary[grounder] = {
+                **summarize_grounder(mine),
+                "by_split": {split: summarize_grounder(part) for split, part in by_split.items() if part},
+            }
     return summary
 
 
-def grounder_sections(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    """The per-grounder part of a summary, in order."""
-    return {name: section for name, section in summary.items() if name != "meta"}
+def grounder_sections(summary: dict[str, Any], split: str | None = None) -> dict[str, dict[str, Any]]:
+    """The per-grounder part of a summary, in order; with ``split``, each grounder's figures on that object split."""
+    sections = {name: section for name, section in summary.items() if name != "meta"}
+    if split is None:
+        return sections
+    return {name: section["by_split"][split] for name, section in sections.items() if split in section["by_split"]}
 
 
 def collect_meta(config: BenchConfig, execution: dict[str, Any]) -> dict[str, Any]:

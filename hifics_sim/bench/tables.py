@@ -25,9 +25,11 @@ def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
 
-def table5(summary: dict[str, Any]) -> str:
-    """Rows grounder x level 1/2/3/Ov; per category SA and GA, then Ov-SA and Ov-GA (percent)."""
-    sections = grounder_sections(summary)
+def table5(summary: dict[str, Any], split: str | None = None) -> str:
+    """Rows grounder x level 1/2/3/Ov; per category SA and GA, then Ov-SA and Ov-GA (percent).
+
+    ``split``: that object split's episodes only (default: all episodes)."""
+    sections = grounder_sections(summary, split)
     config = summary["meta"]["config"]
     categories = [c for c in CATEGORIES if c in config["categories"]]
     header = ["Method", "Level"]
@@ -49,16 +51,19 @@ def table5(summary: dict[str, Any]) -> str:
             cells += [_percent(row_total and row_total["sa"]), _percent(row_total and row_total["ga"])]
             lines.append(_row(cells))
     caption = (
-        f"**Table 5 layout.** SA / GA in percent, {config['episodes_per_cell']} episode(s) per (level, category) "
+        f"**Table 5 layout{_split_label(split)}.** SA / GA in percent, {config['episodes_per_cell']} episode(s) "
+        "per (level, category) "
         f"cell, {config['views']} view(s), seed {config['seed']}. A cell is the mean over its episodes; **Ov** "
         "(row and columns) is the mean over all episodes it spans, not a mean of cell means."
     )
-    return "\n".join([caption, "", *lines, *_error_notes(sections)])
+    return "\n".join([caption, "", *lines])
 
 
-def table3(summary: dict[str, Any]) -> str:
-    """Rows grounder; mIoU, mIoU by attribute count A = 1..4 (n in parentheses), P@50..P@90 (percent)."""
-    sections = grounder_sections(summary)
+def table3(summary: dict[str, Any], split: str | None = None) -> str:
+    """Rows grounder; mIoU, mIoU by attribute count A = 1..4 (n in parentheses), P@50..P@90 (percent).
+
+    ``split``: that object split's episodes only (default: all episodes)."""
+    sections = grounder_sections(summary, split)
     thresholds = sorted(
         {key for section in sections.values() for key in section["precision"]}, key=lambda k: int(k[2:])
     )
@@ -77,16 +82,43 @@ def table3(summary: dict[str, Any]) -> str:
         ]
         lines.append(_row(cells))
     caption = (
-        "**Table 3 layout.** IoU in percent over every query asked during grounding (each round is one "
+        f"**Table 3 layout{_split_label(split)}.** IoU in percent over every query asked during grounding (each round is one "
         f"sample); A = attribute count of the query (the noun counts as one; A={counts[-1]}+ bins "
         f"{counts[-1]} or more), the number of queries in parentheses; P@X = share of IoUs >= X/100."
     )
     return "\n".join([caption, "", *lines])
 
 
+def split_table(summary: dict[str, Any]) -> str:
+    """Rows grounder; per object split Ov-SA, Ov-GA and mIoU (percent): the open-vocabulary summary."""
+    splits = summary["meta"]["config"]["objects"]
+    header = ["Method"] + [f"{split} {figure}" for split in splits for figure in ("Ov-SA", "Ov-GA", "mIoU")]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for name, section in grounder_sections(summary).items():
+        cells = [f"`{name}`"]
+        for split in splits:
+            part = section["by_split"].get(split, {}).get("overall")
+            miou = part and part["miou"]
+            cells += [_percent(part and part["sa"]), _percent(part and part["ga"]), _percent(miou and 100 * miou)]
+        lines.append(_row(cells))
+    caption = (
+        "**Object splits.** Ov-SA, Ov-GA and mIoU in percent per object split of the target: `seen` scenes hold "
+        "only objects training data holds; `novel-instance` targets are unseen variants of seen names, "
+        "`novel-class` targets have names no seen object has (both among distractors of every split)."
+    )
+    return "\n".join([caption, "", *lines, *_error_notes(grounder_sections(summary))])
+
+
 def table_markdown(summary: dict[str, Any]) -> str:
-    """table.md: both tables with their captions."""
-    return f"# hifics-bench results\n\n{table5(summary)}\n\n{table3(summary)}\n"
+    """table.md: the split summary, then the paper's Table 5 and Table 3 layouts per object split."""
+    parts = ["# hifics-bench results", split_table(summary)]
+    for split in summary["meta"]["config"]["objects"]:
+        parts += [f"## Objects: {split}", table5(summary, split), table3(summary, split)]
+    return "\n\n".join(parts) + "\n"
+
+
+def _split_label(split: str | None) -> str:
+    return "" if split is None else f", {split} objects"
 
 
 def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:

@@ -68,6 +68,7 @@ def error_record(episode: Episode, views: int, message: str, error_type: str) ->
 def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
     return {
         "grounder": episode.grounder,
+        "split": episode.split,
         "level": episode.level,
         "category": episode.category,
         "index": episode.index,
@@ -149,9 +150,8 @@ class EpisodeServer:
         predict_s = plan_s = 0.0
         recorder = EpisodeVideo(env) if video else None
         with recorder if recorder is not None else contextlib.nullcontext():
-            obs, info = env.reset(
-                seed=episode.seed, options={"level": episode.level, "target_category": episode.category}
-            )
+            options = {"level": episode.level, "target_category": episode.category, "objects": episode.split}
+            obs, info = env.reset(seed=episode.seed, options=options)
             done = False
             while not done:
                 tick = time.perf_counter()
