@@ -1,9 +1,10 @@
-"""A contact sheet of the object catalog: one labelled render per object, tiled into one image."""
+"""Contact sheets of the object catalog: one labelled render per object, tiled into one image per split."""
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -13,11 +14,13 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from assets.catalog import add_object_body, catalog  # noqa: E402
-from assets.object_asset import ObjectAsset  # noqa: E402
+from assets.object_asset import SPLITS, ObjectAsset  # noqa: E402
 
 SPACING = 1.0  # metres between objects, so that no neighbour enters a tile
 CHECKER_CM = 2.0  # floor squares, a scale reference in every tile
-LABEL_HEIGHT = 44
+LABEL_LINE_HEIGHT = 18  # pixels per label line at the largest text size
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+LABEL_FULL_WIDTH = 230  # tiles narrower than this shrink their label text
 HEADER_HEIGHT = 30
 
 
@@ -46,21 +49,37 @@ def _scene(assets: list[ObjectAsset], columns: int) -> mujoco.MjSpec:
 
 
 def _label(tile: np.ndarray, asset: ObjectAsset) -> np.ndarray:
-    strip = np.full((LABEL_HEIGHT, tile.shape[1], 3), 255, np.uint8)
     size = " x ".join(f"{v:.1f}" for v in asset.size_cm)
-    lines = (f"{asset.color} {asset.name}", f"{size} cm  {asset.mass_kg * 1000:.0f} g")
+    lines = (f"{asset.color} {asset.name}", f"{size} cm  {asset.mass_kg * 1000:.0f} g", asset.split)
+    # Small tiles get smaller text (the same on every tile, so tiles stay the same height).
+    scale = 0.45 * min(1.0, tile.shape[1] / LABEL_FULL_WIDTH)
+    step = round(LABEL_LINE_HEIGHT * scale / 0.45)
+    strip = np.full((step * len(lines) + 6, tile.shape[1], 3), 255, np.uint8)
     for k, text in enumerate(lines):
-        cv2.putText(strip, text, (4, 17 + 20 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(strip, text, (4, step * (k + 1)), FONT, scale, (0, 0, 0), 1, cv2.LINE_AA)
     return np.vstack([tile, strip])
 
 
-def render_contact_sheet(out_path: str | Path, image_size: int = 256, columns: int = 6) -> Path:
-    """Render every catalog object (name, colour, size, mass) into one PNG at ``out_path``; returns the path."""
+def render_contact_sheet(
+    out_path: str | Path,
+    image_size: int = 256,
+    columns: int = 6,
+    split: str | None = None,
+    variants: Sequence[str] | None = None,
+) -> Path:
+    """Render the catalog objects of ``split`` (None: all), or just ``variants``, each labelled with
+    its colour, name, size, mass and split, into one PNG at ``out_path``; returns the path."""
     if image_size < 64:
         raise ValueError(f"image_size must be at least 64 pixels, got {image_size}")
     if columns < 1:
         raise ValueError(f"columns must be at least 1, got {columns}")
-    assets = catalog()
+    assets = catalog(split)
+    if variants is not None:
+        by_variant = {asset.variant: asset for asset in assets}
+        unknown = [variant for variant in variants if variant not in by_variant]
+        if unknown:
+            raise ValueError(f"variants {unknown} are not in the catalog{'' if split is None else f' split {split!r}'}")
+        assets = [by_variant[variant] for variant in variants]
     model = _scene(assets, columns).compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -84,10 +103,21 @@ def render_contact_sheet(out_path: str | Path, image_size: int = 256, columns: i
     tiles += [blank] * (rows * columns - len(tiles))
     grid = np.vstack([np.hstack(tiles[r * columns : (r + 1) * columns]) for r in range(rows)])
     header = np.full((HEADER_HEIGHT, grid.shape[1], 3), 255, np.uint8)
-    title = f"hifics-sim object catalog: {len(assets)} objects, floor squares {CHECKER_CM:.0f} cm"
-    cv2.putText(header, title, (6, 21), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+    which = "" if split is None else f" ({split})"
+    title = f"hifics-sim object catalog{which}: {len(assets)} objects, floor squares {CHECKER_CM:.0f} cm"
+    cv2.putText(header, title, (6, 21), FONT, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     if not cv2.imwrite(str(out), cv2.cvtColor(np.vstack([header, grid]), cv2.COLOR_RGB2BGR)):
         raise ValueError(f"out_path {out} could not be written as an image")
     return out
+
+
+def render_split_sheets(out_path: str | Path, image_size: int = 256, columns: int = 6) -> list[Path]:
+    """One contact sheet per split: ``out_path`` ``sheet.png`` gives ``sheet_seen.png``,
+    ``sheet_novel-instance.png`` and ``sheet_novel-class.png``; returns their paths."""
+    out = Path(out_path)
+    return [
+        render_contact_sheet(out.with_name(f"{out.stem}_{split}{out.suffix}"), image_size, columns, split)
+        for split in SPLITS
+    ]

@@ -50,10 +50,14 @@ def cmd_scene(args: argparse.Namespace) -> None:
 
 
 def cmd_assets(args: argparse.Namespace) -> None:
-    from assets.contact_sheet import render_contact_sheet
+    from assets.contact_sheet import render_contact_sheet, render_split_sheets
 
-    render_contact_sheet(args.out)
-    print(f"wrote {args.out}")
+    if args.split == "per-split":
+        paths = render_split_sheets(args.out, args.tile_size, args.columns)
+    else:
+        paths = [render_contact_sheet(args.out, args.tile_size, args.columns, None if args.split == "all" else args.split)]
+    for path in paths:
+        print(f"wrote {path}")
 
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
@@ -75,8 +79,21 @@ def _add_scene(sub: argparse._SubParsersAction) -> None:
 
 
 def _add_assets(sub: argparse._SubParsersAction) -> None:
-    parser = sub.add_parser("assets", help="contact sheet of every catalog object with its name, colour and size")
-    parser.add_argument("--out", required=True, help="output PNG path")
+    from assets.object_asset import SPLITS
+
+    description = (
+        "Contact sheets of the object catalog: one render per object, labelled with its colour, name, "
+        "size, mass and split. By default one sheet per split: --out sheet.png writes "
+        + ", ".join(f"sheet_{split}.png" for split in SPLITS)
+        + ". --split SPLIT writes that split's sheet to --out; --split all puts every object on one sheet."
+    )
+    parser = sub.add_parser("assets", help="contact sheets of the catalog objects, one per split", description=description)
+    parser.add_argument("--out", required=True, help="output PNG path (per split: the stem gains _<split>)")
+    parser.add_argument(
+        "--split", choices=("per-split", "all", *SPLITS), default="per-split", help="which objects (default per-split)"
+    )
+    parser.add_argument("--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)")
+    parser.add_argument("--columns", type=_positive_int, default=6, help="tiles per row (default 6)")
     parser.set_defaults(func=cmd_assets)
 
 
