@@ -47,7 +47,7 @@ def main() -> None:
     scene_time = timed(lambda: sample_scene(3, 0, world=world), 3)
     rows = [
         ("build: Panda tabletop, empty (s)", empty_build),
-        ("build: TabletopWorld, all 26 objects parked (s)", world_build),
+        (f"build: TabletopWorld, all {len(world.assets)} objects parked (s)", world_build),
         ("level-3 scene: sample + settle + visibility (s)", scene_time),
     ]
     for quality in ("fast", "high"):

@@ -1,9 +1,11 @@
 """One compiled tabletop model holding every catalog object; each scene activates a subset.
 
 Compiling the Panda with its meshes takes about a second, so the model is compiled once per
-process. Objects not in the current scene are *parked*: below the floor (no camera sees them),
-with contacts disabled and gravity compensated so they stay put at no simulation cost worth
-measuring. A scene moves its objects by qpos and re-enables their contacts.
+process. Objects not in the current scene are *parked*: below the floor, with contacts disabled
+(per geom and per body, so that the collision broadphase skips them too), gravity compensated so
+they stay put (island sleeping then stops their simulation), and their visual geoms moved to a
+geom group no renderer draws (a hundred hidden objects would otherwise still cost every frame).
+A scene moves its objects by qpos and restores their contacts and visual group.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import mujoco
 import numpy as np
 
 from assets import ObjectAsset, catalog
+from assets.catalog import VISUAL_GROUP
 from hifics_sim.rendering import CameraFrame, CameraRenderer
 from hifics_sim.robot import (
     ARM_JOINTS,
@@ -37,6 +40,7 @@ SETTLE_MAX_TIME = 3.0  # s
 MAX_SETTLE_SHIFT = 0.02
 MAX_TILT_DEG = 20.0
 VISIBILITY_IMAGE = (160, 120)  # width, height of the occlusion check renders
+PARKED_GROUP = 5  # geom group of parked objects' visual geoms: renderers show groups 0-2 only
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,9 @@ class TabletopWorld:
         self._geoms = [np.nonzero(model.geom_bodyid == b)[0] for b in self._body_ids]
         self._contype = model.geom_contype.copy()
         self._conaffinity = model.geom_conaffinity.copy()
+        self._body_contype = model.body_contype.copy()
+        self._body_conaffinity = model.body_conaffinity.copy()
+        self._visual_geoms = [geoms[model.geom_group[geoms] == VISUAL_GROUP] for geoms in self._geoms]
         self._arm_qpos_adr = np.array([model.jnt_qposadr[model.joint(name).id] for name in ARM_JOINTS])
         self.active: list[int] = []  # catalog indices of the scene's objects, in scene order
         camera = self.config.camera
@@ -101,10 +108,13 @@ class TabletopWorld:
         self.active = []
 
     def _set_active(self, index: int, active: bool) -> None:
-        geoms = self._geoms[index]
-        self.model.geom_contype[geoms] = self._contype[geoms] if active else 0
-        self.model.geom_conaffinity[geoms] = self._conaffinity[geoms] if active else 0
-        self.model.body_gravcomp[self._body_ids[index]] = 0.0 if active else 1.0
+        model, geoms, body = self.model, self._geoms[index], self._body_ids[index]
+        model.geom_contype[geoms] = self._contype[geoms] if active else 0
+        model.geom_conaffinity[geoms] = self._conaffinity[geoms] if active else 0
+        model.body_contype[body] = self._body_contype[body] if active else 0
+        model.body_conaffinity[body] = self._body_conaffinity[body] if active else 0
+        model.geom_group[self._visual_geoms[index]] = VISUAL_GROUP if active else PARKED_GROUP
+        model.body_gravcomp[body] = 0.0 if active else 1.0
 
     def index_of(self, asset: ObjectAsset) -> int:
         try:

@@ -451,13 +451,13 @@ def remote_control(label: Label, length: float, width: float, height: float) -> 
     return Model(visual, (Solid(body),))
 
 
-def stapler(color: str, length: float, width: float) -> Model:
-    """A desk stapler: dark base plate and the coloured top arm hinged at the back."""
+def stapler(arm_label: Label, length: float, width: float) -> Model:
+    """A desk stapler: dark base plate and the printed top arm hinged at the back."""
     base = rounded_box(length, width, 1.0, 0.5)
     arm = Manifold.batch_hull(
         [box((length - 0.6, width - 0.4, 0.1), (0.0, 0.0, 1.3)), box((0.5 * length, width - 0.5, 0.1), (-0.2 * length, 0.0, 4.6))]
     )
-    visual = (Part(base, PALETTE["dark gray"], SATIN), Part(arm, PALETTE[color], GLOSSY))
+    visual = (Part(base, PALETTE["dark gray"], SATIN), painted(arm, arm_label, "box", GLOSSY))
     return Model(visual, (Solid(base), Solid(arm)))
 
 
