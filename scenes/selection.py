@@ -86,7 +86,9 @@ def _target_group(pool: list[ObjectAsset], level: int, rng: np.random.Generator,
     group: list[ObjectAsset] = []
     for _ in range(_GROUP_DRAWS):
         if share_name:
-            same_name = [a for a in pool if a.name == shared_names[int(rng.integers(len(shared_names)))]]
+            # Drawn once, not inside the comprehension (which would draw a name per pool member).
+            name = shared_names[int(rng.integers(len(shared_names)))]
+            same_name = [a for a in pool if a.name == name]
             # Colour twins (a large and a small red apple) make "the smaller red apple" necessary.
             twins = [a for a in same_name if a.split == split and sum(b.color == a.color for b in same_name) >= 2]
             if twins and rng.random() < COLOR_TWIN_PROBABILITY:

@@ -259,6 +259,8 @@ def test_bad_constructor_and_reset_arguments():
         HiFiCSGraspEnv(views=3)
     with pytest.raises(ValueError, match="image_size"):
         HiFiCSGraspEnv(image_size=(10, 10))
+    with pytest.raises(ValueError, match=r"objects must be one of \('seen', 'novel-instance', 'novel-class'\)"):
+        HiFiCSGraspEnv(objects="novel")
 
 
 def test_bad_reset_options(env):
@@ -266,8 +268,23 @@ def test_bad_reset_options(env):
         env.reset(seed=0, options={"level": 7})
     with pytest.raises(ValueError, match="target_category"):
         env.reset(seed=0, options={"target_category": "vegetable"})
+    with pytest.raises(ValueError, match=r"options\['objects'\] must be one of"):
+        env.reset(seed=0, options={"objects": "unseen"})
     obs, info = env.reset(seed=0, options={"level": 1, "target_category": "spray bottle"})
     assert info["level"] == 1 and info["target_category"] == "spray bottle"
+
+
+def test_object_split_of_the_target():
+    environment = gym.make("HiFiCS-Grasp-v0", level=2, image_size=SMALL, objects="novel-class")
+    try:
+        _, info = environment.reset(seed=3)
+        assert info["target_split"] == "novel-class"
+        _, info = environment.reset(seed=3, options={"objects": "novel-instance", "target_category": "hardware"})
+        assert info["target_split"] == "novel-instance" and info["target_category"] == "hardware"
+        _, info = environment.reset(seed=3, options={"objects": "seen"})
+        assert info["target_split"] == "seen"
+    finally:
+        environment.close()
 
 
 @pytest.mark.slow

@@ -220,8 +220,9 @@ def test_ladder_minimal_unique_and_stepwise(catalog, level):
     else:
         assert sum(n for count, n in counts.items() if count >= 2) >= 0.5 * len(SEEDS)
     if level == 3:
-        # "the larger red apple": shared colour and shared size class need both (measured: 42 of 500)
-        assert counts[3] >= 0.04 * len(SEEDS)
+        # "the larger red apple": shared colour and shared size class need both (measured: 42 of 500 on
+        # the 26-object catalog, 16 of 500 on the 101-object one, whose seen names have more variants apart)
+        assert counts[3] >= 0.025 * len(SEEDS)
 
 
 @pytest.mark.parametrize("level", LEVELS)
