@@ -103,7 +103,9 @@ def check_splits(assets: Sequence[ObjectAsset]) -> None:
         if seen_count < MIN_SEEN_PER_CATEGORY:
             problems.append(f"{category}: {seen_count} seen variants, a level-3 scene needs {MIN_SEEN_PER_CATEGORY}")
         if instances < MIN_NOVEL_INSTANCES_PER_CATEGORY:
-            problems.append(f"{category}: {instances} novel instances, at least {MIN_NOVEL_INSTANCES_PER_CATEGORY} needed")
+            problems.append(
+                f"{category}: {instances} novel instances, at least {MIN_NOVEL_INSTANCES_PER_CATEGORY} needed"
+            )
         if len(class_names) < MIN_NOVEL_CLASS_NAMES_PER_CATEGORY:
             problems.append(
                 f"{category}: novel-class names {sorted(class_names)}, at least {MIN_NOVEL_CLASS_NAMES_PER_CATEGORY} needed"

@@ -59,7 +59,9 @@ def build_variant(variant: Variant, out_dir: Path) -> dict:
             uv = texcoords(mesh, part.projection)
             texture = f"{variant.variant}/texture_{k}.png"
             image = part.painter.paint(_part_rng(variant.variant, k))
-            cv2.imwrite(str(out_dir / texture), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+            cv2.imwrite(
+                str(out_dir / texture), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9]
+            )
         write_obj(folder / f"visual_{k}.obj", mesh.copy().apply_translation(offset), uv)
         parts.append(
             {

@@ -27,7 +27,7 @@ from assets.generator.solids import (
     rounded_box,
     to_manifold,
 )
-from assets.generator.textures import Band, Label, Painter, Skin
+from assets.generator.textures import Label, Painter, Skin
 
 RGBA = tuple[float, float, float, float]
 PALETTE: dict[str, RGBA] = {
@@ -159,7 +159,9 @@ def pear(skin: Skin, scale: float, neck: float = 1.7) -> Model:
 
     z = np.linspace(0.0, top, 41)[1:-1]
     body = on_table(flatten_bottom(revolve(profile_curve(pear_radius, z)), 0.3 * scale))
-    stem = cylinder(0.15 * scale, 1.4 * scale).rotate((12.0, 0.0, 0.0)).translate((0.0, 0.0, body.bounding_box()[5] - 0.3))
+    stem = (
+        cylinder(0.15 * scale, 1.4 * scale).rotate((12.0, 0.0, 0.0)).translate((0.0, 0.0, body.bounding_box()[5] - 0.3))
+    )
     return Model((painted(body, skin, "spherical", SATIN), Part(stem, PALETTE["brown"], MATTE)), (Solid(body),))
 
 
@@ -339,7 +341,10 @@ def pump_bottle(label: Label, head_color: str, diameter: float, body_height: flo
     stem = cylinder(0.45, 1.4, shoulder + 1.3)
     cap = cylinder(1.1, 1.2, shoulder + 2.6)
     spout = box((2.6, 0.8, 0.7), (1.9, 0.0, shoulder + 3.35))
-    visual = (painted(bottle, label, "cylindrical", GLOSSY), Part(collar + stem + cap + spout, PALETTE[head_color], SATIN))
+    visual = (
+        painted(bottle, label, "cylindrical", GLOSSY),
+        Part(collar + stem + cap + spout, PALETTE[head_color], SATIN),
+    )
     return Model(visual, (Solid(bottle), Solid(collar + stem + cap), Solid(spout)))
 
 
@@ -348,7 +353,9 @@ def aerosol_can(label: Label, cap_color: str, diameter: float, height: float) ->
     r = diameter / 2
     cap_height = 0.22 * height
     wall_top = height - cap_height - 0.9
-    can = revolve([(0.0, 0.3), (r - 0.4, 0.0), (r, 0.4), (r, wall_top), (r - 0.6, wall_top + 0.9), (0.0, wall_top + 0.9)])
+    can = revolve(
+        [(0.0, 0.3), (r - 0.4, 0.0), (r, 0.4), (r, wall_top), (r - 0.6, wall_top + 0.9), (0.0, wall_top + 0.9)]
+    )
     cap = cylinder(r - 0.15, cap_height, wall_top + 0.1)
     visual = (painted(can, label, "cylindrical", METAL), Part(cap, PALETTE[cap_color], GLOSSY))
     return Model(visual, (Solid(can + cap),))
@@ -360,7 +367,11 @@ def perfume_bottle(label: Label, cap_color: str, width: float, depth: float, hei
     glass = rounded_box(width, depth, body_height, 0.6)
     neck = cylinder(0.6, 0.6, body_height)
     cap = cylinder(1.3, height - body_height - 0.6, body_height + 0.6)
-    visual = (painted(glass, label, "box", GLOSSY), Part(neck, PALETTE["silver"], METAL), Part(cap, PALETTE[cap_color], METAL))
+    visual = (
+        painted(glass, label, "box", GLOSSY),
+        Part(neck, PALETTE["silver"], METAL),
+        Part(cap, PALETTE[cap_color], METAL),
+    )
     return Model(visual, (Solid(glass), Solid(neck + cap)))
 
 
@@ -455,7 +466,10 @@ def stapler(arm_label: Label, length: float, width: float) -> Model:
     """A desk stapler: dark base plate and the printed top arm hinged at the back."""
     base = rounded_box(length, width, 1.0, 0.5)
     arm = Manifold.batch_hull(
-        [box((length - 0.6, width - 0.4, 0.1), (0.0, 0.0, 1.3)), box((0.5 * length, width - 0.5, 0.1), (-0.2 * length, 0.0, 4.6))]
+        [
+            box((length - 0.6, width - 0.4, 0.1), (0.0, 0.0, 1.3)),
+            box((0.5 * length, width - 0.5, 0.1), (-0.2 * length, 0.0, 4.6)),
+        ]
     )
     visual = (Part(base, PALETTE["dark gray"], SATIN), painted(arm, arm_label, "box", GLOSSY))
     return Model(visual, (Solid(base), Solid(arm)))

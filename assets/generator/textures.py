@@ -7,7 +7,7 @@ of every texture, so an object's dominant colour stays its colour word.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -104,7 +104,6 @@ class Skin:
     speckles: int = 0
     stripes: float = 0.0  # vertical streaks (apples), relative strength
     size: tuple[int, int] = SKIN_SIZE
-    rings: tuple[Band, ...] = field(default=())  # e.g. a stem cavity's darker cap
 
     def paint(self, rng: np.random.Generator) -> np.ndarray:
         width, height = self.size
@@ -117,10 +116,6 @@ class Skin:
         if self.blush is not None:
             mask = np.clip(_periodic_noise(rng, self.size, 10.0), 0.0, 1.0) * self.blush_amount
             image = image * (1.0 - mask[..., None]) + _to_pixel(self.blush) * mask[..., None]
-        for ring in self.rings:
-            top = round((1.0 - ring.center - ring.width / 2) * height)
-            bottom = round((1.0 - ring.center + ring.width / 2) * height)
-            image[max(top, 0) : max(bottom, 0)] = 0.5 * image[max(top, 0) : max(bottom, 0)] + 0.5 * _to_pixel(ring.color)
         if self.speckle is not None and self.speckles:
             color = tuple(float(c) for c in _to_pixel(self.speckle))
             xs = rng.integers(0, width, self.speckles)

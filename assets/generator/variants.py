@@ -92,13 +92,17 @@ def device_label(color: str, text: str) -> Label:
     return box_label(color, text, "gray", height=0.1)
 
 
-def container(variant, color, length, height, split=SEEN, text="FRESH", mass=0.18, width=7.6):  # noqa: ANN001, ANN201
+def container(variant: str, color: str, length: float, height: float, split: str = SEEN, text: str = "FRESH",
+              mass: float = 0.18, width: float = 7.6) -> Variant:  # fmt: skip
+    """A rectangular version-1 style food container with a printed lid."""
     lid = lid_label(color, text)
     return Variant(variant, "food container", "food container", color, "rectangular", mass, 0.6, ("food container",),
                    lambda: m.rectangular_container(color, width, length, height, lid), split=split)  # fmt: skip
 
 
-def round_tub(variant, color, diameter, height, split=SEEN, text="DELI", mass=0.12):  # noqa: ANN001, ANN201
+def round_tub(variant: str, color: str, diameter: float, height: float, split: str = SEEN, text: str = "DELI",
+              mass: float = 0.12) -> Variant:  # fmt: skip
+    """A round version-1 style food container with a printed lid."""
     lid = lid_label(color, text)
     return Variant(variant, "food container", "food container", color, "round", mass, 0.6, ("food container",),
                    lambda: m.round_container(color, diameter, height, lid), split=split)  # fmt: skip
