@@ -305,7 +305,7 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
     seeds = [episode_seed(0, 1, "fruit", index) for index in range(2)]
     for grounder in (raising, nan_mask):
         for index, seed in enumerate(seeds):
-            assert sum(f"{grounder} level 1 fruit #{index} seed {seed}: " in line for line in failed) == 1
+            assert sum(f"{grounder} seen level 1 fruit #{index} seed {seed}: " in line for line in failed) == 1
     assert sum(line.endswith("RuntimeError: grounder exploded second line of the message") for line in failed) == 2
     assert "errors 2 (RuntimeError 2)" in console.out and "errors 2 (ValueError 2)" in console.out
 
