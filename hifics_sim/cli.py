@@ -6,6 +6,8 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
+from assets.object_asset import SPLITS
+
 
 def _positive_int(text: str) -> int:
     value = int(text)
@@ -45,7 +47,7 @@ def cmd_render(args: argparse.Namespace) -> None:
 def cmd_scene(args: argparse.Namespace) -> None:
     from hifics_sim.scene_figure import scene_figure
 
-    scene_figure(args.level, args.seed, args.out, target_category=args.target_category)
+    scene_figure(args.level, args.seed, args.out, target_category=args.target_category, objects=args.objects)
     print(f"wrote {args.out}")
 
 
@@ -75,12 +77,16 @@ def _add_scene(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--level", type=_level, default=3, help="scene level 1-3 (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--target-category", default=None, help="force the target's category")
+    parser.add_argument(
+        "--objects",
+        choices=SPLITS,
+        default="seen",
+        help="the target's object split: seen (default), novel-instance or novel-class",
+    )
     parser.set_defaults(func=cmd_scene)
 
 
 def _add_assets(sub: argparse._SubParsersAction) -> None:
-    from assets.object_asset import SPLITS
-
     description = (
         "Contact sheets of the object catalog: one render per object, labelled with its colour, name, "
         "size, mass and split. By default one sheet per split: --out sheet.png writes "

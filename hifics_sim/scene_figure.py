@@ -20,7 +20,9 @@ def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.nd
     target_mask = segmentation == scene.target
     image = outline_mask(rgb, target_mask, color=(0, 255, 0))
     target = scene.objects[scene.target]
-    image = label(image, f"level {scene.level}  seed {scene.seed}  target: {target.asset.variant}")
+    image = label(
+        image, f"level {scene.level}  seed {scene.seed}  target: {target.asset.variant} ({target.asset.split})"
+    )
     characters = image.shape[1] // 9  # what fits across the panel
     lines = []
     for q in scene.ladder or []:
@@ -32,10 +34,12 @@ def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.nd
     return np.concatenate([image, text_panel([*attributes, *lines], image.shape[1])], axis=0)
 
 
-def scene_figure(level: int, seed: int, out: str, target_category: str | None = None) -> np.ndarray:
+def scene_figure(
+    level: int, seed: int, out: str, target_category: str | None = None, objects: str = "seen"
+) -> np.ndarray:
     world = TabletopWorld()
     try:
-        scene = sample_scene(level, seed, target_category=target_category, world=world)
+        scene = sample_scene(level, seed, target_category=target_category, objects=objects, world=world)
         frame = world.render_wrist(depth=False)
         figure = draw_scene(scene, frame.rgb, frame.segmentation)
     finally:
