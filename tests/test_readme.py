@@ -27,6 +27,7 @@ def test_readme_has_a_main_command():
 
 def test_readme_pictures_exist():
     text = (ROOT / "README.md").read_text()
-    for name in ("docs/render.png", "docs/assets_sheet.png", "docs/scene_level3.png", "docs/grasp_execution.png",
+    for name in ("docs/render.png", "docs/assets_seen.png", "docs/assets_novel-instance.png",
+                 "docs/assets_novel-class.png", "docs/scene_level3.png", "docs/grasp_execution.png",
                  "docs/bench_sa_ga.png", "docs/bench_grounders_sa_ga.png"):
         assert name in text and (ROOT / name).is_file()

@@ -59,9 +59,9 @@ def test_shipped_grounder_drops_the_look_alikes_on_a_held_out_scene():
 
     env = HiFiCSGraspEnv(level=3)
     try:
-        # A held-out level-3 scene of benchmarks/grounder_sa.py: "the black spray bottle"; the plain
-        # mask also covers parts of the black computer mouse and the black charger.
-        obs, info = env.reset(seed=3_503_005)
+        # A held-out level-3 scene of benchmarks/grounder_sa.py: "the blue food container"; the plain
+        # mask also covers part of another blue object (IoU 0.71; the one region 0.99).
+        obs, info = env.reset(seed=3_503_017)
     finally:
         env.close()
     grounder = load_grounder("hifics-sim", num_threads=1)
