@@ -106,8 +106,10 @@ def plot_splits(summary: dict[str, Any], path: Path) -> None:
         axis.grid(axis="y", alpha=0.3)
         axis.set_title(f"Ov-{metric.upper()} per object split", fontsize=10)
     axes[0].set_ylabel("percent")
-    axes[1].legend(fontsize=8)
-    figure.tight_layout()
+    # Below the axes: inside, it would hide the tallest bars.
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=min(len(sections), 6), fontsize=8)
+    figure.tight_layout(rect=(0, 0.08, 1, 1))
     figure.savefig(path, dpi=110)
     plt.close(figure)
 
