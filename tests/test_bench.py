@@ -401,7 +401,7 @@ def running(pid):
 @pytest.mark.slow
 def test_resume_after_kill_equals_a_clean_run(tmp_path):
     args = ["--grounder", "oracle", "--objects", "seen", "novel-instance", "--levels", "1"]
-    args += ["--categories", "fruit", "soda can", "--episodes-per-cell", "2"]
+    args += ["--categories", "fruit", "soda can", "--episodes-per-cell", "1"]  # 2 splits x 2 cells
     args += ["--image-size", "160", "120", "--no-progress"]
     clean, crashed = tmp_path / "clean", tmp_path / "crashed"
     assert main([*args, "--workers", "2", "--out", str(clean)]) == 0
@@ -426,7 +426,7 @@ def test_resume_after_kill_equals_a_clean_run(tmp_path):
     assert main([*args, "--workers", "1", "--out", str(crashed), "--resume"]) == 0
     resumed_records = read_results(results)
     assert len(resumed_records) == 4
-    key = lambda r: (r["level"], r["category"], r["index"])  # noqa: E731
+    key = lambda r: (r["split"], r["level"], r["category"], r["index"])  # noqa: E731
     assert sorted(map(strip_timings, resumed_records), key=key) == sorted(
         map(strip_timings, read_results(clean / "results.jsonl")), key=key
     )
