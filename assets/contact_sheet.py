@@ -13,8 +13,9 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from assets.catalog import add_object_body, catalog  # noqa: E402
+from assets.catalog import add_object_body  # noqa: E402
 from assets.object_asset import SPLITS, ObjectAsset  # noqa: E402
+from assets.packs import scene_objects  # noqa: E402
 
 SPACING = 1.0  # metres between objects, so that no neighbour enters a tile
 CHECKER_CM = 2.0  # floor squares, a scale reference in every tile
@@ -66,14 +67,18 @@ def render_contact_sheet(
     columns: int = 6,
     split: str | None = None,
     variants: Sequence[str] | None = None,
+    object_packs: Sequence[str | Path] = (),
 ) -> Path:
-    """Render the catalog objects of ``split`` (None: all), or just ``variants``, each labelled with
-    its colour, name, size, mass and split, into one PNG at ``out_path``; returns the path."""
+    """Render the catalog objects (and those of ``object_packs``, asset-pack folders) of ``split``
+    (None: all), or just ``variants``, each labelled with its colour, name, size, mass and split,
+    into one PNG at ``out_path``; returns the path."""
     if image_size < 64:
         raise ValueError(f"image_size must be at least 64 pixels, got {image_size}")
     if columns < 1:
         raise ValueError(f"columns must be at least 1, got {columns}")
-    assets = catalog(split)
+    if split is not None and split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS} or None, got {split!r}")
+    assets = [asset for asset in scene_objects(object_packs)[0] if split is None or asset.split == split]
     if variants is not None:
         by_variant = {asset.variant: asset for asset in assets}
         unknown = [variant for variant in variants if variant not in by_variant]
@@ -113,11 +118,18 @@ def render_contact_sheet(
     return out
 
 
-def render_split_sheets(out_path: str | Path, image_size: int = 256, columns: int = 6) -> list[Path]:
+def render_split_sheets(
+    out_path: str | Path, image_size: int = 256, columns: int = 6, object_packs: Sequence[str | Path] = ()
+) -> list[Path]:
     """One contact sheet per split: ``out_path`` ``sheet.png`` gives ``sheet_seen.png``,
-    ``sheet_novel-instance.png`` and ``sheet_novel-class.png``; returns their paths."""
+    ``sheet_novel-instance.png`` and ``sheet_novel-class.png`` (a split no object has is skipped);
+    returns their paths."""
     out = Path(out_path)
+    splits = {asset.split for asset in scene_objects(object_packs)[0]}
     return [
-        render_contact_sheet(out.with_name(f"{out.stem}_{split}{out.suffix}"), image_size, columns, split)
+        render_contact_sheet(
+            out.with_name(f"{out.stem}_{split}{out.suffix}"), image_size, columns, split, object_packs=object_packs
+        )
         for split in SPLITS
+        if split in splits
     ]

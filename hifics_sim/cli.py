@@ -54,12 +54,25 @@ def cmd_scene(args: argparse.Namespace) -> None:
 def cmd_assets(args: argparse.Namespace) -> None:
     from assets.contact_sheet import render_contact_sheet, render_split_sheets
 
+    packs = args.object_packs
     if args.split == "per-split":
-        paths = render_split_sheets(args.out, args.tile_size, args.columns)
+        paths = render_split_sheets(args.out, args.tile_size, args.columns, object_packs=packs)
     else:
-        paths = [render_contact_sheet(args.out, args.tile_size, args.columns, None if args.split == "all" else args.split)]
+        split = None if args.split == "all" else args.split
+        paths = [render_contact_sheet(args.out, args.tile_size, args.columns, split, object_packs=packs)]
     for path in paths:
         print(f"wrote {path}")
+
+
+def cmd_fetch_pack(args: argparse.Namespace) -> None:
+    from assets.packs import load_pack
+    from assets.robosuite_pack import fetch_robosuite_pack
+
+    folder = fetch_robosuite_pack(args.out)
+    pack = load_pack(folder)  # prepares it once here, so later runs start from the cache
+    print(f"{pack.name} pack ({pack.license}): {len(pack.objects)} objects in {folder}")
+    for asset in pack.objects:
+        print(f"  {asset.variant}: {asset.name} ({asset.category}, {asset.split})")
 
 
 def _add_render(sub: argparse._SubParsersAction) -> None:
@@ -100,7 +113,33 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)")
     parser.add_argument("--columns", type=_positive_int, default=6, help="tiles per row (default 6)")
+    _add_object_pack_option(parser)
     parser.set_defaults(func=cmd_assets)
+
+
+def _add_object_pack_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--object-pack",
+        dest="object_packs",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="an asset-pack folder (with pack.json) whose objects join the catalog's; repeatable "
+        "(default: $HIFICS_OBJECT_PACKS)",
+    )
+
+
+def _add_fetch_pack(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "fetch-pack",
+        help="download a peer project's objects as an asset pack (robosuite, MIT) and prepare them",
+        description="Download the robosuite 1.5.2 wheel without installing it (sha256-checked), extract its "
+        "objects that fit the paper's categories with their textures and licence, write pack.json, and prepare "
+        "the objects once (convex hulls, mass, a drop test). Use the folder with --object-pack.",
+    )
+    parser.add_argument("name", choices=("robosuite",), help="which pack")
+    parser.add_argument("--out", default=None, help="pack folder (default: ~/.cache/hifics_sim/robosuite-pack)")
+    parser.set_defaults(func=cmd_fetch_pack)
 
 
 def _add_module_command(
@@ -130,7 +169,12 @@ MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = (
      "grounding.evaluate"),
 )
 
-BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_render, _add_scene, _add_assets)
+BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_render,
+    _add_scene,
+    _add_assets,
+    _add_fetch_pack,
+)
 
 
 def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:

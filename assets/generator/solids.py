@@ -87,15 +87,21 @@ def convex_parts(solid: Solid) -> list[trimesh.Trimesh]:
     # Identical solids (same trigger head on every spray bottle) are decomposed once per run.
     key = hashlib.sha256(mesh.vertices.round(6).tobytes() + mesh.faces.tobytes()).hexdigest() + str(solid.max_hulls)
     if key not in _coacd_cache:
-        parts = coacd.run_coacd(
-            coacd.Mesh(mesh.vertices, mesh.faces),
-            threshold=0.03,
-            max_convex_hull=solid.max_hulls,
-            mcts_iterations=100,
-            seed=COACD_SEED,
-        )
-        _coacd_cache[key] = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
+        _coacd_cache[key] = decompose(mesh, solid.max_hulls)
     return _coacd_cache[key]
+
+
+def decompose(mesh: trimesh.Trimesh, max_hulls: int) -> list[trimesh.Trimesh]:
+    """At most ``max_hulls`` convex hulls covering the watertight ``mesh`` (coacd, seeded: the same hulls every run)."""
+    coacd.set_log_level("error")
+    parts = coacd.run_coacd(
+        coacd.Mesh(mesh.vertices, mesh.faces),
+        threshold=0.03,
+        max_convex_hull=max_hulls,
+        mcts_iterations=100,
+        seed=COACD_SEED,
+    )
+    return [trimesh.Trimesh(v, f).convex_hull for v, f in parts]
 
 
 def to_manifold(mesh: trimesh.Trimesh) -> Manifold:

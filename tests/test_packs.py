@@ -1,0 +1,130 @@
+"""Asset packs: a pack made of trimesh primitives loads, is prepared once, and bad packs say what is wrong."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from assets.packs import PackError, load_pack, pack_paths, scene_objects
+
+BRICK = {
+    "id": "brick",
+    "mesh": "brick.stl",
+    "name": "brick",
+    "category": "hardware",
+    "color": "red",
+    "shape": "rectangular",
+    "nouns": ["brick", "toy brick"],
+    "split": "novel-class",
+    "mass_kg": 0.2,
+    "rgba": [0.8, 0.1, 0.1, 1.0],
+}
+TIN = {
+    "id": "tin",
+    "mesh": "tin.obj",
+    "name": "tin",
+    "category": "food container",
+    "color": "gray",
+    "shape": "cylindrical",
+    "nouns": ["tin", "tin can"],
+    "split": "novel-class",
+    "density_kg_m3": 400.0,
+    "size_cm": 12.0,
+}
+
+
+def write_pack(folder: Path, objects: list[dict], name: str = "prims") -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box((0.05, 0.04, 0.10)).export(folder / "brick.stl")
+    # In millimetres, as many scans are: size_cm scales it.
+    trimesh.creation.cylinder(radius=30.0, height=120.0, sections=32).export(folder / "tin.obj")
+    pack = {"name": name, "license": "CC0-1.0", "attribution": "made by the test", "objects": objects}
+    (folder / "pack.json").write_text(json.dumps(pack))
+    return folder
+
+
+@pytest.fixture()
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_a_pack_of_primitives_loads_prepared_once(tmp_path: Path, cache: Path) -> None:
+    pack = load_pack(write_pack(tmp_path / "pack", [BRICK, TIN]))
+    assert pack.name == "prims" and pack.license == "CC0-1.0" and len(pack.content_hash) == 12
+    brick, tin = pack.objects
+    assert brick.variant == "prims_brick" and brick.size_cm == (5.0, 4.0, 10.0) and brick.mass_kg == 0.2
+    assert brick.category_nouns[0] == "hardware" and brick.split == "novel-class"
+    assert tin.size_cm == pytest.approx((6.0, 6.0, 12.0), abs=0.05)
+    assert tin.mass_kg == pytest.approx(400.0 * np.pi * 0.03**2 * 0.12, rel=0.02)  # density x volume
+    for asset in pack.objects:
+        hull = trimesh.load(asset.collision_meshes[0], force="mesh")
+        assert hull.bounds[0][2] == pytest.approx(0.0, abs=1e-4)  # resting face at z = 0, as the catalog's
+        assert np.allclose(hull.bounds[:, :2].sum(axis=0), 0.0, atol=1e-4)  # centred
+    prepared = sorted(p.name for p in (cache / "hifics_sim" / "packs").iterdir() if p.is_dir())
+    assert len(prepared) == 2
+    stamps = [p.stat().st_mtime_ns for p in (cache / "hifics_sim" / "packs").rglob("prepared.json")]
+    again = load_pack(tmp_path / "pack")
+    assert again == pack  # from the cache, unchanged
+    assert stamps == [p.stat().st_mtime_ns for p in (cache / "hifics_sim" / "packs").rglob("prepared.json")]
+
+
+def test_pack_objects_join_the_catalog_and_the_split_rules(tmp_path: Path, cache: Path, monkeypatch) -> None:
+    folder = write_pack(tmp_path / "pack", [BRICK])
+    assets, packs = scene_objects([folder])
+    assert assets[-1].variant == "prims_brick" and [p.name for p in packs] == ["prims"]
+    monkeypatch.setenv("HIFICS_OBJECT_PACKS", os.pathsep.join([str(folder)]))
+    assert pack_paths() == [folder.resolve()]
+    # a "novel-class" object must not carry a seen name
+    clash = write_pack(tmp_path / "clash", [{**BRICK, "name": "apple", "nouns": ["apple"]}], name="clash")
+    with pytest.raises(PackError, match=r"novel class 'clash_brick': \['apple'\] already name seen objects"):
+        scene_objects([clash])
+
+
+def open_box(folder: Path) -> None:
+    box = trimesh.creation.box((0.05, 0.04, 0.10))
+    trimesh.Trimesh(box.vertices, box.faces[:-2]).export(folder / "brick.stl")
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (lambda r: {**r, "category": "vegetable"}, r"object 'brick': field 'category': 'vegetable' is not one of"),
+        (lambda r: {**r, "mesh": "nowhere.obj"}, r"object 'brick': field 'mesh': .*nowhere.obj does not exist"),
+        (lambda r: {**r, "mesh": "brick.fbx"}, r"object 'brick': field 'mesh': 'brick.fbx' must be one of"),
+        (lambda r: {**r, "split": "unseen"}, r"object 'brick': field 'split': 'unseen' is not one of"),
+        (lambda r: {**r, "density_kg_m3": 500}, r"object 'brick': field 'mass_kg': give exactly one of"),
+        (lambda r: {**r, "nouns": ["block"]}, r"object 'brick': field 'nouns': must start with the name 'brick'"),
+        (lambda r: {**r, "colour": "red"}, r"object 'brick': missing fields \[\], unknown fields \['colour'\]"),
+        (lambda r: {k: v for k, v in r.items() if k != "split"}, r"object 'brick': missing fields \['split'\]"),
+        (lambda r: {**r, "size_cm": 40.0}, r"object 'brick': field 'mesh': extents .* each must be in"),
+        (lambda r: {**r, "scale": 2.0}, r"object 'brick': field 'mesh': 8.0 cm across at its narrowest.*oversized"),
+    ],
+)
+def test_malformed_packs_name_the_object_and_the_field(tmp_path: Path, cache: Path, change, match) -> None:
+    folder = write_pack(tmp_path / "pack", [change(dict(BRICK))])
+    with pytest.raises(PackError, match=match):
+        load_pack(folder)
+
+
+def test_a_mesh_that_is_not_closed_is_refused(tmp_path: Path, cache: Path) -> None:
+    folder = write_pack(tmp_path / "pack", [BRICK])
+    open_box(folder)
+    with pytest.raises(PackError, match=r"object 'brick': field 'mesh': brick.stl is not a closed.*\(watertight\)"):
+        load_pack(folder)
+
+
+def test_pack_level_errors(tmp_path: Path, cache: Path) -> None:
+    with pytest.raises(PackError, match="has no pack.json"):
+        load_pack(tmp_path)
+    folder = write_pack(tmp_path / "pack", [BRICK, BRICK])
+    with pytest.raises(PackError, match=r"object ids must be unique, repeated: \['brick'\]"):
+        load_pack(folder)
+    (folder / "pack.json").write_text(json.dumps({"name": "x y", "license": "MIT", "attribution": "a", "objects": []}))
+    with pytest.raises(PackError, match="field 'name' must be letters"):
+        load_pack(folder)
