@@ -67,9 +67,9 @@ def render_contact_sheet(
     columns: int = 6,
     split: str | None = None,
     variants: Sequence[str] | None = None,
-    object_packs: Sequence[str | Path] = (),
+    object_packs: Sequence[str | Path] | None = None,
 ) -> Path:
-    """Render the catalog objects (and those of ``object_packs``, asset-pack folders) of ``split``
+    """Render the catalog objects (and those of ``object_packs``, asset-pack folders; None: ``$HIFICS_OBJECT_PACKS``) of ``split``
     (None: all), or just ``variants``, each labelled with its colour, name, size, mass and split,
     into one PNG at ``out_path``; returns the path."""
     if image_size < 64:
@@ -119,7 +119,7 @@ def render_contact_sheet(
 
 
 def render_split_sheets(
-    out_path: str | Path, image_size: int = 256, columns: int = 6, object_packs: Sequence[str | Path] = ()
+    out_path: str | Path, image_size: int = 256, columns: int = 6, object_packs: Sequence[str | Path] | None = None
 ) -> list[Path]:
     """One contact sheet per split: ``out_path`` ``sheet.png`` gives ``sheet_seen.png``,
     ``sheet_novel-instance.png`` and ``sheet_novel-class.png`` (a split no object has is skipped);

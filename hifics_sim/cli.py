@@ -113,11 +113,12 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)")
     parser.add_argument("--columns", type=_positive_int, default=6, help="tiles per row (default 6)")
-    _add_object_pack_option(parser)
+    add_object_pack_option(parser)
     parser.set_defaults(func=cmd_assets)
 
 
-def _add_object_pack_option(parser: argparse.ArgumentParser) -> None:
+def add_object_pack_option(parser: argparse.ArgumentParser) -> None:
+    """``--object-pack DIR`` (repeatable) as ``args.object_packs``: None means ``$HIFICS_OBJECT_PACKS``."""
     parser.add_argument(
         "--object-pack",
         dest="object_packs",

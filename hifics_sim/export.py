@@ -34,6 +34,7 @@ import argparse
 import dataclasses
 import json
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -140,11 +141,20 @@ def _write_index(records: list, out: Path, split: str, layout: str) -> Path:
 
 
 def export_dataset(
-    out: Path, levels: list[int], scenes: int, image_size: tuple[int, int] = (640, 480), layout: str = "native"
+    out: Path,
+    levels: list[int],
+    scenes: int,
+    image_size: tuple[int, int] = (640, 480),
+    layout: str = "native",
+    object_packs: Sequence[str | Path] | None = None,
 ) -> dict[str, int]:
-    """Render ``scenes`` scenes per level and split, index them in ``layout``; returns the records per split."""
+    """Render ``scenes`` scenes per level and split, index them in ``layout``; returns the records per split.
+
+    ``object_packs``: asset-pack folders whose objects join the catalog's (None: ``$HIFICS_OBJECT_PACKS``);
+    their splits apply, so a pack's novel objects stay out of train and val."""
     from tqdm import tqdm
 
+    from assets.packs import scene_objects
     from hifics_sim.robot import CameraConfig, SceneConfig
     from hifics_sim.world import TabletopWorld
     from scenes import sample_scene
@@ -176,7 +186,8 @@ def export_dataset(
             else:
                 if world is None:
                     width, height = image_size
-                    world = TabletopWorld(SceneConfig(camera=CameraConfig(width=width, height=height)))
+                    config = SceneConfig(camera=CameraConfig(width=width, height=height))
+                    world = TabletopWorld(config, object_assets=scene_objects(object_packs)[0])
                 scene = sample_scene(level, seed, objects=objects, world=world)
                 record = _write_scene(world, scene, folder)
             by_split[split].extend(_records(folder_name, record))
@@ -189,6 +200,8 @@ def export_dataset(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from hifics_sim.cli import add_object_pack_option
+
     parser.add_argument("--out", required=True, type=Path, help="output folder (created; reruns resume)")
     parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
     parser.add_argument(
@@ -206,11 +219,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="index format: native (train.json ...) or hifics (datasets/final_dataset/<split>/roborefit_<split>.json, "
         "for the HiFi-CS repository's training.py run from --out; default native)",
     )
+    add_object_pack_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.scenes < 3:
         raise ValueError(f"--scenes must be >= 3 (one each for train, val and test), got {args.scenes}")
-    counts = export_dataset(args.out, list(args.levels), args.scenes, tuple(args.image_size), args.layout)
+    counts = export_dataset(
+        args.out, list(args.levels), args.scenes, tuple(args.image_size), args.layout, args.object_packs
+    )
     print(" ".join(f"{split}: {n} queries" for split, n in counts.items()), f"-> {args.out} ({args.layout} layout)")
     return 0
