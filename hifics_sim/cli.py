@@ -47,7 +47,14 @@ def cmd_render(args: argparse.Namespace) -> None:
 def cmd_scene(args: argparse.Namespace) -> None:
     from hifics_sim.scene_figure import scene_figure
 
-    scene_figure(args.level, args.seed, args.out, target_category=args.target_category, objects=args.objects)
+    scene_figure(
+        args.level,
+        args.seed,
+        args.out,
+        target_category=args.target_category,
+        objects=args.objects,
+        object_packs=args.object_packs,
+    )
     print(f"wrote {args.out}")
 
 
@@ -96,6 +103,7 @@ def _add_scene(sub: argparse._SubParsersAction) -> None:
         default="seen",
         help="the target's object split: seen (default), novel-instance or novel-class",
     )
+    add_object_pack_option(parser)
     parser.set_defaults(func=cmd_scene)
 
 

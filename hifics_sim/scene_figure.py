@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
+from assets.packs import scene_objects
 from hifics_sim.figures import label, outline_mask, save_png, text_panel
 from hifics_sim.world import TabletopWorld
 from scenes import Scene, sample_scene
@@ -35,9 +38,17 @@ def draw_scene(scene: Scene, rgb: np.ndarray, segmentation: np.ndarray) -> np.nd
 
 
 def scene_figure(
-    level: int, seed: int, out: str, target_category: str | None = None, objects: str = "seen"
+    level: int,
+    seed: int,
+    out: str,
+    target_category: str | None = None,
+    objects: str = "seen",
+    object_packs: Sequence[str | Path] | None = None,
 ) -> np.ndarray:
-    world = TabletopWorld()
+    """The scene's top view with the target outlined and its ladder below, saved to ``out``.
+
+    ``object_packs``: asset-pack folders whose objects join the catalog's (None: ``$HIFICS_OBJECT_PACKS``)."""
+    world = TabletopWorld(object_assets=scene_objects(object_packs)[0])
     try:
         scene = sample_scene(level, seed, target_category=target_category, objects=objects, world=world)
         frame = world.render_wrist(depth=False)
