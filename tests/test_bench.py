@@ -99,6 +99,11 @@ def record(
     }
 
 
+def means(scores):
+    """A scores() dict without its intervals."""
+    return {key: value for key, value in scores.items() if not key.endswith("_ci")}
+
+
 def strip_timings(value):
     """A summary or record without anything measured in seconds (or the run's execution facts)."""
     if isinstance(value, dict):
@@ -141,15 +146,21 @@ def test_summary_and_tables_from_known_records():
     assert build_summary(shuffled, config, {"config": config.to_json()}) == summary  # order-free
 
     # all episodes together, then the same figures per object split (none for a split without episodes)
-    assert summary["oracle"]["overall"] == pytest.approx(
+    assert means(summary["oracle"]["overall"]) == pytest.approx(
         {"sa": 45.0, "ga": 40.0, "miou": 4.45 / 9, "episodes": 5, "errors": 1}
     )
     assert set(summary["oracle"]["by_split"]) == {"seen", "novel-class"}
-    assert summary["oracle"]["by_split"]["novel-class"]["overall"] == pytest.approx(
+    assert means(summary["oracle"]["by_split"]["novel-class"]["overall"]) == pytest.approx(
         {"sa": 50.0, "ga": 100.0, "miou": 0.55, "episodes": 1, "errors": 0}
     )
     oracle = summary["oracle"]["by_split"]["seen"]
-    assert oracle["overall"] == pytest.approx({"sa": 43.75, "ga": 25.0, "miou": 3.35 / 7, "episodes": 4, "errors": 1})
+    assert means(oracle["overall"]) == pytest.approx(
+        {"sa": 43.75, "ga": 25.0, "miou": 3.35 / 7, "episodes": 4, "errors": 1}
+    )
+    # each figure's 95 % interval beside it: a bootstrap for SA and mIoU, Wilson's for GA (1 success in 4)
+    assert oracle["overall"]["sa_ci"] == [0.0, 87.5] and oracle["overall"]["miou_ci"] == pytest.approx([0.3125, 1.0])
+    assert oracle["overall"]["ga_ci"] == pytest.approx([4.5587, 69.9358], abs=1e-4)
+    assert summary["comparisons"] == []  # one grounder: nothing to compare
     assert oracle["by_cell"]["1"]["fruit"]["sa"] == 87.5 and oracle["by_cell"]["1"]["fruit"]["ga"] == 50.0
     assert oracle["by_level"]["2"]["miou"] == pytest.approx(0.3125)
     assert oracle["by_category"]["fruit"]["sa"] == pytest.approx(175 / 3)
@@ -164,16 +175,20 @@ def test_summary_and_tables_from_known_records():
     rows = split_table(summary).splitlines()
     header = "| Method | seen Ov-SA | seen Ov-GA | seen mIoU | novel-instance Ov-SA | novel-instance Ov-GA | "
     assert header + "novel-instance mIoU | novel-class Ov-SA | novel-class Ov-GA | novel-class mIoU |" in rows
-    assert "| `oracle` | 43.8 | 25.0 | 47.9 | – | – | – | 50.0 | 100.0 | 55.0 |" in rows
+    assert (
+        "| `oracle` | 43.8 ± 43.8 | 25.0 ± 32.7 | 47.9 ± 34.4 | – | – | – | 50.0 ± 0.0 | 100.0 ± 39.7 | 55.0 ± 0.0 |"
+        in rows
+    )
     assert (
         "`oracle`: 1 episode(s) crashed or timed out (scored SA = GA = 0): worker_died 1; tracebacks in errors.log."
         in rows
     )
     rows = table5(summary, "seen").splitlines()
     assert "| Method | Level | Fruit SA | Fruit GA | Soda SA | Soda GA | Ov-SA | Ov-GA |" in rows
-    assert "| `oracle` | 1 | 87.5 | 50.0 | – | – | 87.5 | 50.0 |" in rows
-    assert "| `oracle` | 2 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 |" in rows
-    assert "| `oracle` | Ov | 58.3 | 33.3 | 0.0 | 0.0 | 43.8 | 25.0 |" in rows
+    # cells plain, the Ov row and columns with half-widths
+    assert "| `oracle` | 1 | 87.5 | 50.0 | – | – | 87.5 ± 12.5 | 50.0 ± 40.5 |" in rows
+    assert "| `oracle` | 2 | 0.0 | 0.0 | 0.0 | 0.0 | 0.0 ± 0.0 | 0.0 ± 32.9 |" in rows
+    assert "| `oracle` | Ov | 58.3 ± 50.0 | 33.3 ± 36.5 | 0.0 ± 0.0 | 0.0 ± 39.7 | 43.8 ± 43.8 | 25.0 ± 32.7 |" in rows
     assert (
         "| `oracle` | 47.86 | 60.00 (2) | 50.00 (2) | 30.00 (1) | 42.50 (2) | 28.57 | 28.57 | 28.57 | 28.57 | 28.57 |"
         in (table3(summary, "seen").splitlines())
@@ -189,7 +204,9 @@ def test_resume_refuses_a_run_made_on_another_catalog(tmp_path):
     with pytest.raises(ValueError, match=r"different config \(catalog: '0123456789ab' -> '[0-9a-f]{12}'\)"):
         prepare_output(tmp_path, config, resume=True)
     # a folder made before object splits existed is refused with the keys it lacks
-    (tmp_path / "config.json").write_text(json.dumps({k: v for k, v in saved.items() if k not in ("catalog", "objects")}))
+    (tmp_path / "config.json").write_text(
+        json.dumps({k: v for k, v in saved.items() if k not in ("catalog", "objects")})
+    )
     with pytest.raises(ValueError, match=r"missing \['catalog', 'objects'\].*earlier version"):
         prepare_output(tmp_path, config, resume=True)
 
@@ -250,6 +267,13 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
     assert summary["meta"]["config"] == config.to_json() and summary["meta"]["execution"]["workers"] == 2
     assert summary["oracle"]["overall"]["episodes"] == 1
+    # the same grounder twice: the paired comparison finds no difference
+    [comparison] = summary["comparisons"]
+    assert comparison["overall"]["episodes"] == 1 and comparison["overall"]["sa"] == {
+        "diff": 0.0,
+        "ci": [0.0, 0.0],
+        "p": 1.0,
+    }
     table = (tmp_path / "table.md").read_text()
     assert "`oracle`" in table and "`grounding.oracle:OracleGrounder`" in table and "Table 3" in table
     for name in ("splits.png", "sa_ga_seen.png", "iou_by_count.png"):

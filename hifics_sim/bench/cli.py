@@ -12,8 +12,17 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from assets import CATEGORIES, SPLITS
-from hifics_sim.bench.plan import DEFAULT_EPISODES_PER_CELL, DEFAULT_GROUNDERS, PAPER_IMAGE_SIZE, BenchConfig
+from hifics_sim.bench.plan import (
+    DEFAULT_GROUNDERS,
+    DEFAULT_PROTOCOL,
+    GA_HALF_WIDTH_TARGET,
+    PAPER_IMAGE_SIZE,
+    PROTOCOLS,
+    SA_HALF_WIDTH_TARGET,
+    BenchConfig,
+)
 from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
+from hifics_sim.bench.summary import grounder_sections
 
 
 def _positive_int(text: str) -> int:
@@ -53,7 +62,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hifics-bench",
         description="Run the HiFi-CS referring-grasp protocol in simulation: every (level, category) cell, "
-        "the same scenes for every grounder; writes results.jsonl, summary.json, table.md and plots/ to --out.",
+        "the same scenes for every grounder; writes results.jsonl, summary.json, table.md and plots/ to --out. "
+        "'hifics-bench compare DIR_A DIR_B' compares two finished runs instead (see its --help).",
+    )
+    parser.add_argument(
+        "--protocol",
+        choices=tuple(PROTOCOLS),
+        default=DEFAULT_PROTOCOL,
+        help="preset of --views and --episodes-per-cell, which override it: "
+        + "; ".join(f"{p.name}: {p.description}" for p in PROTOCOLS.values())
+        + f" (default {DEFAULT_PROTOCOL})",
     )
     parser.add_argument(
         "--grounder",
@@ -84,8 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--episodes-per-cell",
         type=_positive_int,
-        default=DEFAULT_EPISODES_PER_CELL,
-        help=f"episodes per (level, category) cell (default {DEFAULT_EPISODES_PER_CELL})",
+        default=None,
+        help="episodes per (level, category) cell and object split (default: the protocol's)",
     )
     parser.add_argument(
         "--seed", type=_non_negative_int, default=0, help="run seed; episode seeds derive from it (default 0)"
@@ -98,7 +116,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
-    parser.add_argument("--views", type=int, choices=(1, 5), default=1, help="1 (top view) or the paper's 5 views")
+    parser.add_argument(
+        "--views",
+        type=int,
+        choices=(1, 5),
+        default=None,
+        help="1 (top view) or the paper's 5 views (default: the protocol's)",
+    )
     parser.add_argument(
         "--video",
         type=_non_negative_int,
@@ -132,8 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["compare"]:  # a subcommand without subparsers, so 'hifics-bench --out DIR' parses as it always did
+        from hifics_sim.bench.compare import main as compare_main
+
+        return compare_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
+    protocol = PROTOCOLS[args.protocol]
     try:
         grounders = resolve_grounders(args.grounders)
         if not grounders:
@@ -145,29 +175,52 @@ def main(argv: Sequence[str] | None = None) -> int:
             objects=args.objects,
             levels=args.levels,
             categories=args.categories,
-            episodes_per_cell=args.episodes_per_cell,
+            episodes_per_cell=protocol.episodes_per_cell if args.episodes_per_cell is None else args.episodes_per_cell,
             seed=args.seed,
-            views=args.views,
+            views=protocol.views if args.views is None else args.views,
+            protocol=protocol.name,
             image_size=tuple(args.image_size),
         )
         execution = Execution(workers=args.workers, backend=args.backend, timeout_s=args.timeout, video=args.video)
         summary = run_benchmark(config, args.out, execution, resume=args.resume, progress=not args.no_progress)
     except ValueError as error:  # BenchError, or a config value argparse could not check
         parser.exit(2, f"hifics-bench: error: {error}\n")
-    for name, section in summary.items():
-        if name != "meta":
-            overall = section["overall"]
-            by_type = ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
-            per_split = "  ".join(
-                f"{split} SA {part['overall']['sa']:.1f} GA {part['overall']['ga']:.1f}"
-                for split, part in section["by_split"].items()
-            )
-            print(
-                f"{name}: SA {overall['sa']:.1f}  GA {overall['ga']:.1f}  episodes {overall['episodes']}"
-                f"  errors {overall['errors']}" + (f" ({by_type})" if by_type else "") + f"  [{per_split}]"
-            )
+    for line in console_summary(summary):
+        print(line)
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
     return 0
+
+
+def console_summary(summary: dict) -> list[str]:
+    """Per grounder: Ov-SA and Ov-GA with their intervals, per split, errors, and the episodes per cell
+    that the targets ask for at the measured spread."""
+    lines = []
+    for name, section in grounder_sections(summary).items():
+        overall = section["overall"]
+        by_type = ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
+        per_split = "  ".join(
+            f"{split} SA {part['overall']['sa']:.1f} GA {part['overall']['ga']:.1f}"
+            for split, part in section["by_split"].items()
+        )
+        lines.append(
+            f"{name}: SA {_with_interval(overall, 'sa')}  GA {_with_interval(overall, 'ga')}"
+            f"  episodes {overall['episodes']}  errors {overall['errors']}"
+            + (f" ({by_type})" if by_type else "")
+            + f"  [{per_split}]"
+        )
+        needed = section["sample_size"]["episodes_per_cell"]
+        if needed["sa"] is not None:
+            lines.append(
+                f"  episodes per cell for SA +-{SA_HALF_WIDTH_TARGET:g}: {needed['sa']}, "
+                f"for GA +-{GA_HALF_WIDTH_TARGET:g}: {needed['ga']}"
+                f" (at SA std {section['sample_size']['sa_std']:.1f}, GA std {section['sample_size']['ga_std']:.1f})"
+            )
+    return lines
+
+
+def _with_interval(scores: dict, metric: str) -> str:
+    low, high = scores[f"{metric}_ci"]
+    return f"{scores[metric]:.1f} [{low:.1f}, {high:.1f}]"
 
 
 if __name__ == "__main__":

@@ -19,10 +19,42 @@ from scenes import LEVELS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
 DEFAULT_GROUNDERS: tuple[str, ...] = ("oracle", "hifics-sim")
-# 4 x 15 cells = 60 episodes per grounder: ~1-2 min per grounder on 2 cores with 2 workers at
-# 640x480, leaving room for slower learned grounders within the 10-minute budget.
-DEFAULT_EPISODES_PER_CELL = 4
 PAPER_IMAGE_SIZE = (640, 480)
+# What the paper protocol's episode count aims at: Ov-SA within +-3 points and Ov-GA within +-5 (95 %
+# intervals over all of a grounder's episodes, every object split together) for a grounder like hifics-sim.
+SA_HALF_WIDTH_TARGET = 3.0
+GA_HALF_WIDTH_TARGET = 5.0
+PAPER_EPISODES_PER_CELL = 12
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """A named preset of the settings that decide a run's size; explicit options override it."""
+
+    name: str
+    views: int
+    episodes_per_cell: int
+    description: str
+
+
+PROTOCOLS = {
+    protocol.name: protocol
+    for protocol in (
+        # 4 x 45 cells = 180 episodes per grounder: ~1.5 min for oracle + hifics-sim on 2 cores.
+        Protocol("quick", views=1, episodes_per_cell=4, description="1 view, 4 episodes per cell: a quick look"),
+        # The count comes from hifics-sim's measured per-episode spread (benchmarks/episodes_needed.py):
+        # the larger of the counts SA's +-3 and GA's +-5 targets need, over the run's 45 cells.
+        Protocol(
+            "paper",
+            views=5,
+            episodes_per_cell=PAPER_EPISODES_PER_CELL,
+            description=f"the paper's 5 views, {PAPER_EPISODES_PER_CELL} episodes per cell: Ov-SA within about "
+            f"+-{SA_HALF_WIDTH_TARGET:g} and Ov-GA within +-{GA_HALF_WIDTH_TARGET:g} points for a grounder like hifics-sim",
+        ),
+    )
+}
+DEFAULT_PROTOCOL = "quick"
+DEFAULT_EPISODES_PER_CELL = PROTOCOLS["quick"].episodes_per_cell
 
 
 @dataclass(frozen=True)
@@ -36,6 +68,7 @@ class BenchConfig:
     episodes_per_cell: int = DEFAULT_EPISODES_PER_CELL
     seed: int = 0
     views: int = 1
+    protocol: str = "quick"  # the preset the run started from; views and episodes_per_cell say what ran
     image_size: tuple[int, int] = PAPER_IMAGE_SIZE
     # The object catalog's content hash: the same seed gives other scenes on another catalog.
     catalog: str = field(default_factory=catalog_version)
@@ -61,6 +94,8 @@ class BenchConfig:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.views not in (1, 5):
             raise ValueError(f"views must be 1 or 5, got {self.views!r}")
+        if self.protocol not in PROTOCOLS:
+            raise ValueError(f"protocol must be one of {tuple(PROTOCOLS)}, got {self.protocol!r}")
         if len(self.image_size) != 2 or not all(isinstance(v, int) and 32 <= v <= 2048 for v in self.image_size):
             raise ValueError(f"image_size must be (width, height) ints in [32, 2048], got {self.image_size!r}")
 

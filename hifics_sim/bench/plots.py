@@ -1,4 +1,6 @@
-"""summary.json -> plots/*.png: SA and GA per category and level, IoU by attribute count (matplotlib, Agg)."""
+"""summary.json -> plots/*.png: SA and GA per category and level, IoU by attribute count (matplotlib, Agg).
+
+SA and GA bars carry their 95 % intervals as error bars."""
 
 from __future__ import annotations
 
@@ -19,6 +21,18 @@ from hifics_sim.bench.tables import CATEGORY_HEADINGS  # noqa: E402
 LEVEL_COLORS = {"1": "#9ecae1", "2": "#4292c6", "3": "#08519c", "Ov": "#636363"}
 
 
+def _bars(figures: list[dict[str, Any] | None], metric: str) -> tuple[list[float], np.ndarray]:
+    """Heights and asymmetric error bars (2, n) from the 95 % intervals; NaN where a figure is missing."""
+    values = [np.nan if f is None else f[metric] for f in figures]
+    bounds = np.array([(np.nan, np.nan) if f is None else f[f"{metric}_ci"] for f in figures], dtype=float)
+    heights = np.array(values, dtype=float)
+    # clipped at 0: a percentile interval's ends can miss the mean by float rounding
+    return values, np.clip(np.stack([heights - bounds[:, 0], bounds[:, 1] - heights]), 0, None)
+
+
+ERROR_BAR = {"capsize": 2, "error_kw": {"elinewidth": 0.8, "ecolor": "#252525"}}
+
+
 def plot_sa_ga(summary: dict[str, Any], path: Path, split: str | None = None) -> None:
     """One column per grounder, rows SA and GA; bars per category, one per level and overall.
 
@@ -36,12 +50,13 @@ def plot_sa_ga(summary: dict[str, Any], path: Path, split: str | None = None) ->
             for offset, group in enumerate(groups):
                 per_category = section["by_category"] if group == "Ov" else section["by_cell"].get(group, {})
                 total = section["overall"] if group == "Ov" else section["by_level"].get(group)
-                values = [per_category[c][metric] if c in per_category else np.nan for c in categories]
-                values.append(total[metric] if total else np.nan)
+                values, errors = _bars([per_category.get(c) for c in categories] + [total], metric)
                 axis.bar(
                     x + (offset - (len(groups) - 1) / 2) * width,
                     values,
                     width,
+                    yerr=errors,
+                    **ERROR_BAR,
                     color=LEVEL_COLORS[group],
                     label="all levels" if group == "Ov" else f"level {group}",
                 )
@@ -54,7 +69,8 @@ def plot_sa_ga(summary: dict[str, Any], path: Path, split: str | None = None) ->
     figure.legend(*axes[0, 0].get_legend_handles_labels(), loc="lower center", ncol=len(groups), fontsize=8)
     objects = "" if split is None else f"{split} objects, "
     figure.suptitle(
-        f"SA and GA per category and level ({objects}{config['episodes_per_cell']} episode(s) per cell)", fontsize=11
+        f"SA and GA per category and level ({objects}{config['episodes_per_cell']} episode(s) per cell, 95 % intervals)",
+        fontsize=11,
     )
     figure.tight_layout(rect=(0, 0.05, 1, 1))
     figure.savefig(path, dpi=110)
@@ -96,15 +112,17 @@ def plot_splits(summary: dict[str, Any], path: Path) -> None:
     width = 0.8 / max(1, len(sections))
     for axis, metric in zip(axes, ("sa", "ga"), strict=True):
         for offset, (name, section) in enumerate(sections.items()):
-            values = [
-                section["by_split"][split]["overall"][metric] if split in section["by_split"] else np.nan
-                for split in splits
-            ]
-            axis.bar(x + (offset - (len(sections) - 1) / 2) * width, values, width, label=name)
+            values, errors = _bars(
+                [section["by_split"][split]["overall"] if split in section["by_split"] else None for split in splits],
+                metric,
+            )
+            axis.bar(
+                x + (offset - (len(sections) - 1) / 2) * width, values, width, yerr=errors, **ERROR_BAR, label=name
+            )
         axis.set_xticks(x, splits)
         axis.set_ylim(0, 105)
         axis.grid(axis="y", alpha=0.3)
-        axis.set_title(f"Ov-{metric.upper()} per object split", fontsize=10)
+        axis.set_title(f"Ov-{metric.upper()} per object split (95 % intervals)", fontsize=10)
     axes[0].set_ylabel("percent")
     # Below the axes: inside, it would hide the tallest bars.
     handles, labels = axes[0].get_legend_handles_labels()

@@ -85,13 +85,14 @@ def resolve_grounders(names: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(names)
 
 
-def read_results(path: Path) -> list[dict[str, Any]]:
-    """The records in results.jsonl; a last line cut short by a kill is dropped (and cut from the file)."""
+def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
+    """The records in results.jsonl; a last line cut short by a kill is dropped (and, with ``repair``,
+    cut from the file, so that appending resumes on a line of its own)."""
     if not path.exists():
         return []
     data = path.read_bytes()
     complete = data[: data.rfind(b"\n") + 1]
-    if len(complete) != len(data):
+    if repair and len(complete) != len(data):
         with path.open("r+b") as handle:
             handle.truncate(len(complete))
     records = []
@@ -197,16 +198,23 @@ def run_benchmark(
 
 def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> dict[str, Any]:
     """summary.json, table.md and plots/ from results.jsonl; returns the summary."""
-    planned = {episode.key for episode in plan_episodes(config)}
-    records: dict[tuple, dict[str, Any]] = {}
-    for record in read_results(out / RESULTS_FILE):
-        if record_key(record) in planned:  # a hand-edited file may hold others, or repeats: first one wins
-            records.setdefault(record_key(record), record)
-    summary = build_summary(records.values(), config, collect_meta(config, execution))
+    records = planned_records(read_results(out / RESULTS_FILE), config)
+    summary = build_summary(records, config, collect_meta(config, execution))
     _write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     _write_atomic(out / TABLE_FILE, table_markdown(summary))
     write_plots(summary, out / "plots")
     return summary
+
+
+def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
+    """The records of the config's episodes, one each: a hand-edited file may hold others, or repeats
+    (the first one wins)."""
+    planned = {episode.key for episode in plan_episodes(config)}
+    kept: dict[tuple, dict[str, Any]] = {}
+    for record in records:
+        if record_key(record) in planned:
+            kept.setdefault(record_key(record), record)
+    return list(kept.values())
 
 
 def episode_label(record: dict[str, Any]) -> str:

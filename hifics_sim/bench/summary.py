@@ -7,6 +7,7 @@ before any sum, so the float results agree to the last bit (only ``timings`` dif
 from __future__ import annotations
 
 import importlib.metadata
+import json
 import os
 import platform
 import subprocess
@@ -19,9 +20,21 @@ import numpy as np
 
 from assets import CATEGORIES, SPLITS
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
-from hifics_sim.bench.plan import BenchConfig, record_key
+from hifics_sim.bench.plan import GA_HALF_WIDTH_TARGET, SA_HALF_WIDTH_TARGET, BenchConfig, record_key
+from hifics_sim.bench.stats import (
+    CONFIDENCE,
+    bootstrap_mean_interval,
+    bootstrap_ratio_interval,
+    episodes_for_half_width,
+    figure_seed,
+    paired_bootstrap_interval,
+    sign_flip_p_value,
+    wilson_interval,
+)
 from hifics_sim.bench.worker import TIMEOUT_ERROR, WORKER_DIED_ERROR
 
+COMPARISONS = "comparisons"  # the one top-level key of a summary besides "meta" that is not a grounder
+NOMINAL_CONDITIONS = "nominal"
 MAX_ATTRIBUTE_BIN = 4  # queries with 4 or more attributes share the paper's "A = 4" column
 
 DEFINITIONS = {
@@ -37,6 +50,18 @@ DEFINITIONS = {
     "by_split": "the same figures per object split (the target's): 'seen' scenes hold seen objects only (those "
     "training exports hold); 'novel-instance' targets are unseen variants of seen names, 'novel-class' targets "
     "have names no seen object has; novel targets stand among distractors of every split",
+    "intervals": f"every sa, ga and miou has a {CONFIDENCE:.0%} interval beside it (sa_ci, ga_ci, miou_ci, same "
+    "units): sa by the percentile bootstrap over the figure's episodes, miou by the same bootstrap resampling "
+    "episodes and pooling the IoUs of those drawn, ga by the Wilson score interval of its success rate; each "
+    "bootstrap is seeded from the figure's identity (grounder, split, group, metric), so the same records give "
+    "the same interval in any order",
+    "sample_size": "per grounder: the per-episode standard deviations of SA and GA (all its episodes) and the "
+    "episodes per cell that would bring Ov-SA and Ov-GA to the half-width targets at that spread "
+    "(normal approximation: n = (1.96 std / half-width)^2 over all cells of the run, per cell rounded up)",
+    "comparisons": "every pair of grounders (a, b) in config order, on the episodes both have (same object split, "
+    "level, category, seed and conditions; errored episodes count with their SA = GA = 0): diff = mean of "
+    f"a - b (percentage points), ci its {CONFIDENCE:.0%} paired-bootstrap interval (episodes resampled as pairs), "
+    "p the two-sided sign-flip permutation p-value of 'no difference'; overall and per object split",
     "errors": "episodes that crashed or timed out; scored SA = GA = 0, no IoU",
     "errors_by_type": "the errors by cause: the exception's class name (raised in the episode or loading its "
     f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance) or '{WORKER_DIED_ERROR}' "
@@ -65,20 +90,38 @@ def iou_samples(record: dict[str, Any]) -> list[tuple[float, int]]:
     return samples
 
 
-def scores(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """SA, GA (means, percent), mIoU (fraction; None without IoUs), episode and error counts."""
-    ious = [iou for record in records for iou, _ in iou_samples(record)]
+def scores(records: Sequence[dict[str, Any]], *identity: object) -> dict[str, Any]:
+    """SA, GA (means, percent), mIoU (fraction; None without IoUs), each with its 95 % interval, and
+    episode and error counts. ``identity`` names the figure (grounder, split, group): it seeds the bootstrap."""
+    sa = np.array([r["sa"] for r in records], dtype=float)
+    ga = np.array([r["ga"] for r in records], dtype=float)
+    if not np.isin(ga, (0.0, 100.0)).all():
+        raise ValueError(f"GA must be 0 or 100 per episode, got {sorted(set(ga.tolist()) - {0.0, 100.0})}")
+    per_episode = [[iou for iou, _ in iou_samples(record)] for record in records]
+    ious = [iou for episode in per_episode for iou in episode]
+    successes = int(np.count_nonzero(ga))
     return {
-        "sa": float(np.mean([r["sa"] for r in records])),
-        "ga": float(np.mean([r["ga"] for r in records])),
+        "sa": float(sa.mean()),
+        "sa_ci": list(bootstrap_mean_interval(sa, figure_seed(*identity, "sa"))),
+        "ga": float(ga.mean()),
+        "ga_ci": [100 * bound for bound in wilson_interval(successes, len(ga))],
         "miou": mean_iou(ious) if ious else None,
+        "miou_ci": list(
+            bootstrap_ratio_interval(
+                [sum(episode) for episode in per_episode],
+                [len(episode) for episode in per_episode],
+                figure_seed(*identity, "miou"),
+            )
+        )
+        if ious
+        else None,
         "episodes": len(records),
         "errors": sum(r["error"] is not None for r in records),
     }
 
 
-def summarize_grounder(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Every figure of one grounder's (sorted) records."""
+def summarize_grounder(records: Sequence[dict[str, Any]], *identity: object) -> dict[str, Any]:
+    """Every figure of one grounder's (sorted) records; ``identity`` (grounder, split) seeds their intervals."""
     levels = sorted({r["level"] for r in records})
     categories = [c for c in CATEGORIES if any(r["category"] == c for r in records)]
     samples = [sample for record in records for sample in iou_samples(record)]
@@ -94,13 +137,18 @@ def summarize_grounder(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     # Records written before error_type existed (a run resumed across versions) count as "unknown".
     error_types = Counter(r.get("error_type", "unknown") for r in records if r["error"] is not None)
     return {
-        "overall": scores(records),
+        "overall": scores(records, *identity, "overall"),
         "errors_by_type": dict(sorted(error_types.items())),
-        "by_level": {str(level): scores([r for r in records if r["level"] == level]) for level in levels},
-        "by_category": {c: scores([r for r in records if r["category"] == c]) for c in categories},
+        "by_level": {
+            str(level): scores([r for r in records if r["level"] == level], *identity, "by_level", level)
+            for level in levels
+        },
+        "by_category": {
+            c: scores([r for r in records if r["category"] == c], *identity, "by_category", c) for c in categories
+        },
         "by_cell": {
             str(level): {
-                c: scores(cell)
+                c: scores(cell, *identity, "by_cell", level, c)
                 for c in categories
                 if (cell := [r for r in records if r["level"] == level and r["category"] == c])
             }
@@ -114,24 +162,101 @@ def summarize_grounder(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: dict[str, Any]) -> dict[str, Any]:
-    """summary.json: ``meta`` plus one entry per grounder of the config that has records: its figures
-    over all of its episodes, and the same figures per object split under ``by_split``."""
+    """summary.json: ``meta``; one entry per grounder of the config that has records: its figures over
+    all of its episodes, the same figures per object split under ``by_split`` and the episodes per cell
+    its spread asks for (``sample_size``); and ``comparisons``, every pair of those grounders on the
+    episodes both finished."""
     ordered = sort_records(records, config)
     summary: dict[str, Any] = {"meta": {**meta, "definitions": DEFINITIONS}}
-    for grounder in config.grounders:
-        mine = [r for r in ordered if r["grounder"] == grounder]
-        if mine:
-            by_split = {split: [r for r in mine if r["split"] == split] for split in config.objects}
-            summary[grounder] = {
-                **summarize_grounder(mine),
-                "by_split": {split: summarize_grounder(part) for split, part in by_split.items() if part},
-            }
+    cells = len(config.objects) * len(config.levels) * len(config.categories)
+    mine = {grounder: [r for r in ordered if r["grounder"] == grounder] for grounder in config.grounders}
+    mine = {grounder: part for grounder, part in mine.items() if part}
+    for grounder, part in mine.items():
+        by_split = {split: [r for r in part if r["split"] == split] for split in config.objects}
+        summary[grounder] = {
+            **summarize_grounder(part, grounder),
+            "by_split": {split: summarize_grounder(rows, grounder, split) for split, rows in by_split.items() if rows},
+            "sample_size": sample_size(part, cells),
+        }
+    names = list(mine)
+    summary[COMPARISONS] = [
+        compare_records(mine[a], mine[b], a, b, config.objects) for i, a in enumerate(names) for b in names[i + 1 :]
+    ]
     return summary
+
+
+def sample_size(records: Sequence[dict[str, Any]], cells: int) -> dict[str, Any]:
+    """Per-episode standard deviations of SA and GA, and the episodes per cell (of ``cells``) that would
+    bring Ov-SA and Ov-GA to the half-width targets at that spread; None with fewer than two episodes."""
+    spreads = {
+        metric: float(np.std([r[metric] for r in records], ddof=1)) if len(records) > 1 else None
+        for metric in ("sa", "ga")
+    }
+    targets = {"sa": SA_HALF_WIDTH_TARGET, "ga": GA_HALF_WIDTH_TARGET}
+    return {
+        "sa_std": spreads["sa"],
+        "ga_std": spreads["ga"],
+        "half_width_targets": targets,
+        "cells": cells,
+        "episodes_per_cell": {
+            metric: None if std is None else -(-episodes_for_half_width(std, targets[metric]) // cells)
+            for metric, std in spreads.items()
+        },
+    }
+
+
+def conditions_label(record: dict[str, Any]) -> str:
+    """The episode's conditions as a matching key; records without the key ran the nominal conditions."""
+    conditions = record.get("conditions")
+    if conditions is None:
+        return NOMINAL_CONDITIONS
+    return conditions if isinstance(conditions, str) else json.dumps(conditions, sort_keys=True)
+
+
+def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str]:
+    """What makes two grounders' episodes the same scene: split, level, category, seed and conditions."""
+    return (record["split"], record["level"], record["category"], record["seed"], conditions_label(record))
+
+
+def compare_records(
+    records_a: Sequence[dict[str, Any]],
+    records_b: Sequence[dict[str, Any]],
+    name_a: str,
+    name_b: str,
+    splits: Sequence[str],
+) -> dict[str, Any]:
+    """A minus B in SA and GA on the episodes both have, overall and per object split (those with pairs)."""
+    by_key = {pair_key(r): r for r in records_b}
+    pairs = [(a, by_key[key]) for a in records_a if (key := pair_key(a)) in by_key]
+    by_split = {split: [pair for pair in pairs if pair[0]["split"] == split] for split in splits}
+    return {
+        "a": name_a,
+        "b": name_b,
+        "overall": paired_figures(pairs, name_a, name_b, "overall"),
+        "by_split": {split: paired_figures(part, name_a, name_b, split) for split, part in by_split.items() if part},
+    }
+
+
+def paired_figures(pairs: Sequence[tuple[dict[str, Any], dict[str, Any]]], *identity: object) -> dict[str, Any]:
+    """Per metric: the mean difference A - B, its paired-bootstrap 95 % interval and the sign-flip p-value."""
+    figures: dict[str, Any] = {"episodes": len(pairs)}
+    for metric in ("sa", "ga"):
+        diffs = np.array([a[metric] - b[metric] for a, b in pairs], dtype=float)
+        figures[metric] = (
+            {
+                "diff": float(diffs.mean()),
+                "ci": list(paired_bootstrap_interval(diffs, figure_seed(*identity, metric))),
+                "p": sign_flip_p_value(diffs, figure_seed(*identity, metric, "p")),
+            }
+            if len(diffs)
+            else None
+        )
+    return figures
 
 
 def grounder_sections(summary: dict[str, Any], split: str | None = None) -> dict[str, dict[str, Any]]:
     """The per-grounder part of a summary, in order; with ``split``, each grounder's figures on that object split."""
-    sections = {name: section for name, section in summary.items() if name != "meta"}
+    sections = {name: section for name, section in summary.items() if name not in ("meta", COMPARISONS)}
     if split is None:
         return sections
     return {name: section["by_split"][split] for name, section in sections.items() if split in section["by_split"]}

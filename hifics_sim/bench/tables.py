@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from assets import CATEGORIES
-from hifics_sim.bench.summary import MAX_ATTRIBUTE_BIN, grounder_sections
+from hifics_sim.bench.summary import COMPARISONS, MAX_ATTRIBUTE_BIN, grounder_sections
 
 CATEGORY_HEADINGS = {
     "fruit": "Fruit",
@@ -19,6 +19,14 @@ MISSING = "–"
 
 def _percent(value: float | None, digits: int = 1) -> str:
     return MISSING if value is None else f"{value:.{digits}f}"
+
+
+def _with_half_width(scores: dict[str, Any] | None, metric: str, scale: float = 1.0) -> str:
+    """'mean ± half-width' of a figure (percent); the half-width is half the interval's length."""
+    if scores is None or scores[metric] is None:
+        return MISSING
+    low, high = scores[f"{metric}_ci"]
+    return f"{scale * scores[metric]:.1f} ± {scale * (high - low) / 2:.1f}"
 
 
 def _row(cells: list[str]) -> str:
@@ -47,14 +55,19 @@ def table5(summary: dict[str, Any], split: str | None = None) -> str:
             cells = [f"`{name}`", level_label]
             for category in categories:
                 cell = per_category.get(category)
-                cells += [_percent(cell and cell["sa"]), _percent(cell and cell["ga"])]
-            cells += [_percent(row_total and row_total["sa"]), _percent(row_total and row_total["ga"])]
+                if level_label == "Ov":
+                    cells += [_with_half_width(cell, "sa"), _with_half_width(cell, "ga")]
+                else:
+                    cells += [_percent(cell and cell["sa"]), _percent(cell and cell["ga"])]
+            cells += [_with_half_width(row_total, "sa"), _with_half_width(row_total, "ga")]
             lines.append(_row(cells))
     caption = (
         f"**Table 5 layout{_split_label(split)}.** SA / GA in percent, {config['episodes_per_cell']} episode(s) "
         "per (level, category) "
-        f"cell, {config['views']} view(s), seed {config['seed']}. A cell is the mean over its episodes; **Ov** "
-        "(row and columns) is the mean over all episodes it spans, not a mean of cell means."
+        f"cell, {config['views']} view(s), seed {config['seed']}. A cell is the mean over its episodes (plain, to keep "
+        "the table readable: summary.json has its interval too); **Ov** (row and columns) is the mean over all "
+        "episodes it spans, not a mean of cell means, ± half the width of its 95 % interval (SA: bootstrap over "
+        "episodes; GA: Wilson)."
     )
     return "\n".join([caption, "", *lines])
 
@@ -98,23 +111,58 @@ def split_table(summary: dict[str, Any]) -> str:
         cells = [f"`{name}`"]
         for split in splits:
             part = section["by_split"].get(split, {}).get("overall")
-            miou = part and part["miou"]
-            cells += [_percent(part and part["sa"]), _percent(part and part["ga"]), _percent(miou and 100 * miou)]
+            cells += [_with_half_width(part, "sa"), _with_half_width(part, "ga"), _with_half_width(part, "miou", 100)]
         lines.append(_row(cells))
     caption = (
         "**Object splits.** Ov-SA, Ov-GA and mIoU in percent per object split of the target: `seen` scenes hold "
         "only objects training data holds; `novel-instance` targets are unseen variants of seen names, "
-        "`novel-class` targets have names no seen object has (both among distractors of every split)."
+        "`novel-class` targets have names no seen object has (both among distractors of every split). "
+        "± is half the width of the 95 % interval (SA and mIoU: bootstrap over episodes; GA: Wilson score)."
     )
     return "\n".join([caption, "", *lines, *_error_notes(grounder_sections(summary))])
 
 
+def comparison_table(comparisons: list[dict[str, Any]]) -> str:
+    """Rows (A, B, scope): the paired differences A - B in SA and GA with their intervals and p-values."""
+    header = ["A", "B", "Objects", "Pairs", "ΔSA", "ΔSA 95 % CI", "p (SA)", "ΔGA", "ΔGA 95 % CI", "p (GA)"]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for comparison in comparisons:
+        scopes = [("all", comparison["overall"]), *comparison["by_split"].items()]
+        for scope, figures in scopes:
+            cells = [f"`{comparison['a']}`", f"`{comparison['b']}`", scope, str(figures["episodes"])]
+            for metric in ("sa", "ga"):
+                paired = figures[metric]
+                cells += (
+                    [MISSING] * 3
+                    if paired is None
+                    else [
+                        f"{paired['diff']:+.1f}",
+                        f"[{paired['ci'][0]:+.1f}, {paired['ci'][1]:+.1f}]",
+                        _p(paired["p"]),
+                    ]
+                )
+            lines.append(_row(cells))
+    caption = (
+        "**Paired comparisons.** A − B in percentage points on the episodes both have (the same scenes), all "
+        "object splits together and per split; the interval is a paired bootstrap over episodes, p the two-sided "
+        "sign-flip permutation test of no difference."
+    )
+    return "\n".join([caption, "", *lines])
+
+
 def table_markdown(summary: dict[str, Any]) -> str:
-    """table.md: the split summary, then the paper's Table 5 and Table 3 layouts per object split."""
+    """table.md: the split summary, the paired comparisons (two or more grounders), then the paper's
+    Table 5 and Table 3 layouts per object split."""
     parts = ["# hifics-bench results", split_table(summary)]
+    if summary[COMPARISONS]:
+        parts.append(comparison_table(summary[COMPARISONS]))
     for split in summary["meta"]["config"]["objects"]:
         parts += [f"## Objects: {split}", table5(summary, split), table3(summary, split)]
     return "\n\n".join(parts) + "\n"
+
+
+def _p(value: float) -> str:
+    return "< 0.001" if value < 0.001 else f"{value:.3f}"
 
 
 def _split_label(split: str | None) -> str:
