@@ -82,6 +82,44 @@ def cmd_fetch_pack(args: argparse.Namespace) -> None:
         print(f"  {asset.variant}: {asset.name} ({asset.category}, {asset.split})")
 
 
+def conditions_figure_columns() -> list[dict[str, str]]:
+    """The figure's columns: nominal, then every non-default value of every condition once
+    (``camera_jitter``: ``uncalibrated`` only, whose image is ``calibrated``'s)."""
+    from hifics_sim.conditions import CONDITION_VALUES, NOMINAL
+
+    columns = [{}]
+    for name, values in CONDITION_VALUES.items():
+        columns += [{name: v} for v in values if v not in (getattr(NOMINAL, name), "calibrated")]
+    return columns
+
+
+def cmd_conditions(args: argparse.Namespace) -> None:
+    import cv2
+    import numpy as np
+
+    from hifics_sim.conditions import Conditions
+    from hifics_sim.env import HiFiCSGraspEnv
+    from hifics_sim.figures import label, save_png
+
+    env = HiFiCSGraspEnv(level=args.level, image_size=(320, 240))
+    tiles = []
+    for column in conditions_figure_columns():
+        obs, _ = env.reset(seed=args.seed, options={"conditions": column})
+        # One fixed depth range for every column, so that noise and holes (black) compare.
+        near, far = 0.25, 0.55
+        scaled = np.clip((far - obs["depth"]) / (far - near), 0.0, 1.0)
+        depth = cv2.cvtColor(cv2.applyColorMap((255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS), cv2.COLOR_BGR2RGB)
+        depth[obs["depth"] == 0] = 0
+        text = Conditions.from_mapping(column).label
+        tiles.append(np.concatenate([label(obs["rgb"], text, scale=0.45), label(depth, "depth", scale=0.45)]))
+    env.close()
+    rows = [tiles[i : i + args.columns] for i in range(0, len(tiles), args.columns)]
+    rows[-1] += [np.zeros_like(tiles[0])] * (args.columns - len(rows[-1]))
+    image = np.concatenate([np.concatenate(row, axis=1) for row in rows])
+    save_png(args.out, image)
+    print(f"wrote {args.out} ({image.shape[1]}x{image.shape[0]}, {len(tiles)} conditions)")
+
+
 def _add_render(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("render", help="render the wrist view and the overview of a scene side by side")
     parser.add_argument("--out", required=True, help="output PNG path")
@@ -105,6 +143,17 @@ def _add_scene(sub: argparse._SubParsersAction) -> None:
     )
     add_object_pack_option(parser)
     parser.set_defaults(func=cmd_scene)
+
+
+def _add_conditions(sub: argparse._SubParsersAction) -> None:
+    parser = sub.add_parser(
+        "conditions", help="the same scene under every robustness condition: wrist RGB over depth, one column each"
+    )
+    parser.add_argument("--out", required=True, help="output PNG path")
+    parser.add_argument("--level", type=_level, default=2, help="scene level 1-3 (default 2)")
+    parser.add_argument("--seed", type=int, default=3, help="scene seed (default 3)")
+    parser.add_argument("--columns", type=_positive_int, default=6, help="conditions per row (default 6)")
+    parser.set_defaults(func=cmd_conditions)
 
 
 def _add_assets(sub: argparse._SubParsersAction) -> None:
@@ -183,6 +232,7 @@ BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_scene,
     _add_assets,
     _add_fetch_pack,
+    _add_conditions,
 )
 
 

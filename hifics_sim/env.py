@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -13,6 +14,7 @@ import numpy as np
 from assets import CATEGORIES, SPLITS
 from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
+from hifics_sim.conditions import Conditions, draw_conditions
 from hifics_sim.rendering import CameraFrame, CameraRenderer
 from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig
 from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
@@ -67,7 +69,12 @@ class HiFiCSGraspEnv(gym.Env):
     by physics), the query templates and noun synonyms. The object split ``objects`` decides where
     the target comes from: ``"seen"`` scenes hold seen objects only, as training data does;
     ``"novel-instance"`` and ``"novel-class"`` scenes have a target of that split among distractors
-    of every split (``reset(options={"objects": ...})`` overrides it for one episode).
+    of every split (``reset(options={"objects": ...})`` overrides it for one episode). The
+    robustness ``conditions`` (``hifics_sim.conditions``: lighting, table background, depth and
+    colour sensor noise, camera mount error, clutter; all at version 1's rendering by default)
+    draw their parameters per seed; ``reset(options={"conditions": {name: value}})`` changes the
+    named ones for one episode. Apart from ``clutter``, conditions leave the scene (objects,
+    layout, target, queries) of a seed as it is and change only what the camera reports.
 
     **Success conditions.** Grounding: IoU(mask, target mask) >= ``iou_threshold``. SA = 100 - 25 x
     (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
@@ -94,7 +101,9 @@ class HiFiCSGraspEnv(gym.Env):
 
     ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
     ``queries`` (text, count, attributes), ``level``, ``seed``, ``target_category``,
-    ``target_name``, ``target_variant``, ``target_split``, ``failure``, ``timings`` and ``target_mask``: the
+    ``target_name``, ``target_variant``, ``target_split``, ``failure``, ``timings``, ``conditions`` (name ->
+    value), ``condition_draw`` (the parameters drawn for this seed; with ``camera_jitter="uncalibrated"``
+    the true camera pose is ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the
     target's ground-truth mask — PRIVILEGED information for the oracle grounder and for scoring
     scripts; an agent that claims to ground from the image must not read it.
     """
@@ -109,6 +118,8 @@ class HiFiCSGraspEnv(gym.Env):
         iou_threshold: float = 0.5,
         render_mode: str | None = None,
         objects: str = "seen",
+        conditions: Mapping[str, str] | Conditions | None = None,
+        shadows: bool = False,
     ) -> None:
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
@@ -126,6 +137,7 @@ class HiFiCSGraspEnv(gym.Env):
             raise ValueError(f"iou_threshold must be in (0, 1], got {iou_threshold!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.conditions = Conditions.from_mapping(conditions)
         self.level = int(level)
         self.objects = objects
         self.views = int(views)
@@ -136,6 +148,8 @@ class HiFiCSGraspEnv(gym.Env):
         self.action_space = action_space(self.width, self.height, self.views)
 
         self.world = TabletopWorld(SceneConfig(camera=CameraConfig(width=self.width, height=self.height)))
+        # Shadows cost ~10x per frame on a software renderer: off unless asked for.
+        self.world.renderer.shadows = bool(shadows)
         self.executor = GraspExecutor(self.world.model, self.world.data, kinematic_model=self.world.robot_model)
         self._view_arm_q: dict[str, np.ndarray] | None = None
         self._overview: CameraRenderer | None = None
@@ -150,9 +164,11 @@ class HiFiCSGraspEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"level", "target_category", "objects"}
+        unknown = set(options) - {"level", "target_category", "objects", "conditions"}
         if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category', 'objects'")
+            raise ValueError(
+                f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category', 'objects', 'conditions'"
+            )
         level = options.get("level", self.level)
         if level not in LEVELS:
             raise ValueError(f"options['level'] must be one of {LEVELS}, got {level!r}")
@@ -162,10 +178,16 @@ class HiFiCSGraspEnv(gym.Env):
         objects = options.get("objects", self.objects)
         if objects not in SPLITS:
             raise ValueError(f"options['objects'] must be one of {SPLITS}, got {objects!r}")
+        conditions = self.conditions.updated(options.get("conditions"))
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
 
         start = time.perf_counter()
-        self.scene = sample_scene(level, scene_seed, target_category=category, objects=objects, world=self.world)
+        self.world.apply_conditions(None)  # scenes are sampled through the nominal camera
+        self.scene = sample_scene(
+            level, scene_seed, target_category=category, objects=objects, world=self.world, clutter=conditions.clutter
+        )
+        draw = draw_conditions(conditions, scene_seed)
+        self.world.apply_conditions(draw)
         self._frames = self._render_views()
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
         ladder = self.scene.ladder or []
@@ -182,6 +204,8 @@ class HiFiCSGraspEnv(gym.Env):
             "failure": None,
             "grasp_query_round": None,
             "timings": Timings(reset_s=time.perf_counter() - start),
+            "conditions": conditions.as_dict(),
+            "condition_draw": draw,
         }
         self._terminated = False
         return self._observation(), self._info()
@@ -245,19 +269,19 @@ class HiFiCSGraspEnv(gym.Env):
 
     def _render_views(self) -> list[CameraFrame]:
         world = self.world
-        frames = [world.render_wrist()]
+        frames = [world.render_observation(0)]
         if self.views == 1:
             return frames
         if self._view_arm_q is None:
             self._view_arm_q = oblique_arm_configurations(world.model, world.data.qpos.copy())
         saved = world.data.qpos.copy()
         arm_adr = [world.model.jnt_qposadr[world.model.joint(name).id] for name in ARM_JOINTS]
-        for name in VIEW_NAMES[1:]:
+        for view, name in enumerate(VIEW_NAMES[1:], start=1):
             # Rendering needs only kinematics: teleport the arm, render, restore the state.
             world.data.qpos[arm_adr] = self._view_arm_q[name]
             mujoco.mj_kinematics(world.model, world.data)
             mujoco.mj_camlight(world.model, world.data)
-            frames.append(world.render_wrist())
+            frames.append(world.render_observation(view))
         world.data.qpos[:] = saved
         mujoco.mj_forward(world.model, world.data)
         return frames
@@ -304,6 +328,8 @@ class HiFiCSGraspEnv(gym.Env):
             "failure": episode["failure"],
             "grasp_detail": episode.get("grasp_detail", ""),
             "timings": replace(episode["timings"]),
+            "conditions": dict(episode["conditions"]),
+            "condition_draw": episode["condition_draw"].as_dict(),
             "target_mask": self._target_masks[0].copy() if self.views == 1 else self._target_masks.copy(),
         }
 

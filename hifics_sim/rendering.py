@@ -110,13 +110,21 @@ class CameraRenderer:
                 f"On Debian/Ubuntu install the EGL stack: `apt-get install {EGL_PACKAGES}`, or set MUJOCO_GL=osmesa."
             ) from error
         flags = self._renderer.scene.flags
-        flags[mujoco.mjtRndFlag.mjRND_SHADOW] = quality == "high"
+        self.shadows = quality == "high"
         flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = quality == "high"
         self._option = mujoco.MjvOption()
         # Visual geoms live in groups 0-2; collision hulls (group 3) and sites stay hidden.
         self._option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
         self._option.sitegroup[:] = [0, 0, 0, 0, 0, 0]
         self.set_geom_objects(geom_object_index(model))
+
+    @property
+    def shadows(self) -> bool:
+        return bool(self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW])
+
+    @shadows.setter
+    def shadows(self, on: bool) -> None:
+        self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(on)
 
     def set_geom_objects(self, geom_object: np.ndarray) -> None:
         """Per geom, the scene-object index that segmentation reports (-1: not an object)."""
@@ -178,3 +186,99 @@ class CameraRenderer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+# -- sensor models (the ``depth_noise`` and ``rgb_noise`` conditions, hifics_sim.conditions) ----------
+
+# Intel RealSense D455 (datasheet, rev. 2022): stereo baseline 95 mm; depth RMS error < 2 % at 4 m;
+# depth unit (z16 stream) 1 mm. Stereo depth error grows with the square of the distance,
+# sigma(z) = z^2 * subpixel / (f * baseline); the datasheet's bound at 4 m fixes the factor:
+# sigma(z) = 0.02 * 4 m * (z / 4 m)^2 = 0.005 m^-1 * z^2, i.e. 1.25 mm at 0.5 m (worst case in
+# spec; a typical unit does better). Assumed rather than measured: holes where the 4-neighbour
+# depth jumps by more than D455_EDGE_JUMP_M (stereo matching fails on windows spanning an edge),
+# with probability D455_EDGE_DROP; surfaces seen at more than ~75 degrees from their normal
+# dropping out in full by 85 degrees; dark surfaces (low reflectance: image luminance divided by
+# the lighting gain) below D455_DARK_LUMINANCE dropping out in proportion. The D455's min-Z
+# (~0.4 m at 848x480) is not modelled: the paper's wrist camera worked at this range.
+D455_BASELINE_M = 0.095
+D455_SIGMA_PER_M2 = 0.02 * 4.0 / 4.0**2
+D455_DEPTH_UNIT_M = 0.001
+D455_EDGE_JUMP_M = 0.01
+D455_EDGE_DROP = 0.5
+D455_GRAZING_COS = (0.26, 0.087)  # cos 75 deg: returns start to drop; cos 85 deg: none left
+# The projector's IR pattern returns from most dark plastics: only near-black pixels thin out.
+D455_DARK_LUMINANCE = 0.05  # reflectance (0-1) below which returns thin out, none at 0
+_LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
+
+
+def d455_depth(
+    depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray, rng: np.random.Generator
+) -> np.ndarray:
+    """A RealSense-D455-like depth image from perfect planar depth (constants above).
+
+    ``reflectance`` (H, W) in [0, 1]: how much light a pixel's surface returns. Returns float32
+    metres, 0 = no return: axial Gaussian noise sigma(z) = D455_SIGMA_PER_M2 * z^2, the stereo
+    occlusion shadow (background just left of a nearer object is not seen by the right imager,
+    95 mm to the right: pixel u at disparity d = f B / z lands at u - d in the right image and is
+    hidden when a pixel to its right lands further left), holes at depth edges and on grazing or
+    dark surfaces, then 1 mm quantisation.
+    """
+    depth = depth.astype(np.float32, copy=False)
+    valid = depth > 0
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    height, width = depth.shape
+    noisy = depth + D455_SIGMA_PER_M2 * depth * depth * rng.standard_normal(depth.shape, dtype=np.float32)
+
+    disparity = np.divide(np.float32(fx * D455_BASELINE_M), depth, out=np.zeros_like(depth), where=valid)
+    right_column = np.arange(width, dtype=np.float32) - disparity
+    nearest_left_of_right = np.minimum.accumulate(right_column[:, ::-1], axis=1)[:, ::-1]
+    occluded = np.zeros_like(valid)
+    occluded[:, :-1] = nearest_left_of_right[:, 1:] < right_column[:, :-1] - 0.5
+
+    jump = np.zeros_like(depth)
+    dx, dy = np.abs(np.diff(depth, axis=1)), np.abs(np.diff(depth, axis=0))
+    jump[:, :-1] = dx
+    np.maximum(jump[:, 1:], dx, out=jump[:, 1:])
+    np.maximum(jump[:-1], dy, out=jump[:-1])
+    np.maximum(jump[1:], dy, out=jump[1:])
+    drop = np.where(jump > D455_EDGE_JUMP_M, np.float32(D455_EDGE_DROP), np.float32(0.0))
+
+    # Incidence: with planar depth z(u, v) the back-projected surface's normal is
+    # (-fx z_u, -fy z_v, z + (u - cx) z_u + (v - cy) z_v) up to scale, the viewing ray is
+    # ((u - cx) / fx, (v - cy) / fy, 1), and their dot product is z.
+    dz_dv, dz_du = np.gradient(depth)
+    u = (np.arange(width, dtype=np.float32) - np.float32(cx))[None]
+    v = (np.arange(height, dtype=np.float32) - np.float32(cy))[:, None]
+    normal_x, normal_y = np.float32(fx) * dz_du, np.float32(fy) * dz_dv
+    normal_z = depth + u * dz_du + v * dz_dv
+    ray_x, ray_y = u / np.float32(fx), v / np.float32(fy)
+    norms = np.sqrt((normal_x * normal_x + normal_y * normal_y + normal_z * normal_z) * (1 + ray_x * ray_x + ray_y * ray_y))
+    cosine = np.divide(depth, norms, out=np.ones_like(depth), where=norms > 0)
+    start, end = D455_GRAZING_COS
+    np.maximum(drop, np.clip((start - cosine) / (start - end), 0.0, 1.0), out=drop)
+    np.maximum(drop, np.clip(1.0 - reflectance / D455_DARK_LUMINANCE, 0.0, 1.0), out=drop)
+
+    keep = valid & ~occluded & (rng.random(depth.shape, dtype=np.float32) >= drop)
+    quantised = np.round(noisy / np.float32(D455_DEPTH_UNIT_M)) * np.float32(D455_DEPTH_UNIT_M)
+    return np.where(keep, quantised, np.float32(0.0))
+
+
+def luminance(rgb: np.ndarray) -> np.ndarray:
+    """(H, W) Rec. 709 luminance in [0, 1] of an RGB uint8 image."""
+    return (rgb.astype(np.float32) @ _LUMA) / np.float32(255.0)
+
+
+def sensor_rgb(
+    rgb: np.ndarray,
+    exposure: float,
+    white_balance: tuple[float, float, float],
+    shot: float,
+    read_sigma: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """A colour sensor's image of the rendered ``rgb``: exposure and white-balance gains, shot
+    noise (variance ``shot`` x signal, in 8-bit steps) and read noise, then 8-bit rounding."""
+    signal = rgb.astype(np.float32) * (np.float32(exposure) * np.asarray(white_balance, dtype=np.float32))
+    sigma = np.sqrt(np.float32(shot) * signal + np.float32(read_sigma**2))
+    noisy = signal + sigma * rng.standard_normal(signal.shape, dtype=np.float32)
+    return np.clip(np.round(noisy), 0, 255).astype(np.uint8)

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from assets import ObjectAsset, add_object_body, panda_dir
+from hifics_sim.conditions import TABLE_MATERIALS
 
 TABLE_TOP_Z = 0.0
 # Object workspace on the table (metres, world frame): 0.60 m wide x 0.45 m deep, inside the
@@ -52,6 +53,70 @@ GRIPPER_KV = 60.0
 GRIPPER_FORCE = 140.0
 # Finger pads: rubber-like friction and torsional friction, so a pinch resists twisting.
 PAD_FRICTION = (1.5, 0.02, 0.0002)
+
+TABLE_GEOM = "table"
+WORKSPACE_MAT_GEOM = "workspace_mat"
+# Table-top textures (the ``background`` condition): 256 px tiles repeated 3 times per metre give
+# ~1.3 mm texels, about the wrist image's pixel size on the table.
+TABLE_TEXTURE_SIZE = 256
+TABLE_TEXTURE_REPEAT = 3.0
+
+
+def table_material_name(background: str) -> str:
+    return f"table_{background}"
+
+
+def _periodic_noise(rng: np.random.Generator, size: int, features: float) -> np.ndarray:
+    """Smooth noise that tiles seamlessly (low-pass filtered white noise), zero mean, unit std;
+    ``features``: about how many blobs across the tile."""
+    frequency = np.fft.fftfreq(size) * size
+    radius = np.hypot(*np.meshgrid(frequency, frequency))
+    field = np.fft.ifft2(np.fft.fft2(rng.standard_normal((size, size))) * np.exp(-((radius / features) ** 2))).real
+    return (field - field.mean()) / field.std()
+
+
+def table_texture(background: str, size: int = TABLE_TEXTURE_SIZE) -> np.ndarray:
+    """The (size, size, 3) uint8 tile of one ``TABLE_MATERIALS`` table top; deterministic and
+    periodic, so the repeated tile shows no seams. Grain, veins and stripes use whole numbers of
+    periods per tile for the same reason."""
+    if background not in TABLE_MATERIALS:
+        raise ValueError(f"background must be one of {TABLE_MATERIALS}, got {background!r}")
+    rng = np.random.default_rng(TABLE_MATERIALS.index(background))
+    y, x = np.mgrid[0:size, 0:size] / size
+    fine = _periodic_noise(rng, size, size / 4)
+    if background in ("light-wood", "dark-wood"):
+        base = (0.80, 0.63, 0.45) if background == "light-wood" else (0.34, 0.21, 0.13)
+        grain = np.sin(2 * np.pi * (14 * y + 0.35 * _periodic_noise(rng, size, 3)))
+        shade = 0.88 + 0.1 * grain + 0.03 * fine
+    elif background == "white-laminate":
+        base, shade = (0.90, 0.90, 0.87), 1.0 + 0.015 * fine
+    elif background == "grey-cloth":
+        weave = np.where((np.arange(size)[:, None] + np.arange(size)[None]) % 4 < 2, 1.0, -1.0)
+        base, shade = (0.47, 0.48, 0.50), 1.0 + 0.06 * weave + 0.05 * fine
+    elif background == "marble":
+        veins = np.abs(np.sin(2 * np.pi * (2 * x + 3 * y) + 2.5 * _periodic_noise(rng, size, 4)))
+        base, shade = (0.92, 0.91, 0.89), 1.0 - 0.35 * (1 - veins) ** 8 + 0.02 * fine
+    elif background == "cardboard":
+        flutes = np.cos(2 * np.pi * 48 * x)
+        base, shade = (0.67, 0.51, 0.34), 0.95 + 0.04 * flutes + 0.05 * fine
+    else:  # green-mat: a cutting mat with a 2.7 cm grid (every 32 texels)
+        lines = (np.arange(size) % 32 == 0)[:, None] | (np.arange(size) % 32 == 0)[None]
+        base, shade = (0.13, 0.36, 0.25), np.where(lines, 1.8, 1.0) + 0.03 * fine
+    return np.clip(255 * shade[..., None] * np.array(base), 0, 255).astype(np.uint8)
+
+
+def _add_table_materials(spec: mujoco.MjSpec) -> None:
+    for background in TABLE_MATERIALS:
+        name = table_material_name(background)
+        texture = spec.add_texture(
+            name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, width=TABLE_TEXTURE_SIZE, height=TABLE_TEXTURE_SIZE,
+            nchannel=3,
+        )
+        texture.data = table_texture(background).tobytes()
+        spec.add_material(
+            name=name, textures=["", name], texrepeat=[TABLE_TEXTURE_REPEAT] * 2, texuniform=True,
+            specular=0.3 if background in ("white-laminate", "marble") else 0.05, shininess=0.3,
+        )
 
 
 @dataclass(frozen=True)
@@ -161,14 +226,15 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     )
     table_half = (0.65, 0.65, 0.025)
     table_center = (0.40, 0.0, TABLE_TOP_Z - table_half[2])
+    _add_table_materials(spec)
     world.add_geom(
-        name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(table_half), pos=list(table_center),
+        name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(table_half), pos=list(table_center),
         material="table_mat", friction=[0.8, 0.005, 0.0001],
     )
     # A mat marking the object workspace (visual only): gives people and models a visual reference.
     spec.add_material(name="mat_mat", rgba=[0.64, 0.56, 0.46, 1.0], specular=0.0, shininess=0.0)
     world.add_geom(
-        name="workspace_mat", type=mujoco.mjtGeom.mjGEOM_BOX,
+        name=WORKSPACE_MAT_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[0.5 * (WORKSPACE_X[1] - WORKSPACE_X[0]) + 0.03, 0.5 * (WORKSPACE_Y[1] - WORKSPACE_Y[0]) + 0.03, 0.0005],
         pos=[WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], TABLE_TOP_Z + 0.0005],
         material="mat_mat", contype=0, conaffinity=0,

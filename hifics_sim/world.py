@@ -11,17 +11,21 @@ A scene moves its objects by qpos and restores their contacts and visual group.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
 
 from assets import ObjectAsset, catalog
 from assets.catalog import VISUAL_GROUP
-from hifics_sim.rendering import CameraFrame, CameraRenderer
+from hifics_sim.conditions import ConditionDraw, LightingDraw, kelvin_rgb
+from hifics_sim.rendering import CameraFrame, CameraRenderer, d455_depth, luminance, sensor_rgb
 from hifics_sim.robot import (
     ARM_JOINTS,
+    TABLE_GEOM,
     TABLE_TOP_Z,
+    WORKSPACE_CENTER,
+    WORKSPACE_MAT_GEOM,
     WORKSPACE_X,
     WORKSPACE_Y,
     WRIST_CAMERA,
@@ -29,6 +33,7 @@ from hifics_sim.robot import (
     SceneConfig,
     build_scene_spec,
     object_body_name,
+    table_material_name,
 )
 
 PARK_Z = TABLE_TOP_Z - 2.0
@@ -41,6 +46,10 @@ MAX_SETTLE_SHIFT = 0.02
 MAX_TILT_DEG = 20.0
 VISIBILITY_IMAGE = (160, 120)  # width, height of the occlusion check renders
 PARKED_GROUP = 5  # geom group of parked objects' visual geoms: renderers show groups 0-2 only
+LIGHT_FIELDS = ("light_pos", "light_dir", "light_diffuse", "light_specular")
+HEADLIGHT_FIELDS = ("ambient", "diffuse", "specular")
+# MuJoCo -> OpenCV camera axes, as a 4x4 transform (its own inverse).
+_MJ_TO_CV = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -90,6 +99,17 @@ class TabletopWorld:
         self._visibility_renderer: CameraRenderer | None = None
         self._framing_renderer: CameraRenderer | None = None
         self._park_all()
+        # The built model's look, which ``apply_conditions`` starts from every time.
+        self._key_light, self._fill_light = model.light("key").id, model.light("fill").id
+        self._nominal_lights = {name: getattr(model, name).copy() for name in LIGHT_FIELDS}
+        self._nominal_headlight = {name: getattr(model.vis.headlight, name).copy() for name in HEADLIGHT_FIELDS}
+        self._key_target = np.array([*WORKSPACE_CENTER, TABLE_TOP_Z])
+        self._key_distance = float(np.linalg.norm(self._nominal_lights["light_pos"][self._key_light] - self._key_target))
+        self._table_geom, self._mat_geom = model.geom(TABLE_GEOM).id, model.geom(WORKSPACE_MAT_GEOM).id
+        self._nominal_table = (int(model.geom_matid[self._table_geom]), int(model.geom_group[self._mat_geom]))
+        self._wrist_camera = model.camera(WRIST_CAMERA).id
+        self._nominal_mount = (model.cam_pos[self._wrist_camera].copy(), model.cam_quat[self._wrist_camera].copy())
+        self.condition_draw: ConditionDraw | None = None
 
     # -- layout -------------------------------------------------------------------------------
 
@@ -201,6 +221,86 @@ class TabletopWorld:
             stable=stable,
             settle_time=elapsed,
         )
+
+    # -- conditions ---------------------------------------------------------------------------
+
+    def apply_conditions(self, draw: ConditionDraw | None) -> None:
+        """Set the lights, the table top and the wrist camera mount of ``draw``, from the built
+        model's own (``None``: exactly those, version 1's rendering); ``render_observation`` then
+        applies its sensor models. Scene sampling needs the nominal camera: apply ``None`` before
+        ``scenes.sample_scene`` and the draw after it."""
+        model = self.model
+        for name, value in self._nominal_lights.items():
+            getattr(model, name)[:] = value
+        for name, value in self._nominal_headlight.items():
+            getattr(model.vis.headlight, name)[:] = value
+        model.geom_matid[self._table_geom], model.geom_group[self._mat_geom] = self._nominal_table
+        model.cam_pos[self._wrist_camera], model.cam_quat[self._wrist_camera] = self._nominal_mount
+        self.condition_draw = draw
+        if draw is not None:
+            if draw.lighting is not None:
+                self._set_lighting(draw.lighting)
+            if draw.background is not None:
+                model.geom_matid[self._table_geom] = model.material(table_material_name(draw.background)).id
+                # The workspace mat would cover most of the table top: hide it.
+                model.geom_group[self._mat_geom] = PARKED_GROUP
+            if draw.camera_offset is not None:
+                self._move_wrist_camera(np.array(draw.camera_offset))
+        # Lights and cameras are placed by kinematics; physics state stays as it is.
+        mujoco.mj_kinematics(model, self.data)
+        mujoco.mj_camlight(model, self.data)
+
+    def _set_lighting(self, lighting: LightingDraw) -> None:
+        model, lights = self.model, self._nominal_lights
+        tint = kelvin_rgb(lighting.kelvin)
+        for light, gain in ((self._key_light, lighting.gain), (self._fill_light, lighting.gain * lighting.fill_ratio)):
+            model.light_diffuse[light] = lights["light_diffuse"][light] * gain * tint
+            model.light_specular[light] = lights["light_specular"][light] * gain * tint
+        # The key light keeps its distance from the workspace centre and shines at it from the new direction.
+        direction = np.array(lighting.key_direction)
+        model.light_dir[self._key_light] = direction
+        model.light_pos[self._key_light] = self._key_target - self._key_distance * direction
+        # The head light stands for the room's ambient light: it dims and brightens with the rest.
+        for name, value in self._nominal_headlight.items():
+            getattr(model.vis.headlight, name)[:] = value * lighting.gain
+
+    def _move_wrist_camera(self, offset: np.ndarray) -> None:
+        """Move the wrist camera on the hand so its world pose becomes nominal pose @ ``offset``
+        (OpenCV axes): in MuJoCo's camera axes the mount gains ``F offset F``."""
+        position, quaternion = self._nominal_mount
+        mount = np.eye(4)
+        rotation = np.zeros(9)
+        mujoco.mju_quat2Mat(rotation, quaternion)
+        mount[:3, :3], mount[:3, 3] = rotation.reshape(3, 3), position
+        moved = mount @ _MJ_TO_CV @ offset @ _MJ_TO_CV
+        moved_quaternion = np.zeros(4)
+        mujoco.mju_mat2Quat(moved_quaternion, moved[:3, :3].flatten())
+        self.model.cam_pos[self._wrist_camera] = moved[:3, 3]
+        self.model.cam_quat[self._wrist_camera] = moved_quaternion
+
+    def render_observation(self, view: int = 0) -> CameraFrame:
+        """The wrist camera's observation under the applied conditions (``apply_conditions``).
+
+        The images pass through the draw's sensor models (each view with its own noise stream);
+        with ``camera_jitter="uncalibrated"`` the frame reports the nominal camera pose while the
+        image comes from the moved camera. Segmentation is the rendered image's, noise-free.
+        """
+        frame = self.render_wrist()
+        draw = self.condition_draw
+        if draw is None:
+            return frame
+        rgb, depth, pose = frame.rgb, frame.depth, frame.camera_pose
+        if draw.conditions.depth_noise == "d455":
+            reflectance = luminance(rgb) / np.float32(draw.light_gain)
+            depth = d455_depth(depth, frame.intrinsics, reflectance, draw.sensor_rng("depth_noise", view))
+        if draw.rgb is not None:
+            rgb = sensor_rgb(
+                rgb, draw.rgb.exposure, draw.rgb.white_balance, draw.rgb.shot, draw.rgb.read_sigma,
+                draw.sensor_rng("rgb_noise", view),
+            )  # fmt: skip
+        if draw.conditions.camera_jitter == "uncalibrated":
+            pose = pose @ np.linalg.inv(np.array(draw.camera_offset))
+        return replace(frame, rgb=rgb, depth=depth, camera_pose=pose)
 
     # -- sensing ------------------------------------------------------------------------------
 

@@ -18,6 +18,28 @@ EDGE_MARGIN_M = 0.01
 
 
 @dataclass(frozen=True)
+class ClutterLayout:
+    """How tightly a scene packs its objects (the ``clutter`` condition).
+
+    ``area``: the fraction of the workspace's width and depth used, centred on the workspace;
+    ``gaps``: the minimum gaps between footprints tried in order, widest first (metres).
+    """
+
+    area: float
+    gaps: tuple[float, ...]
+
+
+CLUTTER_LAYOUTS = {
+    # Wide gaps first; a crowded level 3 falls back to the default gaps rather than failing.
+    "sparse": ClutterLayout(area=1.0, gaps=(0.10, 0.08, 0.06, *GAPS_M)),
+    "default": ClutterLayout(area=1.0, gaps=GAPS_M),
+    # Footprints may touch, packed into the middle of the table: tall objects lean over their
+    # neighbours in perspective and occlude them in part (the visibility limits still hold).
+    "dense": ClutterLayout(area=0.7, gaps=(0.0,)),
+}
+
+
+@dataclass(frozen=True)
 class Footprint:
     """An object's rectangle on the table: centre (x, y), yaw about +z, half extents."""
 
@@ -124,14 +146,15 @@ def sample_layout(
     rng: np.random.Generator,
     x_range: tuple[float, float],
     y_range: tuple[float, float],
+    gaps: Sequence[float] = GAPS_M,
 ) -> list[Footprint]:
-    """Random yaw and position for every object, footprints disjoint by the widest gap that fits.
+    """Random yaw and position for every object, footprints disjoint by the widest of ``gaps`` that fits.
 
     Larger objects are placed first (they are the hard ones to fit); the result keeps the input
     order. Raises ``LayoutError`` when even the narrowest gap fails.
     """
     order = sorted(range(len(objects)), key=lambda i: -objects[i].size_cm[0] * objects[i].size_cm[1])
-    for gap in GAPS_M:
+    for gap in gaps:
         placed: dict[int, Footprint] = {}
         placed_corners = np.zeros((len(objects), 4, 2))
         placed_axes = np.zeros((len(objects), 2, 2))

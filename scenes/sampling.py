@@ -10,7 +10,7 @@ import numpy as np
 from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset
 from scenes.attributes import assign_attributes
 from scenes.ladder import AmbiguousTargetError, query_ladder
-from scenes.placement import LayoutError, sample_layout, yaw_quaternion
+from scenes.placement import CLUTTER_LAYOUTS, LayoutError, sample_layout, yaw_quaternion
 from scenes.scene import Scene, SceneObject
 from scenes.selection import choose_instances
 
@@ -47,7 +47,7 @@ class SceneSamplingError(RuntimeError):
     """No valid scene was found for a seed within ``MAX_ATTEMPTS`` draws."""
 
 
-def _check_args(level: object, seed: object, target_category: object, objects: object) -> None:
+def _check_args(level: object, seed: object, target_category: object, objects: object, clutter: object) -> None:
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or int(level) not in LEVELS:
         raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or int(seed) < 0:
@@ -56,6 +56,19 @@ def _check_args(level: object, seed: object, target_category: object, objects: o
         raise ValueError(f"target_category must be one of {CATEGORIES} or None, got {target_category!r}")
     if objects not in SPLITS:
         raise ValueError(f"objects must be one of {SPLITS}, got {objects!r}")
+    if clutter not in CLUTTER_LAYOUTS:
+        raise ValueError(f"clutter must be one of {tuple(CLUTTER_LAYOUTS)}, got {clutter!r}")
+
+
+def _clutter_area(
+    workspace: tuple[tuple[float, float], tuple[float, float]], area: float
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The central ``area`` fraction (per side) of the workspace rectangle.
+
+    Written as a margin so that ``area=1`` returns the workspace's own floats (version 1's layouts).
+    """
+    margins = [0.5 * (1.0 - area) * (high - low) for low, high in workspace]
+    return tuple((low + margin, high - margin) for (low, high), margin in zip(workspace, margins, strict=True))
 
 
 def sample_scene(
@@ -65,6 +78,7 @@ def sample_scene(
     objects: str = "seen",
     *,
     world: SceneWorld,
+    clutter: str = "default",
 ) -> Scene:
     """A settled level-``level`` scene for ``seed``: ``level`` instances of each category.
 
@@ -74,20 +88,23 @@ def sample_scene(
     objects) gives the same scene in the same ``world`` (``hifics_sim.world.TabletopWorld``, or
     anything with its ``SceneWorld`` methods: scenes itself has no simulator). Layouts that do
     not settle, leave the target less than half visible from ``observe`` or cut by the image
-border (less than ``MIN_TARGET_IN_FRAME`` of it in the frame), or admit no unique
-    referring query are redrawn from the same seeded stream. On return ``world`` holds the
-    settled scene.
+    border (less than ``MIN_TARGET_IN_FRAME`` of it in the frame), or admit no unique
+    referring query are redrawn from the same seeded stream. ``clutter`` (``CLUTTER_LAYOUTS``)
+    sets the placement area and the gaps between objects; every clutter draws from the same
+    stream, so the same seed picks the same objects first and packs them differently. On return
+    ``world`` holds the settled scene.
     """
-    _check_args(level, seed, target_category, objects)
+    _check_args(level, seed, target_category, objects, clutter)
     category_code = -1 if target_category is None else CATEGORIES.index(target_category)
     # Seen scenes keep version 1's stream; each novel split gets a stream of its own.
     split_code = [] if objects == "seen" else [SPLITS.index(objects)]
     rng = np.random.default_rng([int(seed), int(level), category_code + 1, *split_code])
-    x_range, y_range = world.workspace
+    layout_spec = CLUTTER_LAYOUTS[clutter]
+    x_range, y_range = _clutter_area(world.workspace, layout_spec.area)
     for _ in range(MAX_ATTEMPTS):
         instances, target = choose_instances(world.assets, int(level), rng, target_category, objects)
         try:
-            footprints = sample_layout(instances, rng, x_range, y_range)
+            footprints = sample_layout(instances, rng, x_range, y_range, layout_spec.gaps)
         except LayoutError:
             continue
         xy = np.array([[f.x, f.y] for f in footprints])
