@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ import mujoco
 import numpy as np
 
 from assets import CATEGORIES, SPLITS
+from assets.packs import scene_objects
 from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
 from hifics_sim.conditions import Conditions, draw_conditions
@@ -75,6 +77,8 @@ class HiFiCSGraspEnv(gym.Env):
     draw their parameters per seed; ``reset(options={"conditions": {name: value}})`` changes the
     named ones for one episode. Apart from ``clutter``, conditions leave the scene (objects,
     layout, target, queries) of a seed as it is and change only what the camera reports.
+    ``object_packs`` (asset-pack folders, ``assets.packs``; None: ``$HIFICS_OBJECT_PACKS``) add
+    their objects to those scenes are drawn from, each in its own split.
 
     **Success conditions.** Grounding: IoU(mask, target mask) >= ``iou_threshold``. SA = 100 - 25 x
     (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
@@ -120,6 +124,7 @@ class HiFiCSGraspEnv(gym.Env):
         objects: str = "seen",
         conditions: Mapping[str, str] | Conditions | None = None,
         shadows: bool = False,
+        object_packs: Sequence[str | Path] | None = None,
     ) -> None:
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
@@ -147,7 +152,11 @@ class HiFiCSGraspEnv(gym.Env):
         self.observation_space = observation_space(self.width, self.height, self.views)
         self.action_space = action_space(self.width, self.height, self.views)
 
-        self.world = TabletopWorld(SceneConfig(camera=CameraConfig(width=self.width, height=self.height)))
+        # Asset packs (None: $HIFICS_OBJECT_PACKS) join the catalog; their objects are parked like the rest.
+        assets, self.object_packs = scene_objects(object_packs)
+        self.world = TabletopWorld(
+            SceneConfig(camera=CameraConfig(width=self.width, height=self.height)), object_assets=assets
+        )
         # Shadows cost ~10x per frame on a software renderer: off unless asked for.
         self.world.renderer.shadows = bool(shadows)
         self.executor = GraspExecutor(self.world.model, self.world.data, kinematic_model=self.world.robot_model)

@@ -128,3 +128,28 @@ def test_pack_level_errors(tmp_path: Path, cache: Path) -> None:
     (folder / "pack.json").write_text(json.dumps({"name": "x y", "license": "MIT", "attribution": "a", "objects": []}))
     with pytest.raises(PackError, match="field 'name' must be letters"):
         load_pack(folder)
+
+
+def test_an_env_with_a_pack_grasps_one_of_its_objects(tmp_path: Path, cache: Path) -> None:
+    from grounding import load_grounder
+    from hifics_sim.agent import RGSAgent
+    from hifics_sim.env import HiFiCSGraspEnv
+
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "split": "seen", "name": "toy brick", "nouns": ["toy brick"]}])
+    env = HiFiCSGraspEnv(level=1, image_size=(160, 120), object_packs=[folder])
+    try:
+        assert [pack.name for pack in env.object_packs] == ["prims"]
+        # Seen hardware at level 1: the brick is one of 11 candidates; find a seed whose target it is.
+        for seed in range(60):
+            obs, info = env.reset(seed=seed, options={"target_category": "hardware"})
+            if info["target_variant"] == "prims_brick":
+                break
+        else:
+            pytest.fail("no level-1 hardware scene of 60 had the pack's brick as its target")
+        assert "toy brick" in obs["query"] or "hardware" in obs["query"] or "device" in obs["query"]
+        agent, done = RGSAgent(load_grounder("oracle")), False
+        while not done:
+            obs, _, done, _, info = env.step(agent.act(obs, info))
+        assert info["ga"] == 100.0, info["failure"]
+    finally:
+        env.close()
