@@ -5,6 +5,7 @@ antipodal planner -> mink IK executor) — over levels 1-3 x the five categories
 per category and level, the failure reasons and the median time per grasp attempt.
 
     python benchmarks/grasp_oracle.py --per-cell 7 --out grasp_oracle.json [--picture docs/grasp.png]
+    python benchmarks/grasp_oracle.py --conditions depth_noise=d455   # the same scenes, noisy depth
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from tqdm import tqdm
 from assets import CATEGORIES
 from grounding import load_grounder
 from hifics_sim.agent import RGSAgent
+from hifics_sim.conditions import Conditions, parse_assignments
 from hifics_sim.env import HiFiCSGraspEnv
 
 
@@ -43,13 +45,13 @@ def run_episode(env: HiFiCSGraspEnv, agent: RGSAgent, level: int, category: str,
     }
 
 
-def picture(path: Path, level: int, category: str, seed: int) -> None:
+def picture(path: Path, level: int, category: str, seed: int, conditions: Conditions) -> None:
     """The chosen grasp drawn over the wrist view, then a strip of the execution (overview camera)."""
     from grasping import draw_grasp
     from hifics_sim.figures import hstack_images, label, save_png
     from hifics_sim.rendering import CameraRenderer
 
-    env = HiFiCSGraspEnv(level=level)
+    env = HiFiCSGraspEnv(level=level, conditions=conditions)
     agent = RGSAgent(load_grounder("oracle"))
     obs, info = env.reset(seed=seed, options={"level": level, "target_category": category})
     obs, _, _, _, info = env.step(agent.act(obs, info))
@@ -95,9 +97,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="base seed (default 0)")
     parser.add_argument("--out", type=Path, default=None, help="write every episode and the summary as JSON")
     parser.add_argument("--picture", type=Path, default=None, help="also save a grasp picture + execution strip")
+    parser.add_argument(
+        "--conditions", nargs="*", default=[], metavar="NAME=VALUE",
+        help="robustness conditions (hifics_sim.conditions), e.g. depth_noise=d455; default: nominal",
+    )  # fmt: skip
     args = parser.parse_args()
+    try:
+        conditions = Conditions.from_mapping(parse_assignments(args.conditions))
+    except ValueError as error:
+        parser.error(str(error))
 
-    env = HiFiCSGraspEnv(level=1)
+    env = HiFiCSGraspEnv(level=1, conditions=conditions)
     agent = RGSAgent(load_grounder("oracle"))
     jobs = [(lvl, cat, 10_000 * args.seed + 100 * lvl + 10 * c + k)
             for lvl in (1, 2, 3) for c, cat in enumerate(CATEGORIES) for k in range(args.per_cell)]
@@ -114,6 +124,7 @@ def main() -> None:
         return 100.0 * np.mean([r["ga"] == 100.0 for r in rows]) if rows else float("nan")
 
     summary = {
+        "conditions": conditions.as_dict(),
         "episodes": len(results),
         "ga_overall": ga_of(results),
         "ga_by_category": {c: ga_of([r for r in results if r["category"] == c]) for c in CATEGORIES},
@@ -122,7 +133,7 @@ def main() -> None:
         "median_grasp_s": statistics.median(r["grasp_s"] for r in results),
         "wall_s": time.perf_counter() - start,
     }
-    print(f"episodes: {summary['episodes']}   GA overall: {summary['ga_overall']:.1f}")
+    print(f"conditions: {conditions.label}   episodes: {summary['episodes']}   GA overall: {summary['ga_overall']:.1f}")
     print("GA by category: " + ", ".join(f"{c} {v:.1f}" for c, v in summary["ga_by_category"].items()))
     print("GA by level:    " + ", ".join(f"L{lv} {v:.1f}" for lv, v in summary["ga_by_level"].items()))
     print(f"failures: {summary['failures']}")
@@ -133,10 +144,10 @@ def main() -> None:
         executed = ("missed", "slipped", "collision")
         failed = sorted((r for r in results if r["failure"]), key=lambda r: r["failure"] not in executed)
         example = results[0]
-        picture(args.picture, example["level"], example["category"], example["seed"])
+        picture(args.picture, example["level"], example["category"], example["seed"], conditions)
         if failed:
             f = failed[0]
-            picture(args.picture.with_name(args.picture.stem + "_failure.png"), f["level"], f["category"], f["seed"])
+            picture(args.picture.with_name(args.picture.stem + "_failure.png"), f["level"], f["category"], f["seed"], conditions)
 
 
 if __name__ == "__main__":

@@ -82,36 +82,25 @@ def cmd_fetch_pack(args: argparse.Namespace) -> None:
         print(f"  {asset.variant}: {asset.name} ({asset.category}, {asset.split})")
 
 
-def conditions_figure_columns() -> list[dict[str, str]]:
-    """The figure's columns: nominal, then every non-default value of every condition once
-    (``camera_jitter``: ``uncalibrated`` only, whose image is ``calibrated``'s)."""
-    from hifics_sim.conditions import CONDITION_VALUES, NOMINAL
-
-    columns = [{}]
-    for name, values in CONDITION_VALUES.items():
-        columns += [{name: v} for v in values if v not in (getattr(NOMINAL, name), "calibrated")]
-    return columns
-
-
 def cmd_conditions(args: argparse.Namespace) -> None:
     import cv2
     import numpy as np
 
-    from hifics_sim.conditions import Conditions
+    from hifics_sim.conditions import single_changes
     from hifics_sim.env import HiFiCSGraspEnv
     from hifics_sim.figures import label, save_png
 
     env = HiFiCSGraspEnv(level=args.level, image_size=(320, 240))
     tiles = []
-    for column in conditions_figure_columns():
-        obs, _ = env.reset(seed=args.seed, options={"conditions": column})
+    # calibrated camera jitter renders what uncalibrated does (only the reported pose differs)
+    for conditions in (c for c in single_changes() if c.camera_jitter != "calibrated"):
+        obs, _ = env.reset(seed=args.seed, options={"conditions": conditions})
         # One fixed depth range for every column, so that noise and holes (black) compare.
         near, far = 0.25, 0.55
         scaled = np.clip((far - obs["depth"]) / (far - near), 0.0, 1.0)
         depth = cv2.cvtColor(cv2.applyColorMap((255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS), cv2.COLOR_BGR2RGB)
         depth[obs["depth"] == 0] = 0
-        text = Conditions.from_mapping(column).label
-        tiles.append(np.concatenate([label(obs["rgb"], text, scale=0.45), label(depth, "depth", scale=0.45)]))
+        tiles.append(np.concatenate([label(obs["rgb"], conditions.label, scale=0.45), label(depth, "depth", scale=0.45)]))
     env.close()
     rows = [tiles[i : i + args.columns] for i in range(0, len(tiles), args.columns)]
     rows[-1] += [np.zeros_like(tiles[0])] * (args.columns - len(rows[-1]))

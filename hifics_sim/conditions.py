@@ -145,6 +145,14 @@ class Conditions:
 NOMINAL = Conditions()
 
 
+def single_changes() -> list[Conditions]:
+    """Nominal, then every non-default value of every condition alone (figures, timing tables)."""
+    changes = [NOMINAL]
+    for name, values in CONDITION_VALUES.items():
+        changes += [replace(NOMINAL, **{name: value}) for value in values if value != getattr(NOMINAL, name)]
+    return changes
+
+
 def parse_assignments(items: Iterable[str]) -> dict[str, str]:
     """``["lighting=dark", "depth_noise=d455"]`` -> a validated ``{name: value}`` (command lines)."""
     mapping = {}
