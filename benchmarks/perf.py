@@ -12,7 +12,11 @@ Figures (medians over repeated runs in one process):
 - ``overhead_ratio``: the median over episodes of episode time / its raw replay time, each pair
   measured back to back (a shared machine's speed drifts; pairing keeps the drift out of the
   ratio), with ``overhead_ratio_range`` (min, max); ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
-  ``peak_rss_mb``.
+  ``peak_rss_mb``;
+- ``conditions``: per robustness condition (``hifics_sim.conditions.single_changes``: nominal, then
+  each non-default value alone) the median level-2 ``reset_s`` and ``render_s`` (one wrist
+  observation, ``TabletopWorld.render_observation``: render plus sensor models), and their ratios
+  to nominal; conditions and seeds interleaved, so machine drift hits every condition alike.
 The counts come from wrapping ``mujoco.mj_step`` and ``CameraRenderer.render`` with counters
 during a second run of each measured episode (same seed, so the same work); ``episode_s`` times
 the first run, without counters.
@@ -44,6 +48,7 @@ import numpy as np
 from grounding import available_grounders, load_grounder
 from hifics_sim import rendering
 from hifics_sim.agent import RGSAgent
+from hifics_sim.conditions import single_changes
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
 from hifics_sim.robot import top_down_quaternion
 
@@ -149,11 +154,67 @@ def raw_replay(model: mujoco.MjModel, counter: WorkCounter) -> float:
     return elapsed
 
 
+def condition_timings(env: HiFiCSGraspEnv, episodes: int) -> dict[str, dict[str, float]]:
+    """Median reset and observation-render seconds per condition, and their ratios to nominal."""
+    changes = single_changes()
+    resets: dict[str, list[float]] = {c.label: [] for c in changes}
+    renders: dict[str, list[float]] = {c.label: [] for c in changes}
+    for k in range(episodes):
+        for conditions in changes:
+            start = time.perf_counter()
+            env.reset(seed=2000 + k, options={"level": 2, "conditions": conditions})
+            resets[conditions.label].append(time.perf_counter() - start)
+            for _ in range(3):
+                start = time.perf_counter()
+                env.world.render_observation()
+                renders[conditions.label].append(time.perf_counter() - start)
+    nominal = changes[0].label
+    reset_0, render_0 = statistics.median(resets[nominal]), statistics.median(renders[nominal])
+    return {
+        label: {
+            "reset_s": statistics.median(resets[label]),
+            "render_s": statistics.median(renders[label]),
+            "reset_ratio": statistics.median(resets[label]) / reset_0,
+            "render_ratio": statistics.median(renders[label]) / render_0,
+        }
+        for label in resets
+    }
+
+
+def print_figures(figures: dict) -> None:
+    for key, value in figures.items():
+        if key == "conditions":
+            print(f"{'condition':<30} {'reset_s':>8} {'ratio':>6} {'render_s':>9} {'ratio':>6}")
+            for label, row in value.items():
+                print(
+                    f"{label:<30} {row['reset_s']:8.3f} {row['reset_ratio']:6.2f} "
+                    f"{row['render_s']:9.4f} {row['render_ratio']:6.2f}"
+                )
+            continue
+        if isinstance(value, dict):
+            value = ", ".join(f"{k}: {v:.3f}" if isinstance(v, float) else f"{k}: {v}" for k, v in value.items())
+        elif isinstance(value, float):
+            value = f"{value:.3f}"
+        print(f"{key:<22} {value}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=10, help="repeats per figure (default 10)")
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    parser.add_argument(
+        "--conditions-only", action="store_true", help="measure only the per-condition reset/render table"
+    )
     args = parser.parse_args()
+    if args.conditions_only:
+        env = HiFiCSGraspEnv(level=1)
+        env.reset(seed=0)  # warm caches outside the measurements
+        figures = {"conditions": condition_timings(env, args.episodes)}
+        env.close()
+        print_figures(figures)
+        if args.out:
+            args.out.write_text(json.dumps(figures, indent=1))
+        return
 
     env = HiFiCSGraspEnv(level=1)
     agent = RGSAgent(load_grounder("oracle"))
@@ -206,6 +267,7 @@ def main() -> None:
             times.append(time.perf_counter() - start)
         predict_ms[name] = 1000 * statistics.median(times)
     env.step({"mask": info["target_mask"].astype(np.uint8), "grasp": NO_GRASP.copy()})
+    conditions = condition_timings(env, args.episodes)
     env.close()
 
     figures = {
@@ -222,13 +284,9 @@ def main() -> None:
         "predict_ms": predict_ms,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "blas_threads": os.environ["OPENBLAS_NUM_THREADS"],
+        "conditions": conditions,
     }
-    for key, value in figures.items():
-        if isinstance(value, dict):
-            value = ", ".join(f"{k}: {v:.3f}" if isinstance(v, float) else f"{k}: {v}" for k, v in value.items())
-        elif isinstance(value, float):
-            value = f"{value:.3f}"
-        print(f"{key:<22} {value}")
+    print_figures(figures)
     if args.out:
         args.out.write_text(json.dumps(figures, indent=1))
 

@@ -225,42 +225,60 @@ def d455_depth(
     """
     depth = depth.astype(np.float32, copy=False)
     valid = depth > 0
-    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    fx, fy = np.float32(intrinsics[0, 0]), np.float32(intrinsics[1, 1])
     height, width = depth.shape
-    noisy = depth + D455_SIGMA_PER_M2 * depth * depth * rng.standard_normal(depth.shape, dtype=np.float32)
+    # In-place float32 arithmetic throughout: the model must cost little next to the render itself.
+    noisy = rng.standard_normal(depth.shape, dtype=np.float32)
+    noisy *= depth
+    noisy *= depth
+    noisy *= np.float32(D455_SIGMA_PER_M2)
+    noisy += depth
 
-    disparity = np.divide(np.float32(fx * D455_BASELINE_M), depth, out=np.zeros_like(depth), where=valid)
+    disparity = np.divide(fx * np.float32(D455_BASELINE_M), depth, out=np.zeros_like(depth), where=valid)
     right_column = np.arange(width, dtype=np.float32) - disparity
     nearest_left_of_right = np.minimum.accumulate(right_column[:, ::-1], axis=1)[:, ::-1]
     occluded = np.zeros_like(valid)
     occluded[:, :-1] = nearest_left_of_right[:, 1:] < right_column[:, :-1] - 0.5
 
-    jump = np.zeros_like(depth)
-    dx, dy = np.abs(np.diff(depth, axis=1)), np.abs(np.diff(depth, axis=0))
-    jump[:, :-1] = dx
-    np.maximum(jump[:, 1:], dx, out=jump[:, 1:])
-    np.maximum(jump[:-1], dy, out=jump[:-1])
-    np.maximum(jump[1:], dy, out=jump[1:])
+    # Forward differences (the last row and column repeat the one before): the depth slopes for
+    # the incidence below, their magnitudes for the edges.
+    dz_du, dz_dv = np.empty_like(depth), np.empty_like(depth)
+    np.subtract(depth[:, 1:], depth[:, :-1], out=dz_du[:, :-1])
+    np.subtract(depth[1:], depth[:-1], out=dz_dv[:-1])
+    dz_du[:, -1], dz_dv[-1] = dz_du[:, -2], dz_dv[-2]
+    jump = np.abs(dz_du)
+    np.maximum(jump[:, 1:], jump[:, :-1], out=jump[:, 1:])  # both pixels of a jump
+    vertical = np.abs(dz_dv)
+    np.maximum(vertical[1:], vertical[:-1], out=vertical[1:])
+    np.maximum(jump, vertical, out=jump)
     drop = np.where(jump > D455_EDGE_JUMP_M, np.float32(D455_EDGE_DROP), np.float32(0.0))
 
     # Incidence: with planar depth z(u, v) the back-projected surface's normal is
     # (-fx z_u, -fy z_v, z + (u - cx) z_u + (v - cy) z_v) up to scale, the viewing ray is
     # ((u - cx) / fx, (v - cy) / fy, 1), and their dot product is z.
-    dz_dv, dz_du = np.gradient(depth)
-    u = (np.arange(width, dtype=np.float32) - np.float32(cx))[None]
-    v = (np.arange(height, dtype=np.float32) - np.float32(cy))[:, None]
-    normal_x, normal_y = np.float32(fx) * dz_du, np.float32(fy) * dz_dv
-    normal_z = depth + u * dz_du + v * dz_dv
-    ray_x, ray_y = u / np.float32(fx), v / np.float32(fy)
-    norms = np.sqrt((normal_x * normal_x + normal_y * normal_y + normal_z * normal_z) * (1 + ray_x * ray_x + ray_y * ray_y))
-    cosine = np.divide(depth, norms, out=np.ones_like(depth), where=norms > 0)
+    u = (np.arange(width, dtype=np.float32) - np.float32(intrinsics[0, 2]))[None]
+    v = (np.arange(height, dtype=np.float32) - np.float32(intrinsics[1, 2]))[:, None]
+    normal_z = u * dz_du
+    normal_z += v * dz_dv
+    normal_z += depth
+    dz_du *= fx
+    dz_dv *= fy
+    squared = normal_z * normal_z
+    squared += dz_du * dz_du
+    squared += dz_dv * dz_dv
+    squared *= (1 + (u / fx) ** 2) + (v / fy) ** 2  # |ray|^2
+    np.sqrt(squared, out=squared)
+    cosine = np.divide(depth, squared, out=np.ones_like(depth), where=squared > 0)
     start, end = D455_GRAZING_COS
     np.maximum(drop, np.clip((start - cosine) / (start - end), 0.0, 1.0), out=drop)
     np.maximum(drop, np.clip(1.0 - reflectance / D455_DARK_LUMINANCE, 0.0, 1.0), out=drop)
 
     keep = valid & ~occluded & (rng.random(depth.shape, dtype=np.float32) >= drop)
-    quantised = np.round(noisy / np.float32(D455_DEPTH_UNIT_M)) * np.float32(D455_DEPTH_UNIT_M)
-    return np.where(keep, quantised, np.float32(0.0))
+    noisy *= np.float32(1.0 / D455_DEPTH_UNIT_M)
+    np.rint(noisy, out=noisy)
+    noisy *= np.float32(D455_DEPTH_UNIT_M)
+    noisy[~keep] = 0.0
+    return noisy
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
@@ -277,8 +295,16 @@ def sensor_rgb(
     rng: np.random.Generator,
 ) -> np.ndarray:
     """A colour sensor's image of the rendered ``rgb``: exposure and white-balance gains, shot
-    noise (variance ``shot`` x signal, in 8-bit steps) and read noise, then 8-bit rounding."""
-    signal = rgb.astype(np.float32) * (np.float32(exposure) * np.asarray(white_balance, dtype=np.float32))
-    sigma = np.sqrt(np.float32(shot) * signal + np.float32(read_sigma**2))
-    noisy = signal + sigma * rng.standard_normal(signal.shape, dtype=np.float32)
-    return np.clip(np.round(noisy), 0, 255).astype(np.uint8)
+    noise (variance ``shot`` x signal, in 8-bit steps) and read noise, then 8-bit rounding.
+
+    One noise field serves the three channels: demosaicing mixes neighbouring photosites, so a
+    real sensor's channel noise is strongly correlated, and one field costs a third of three.
+    """
+    signal = rgb * (np.float32(exposure) * np.asarray(white_balance, dtype=np.float32))
+    sigma = signal * np.float32(shot)
+    sigma += np.float32(read_sigma**2)
+    np.sqrt(sigma, out=sigma)
+    sigma *= rng.standard_normal(rgb.shape[:2], dtype=np.float32)[..., None]
+    signal += sigma
+    np.rint(signal, out=signal)
+    return np.clip(signal, 0, 255, out=signal).astype(np.uint8)
