@@ -10,8 +10,9 @@ from test_bench import record
 
 from assets import CATEGORIES, SPLITS
 from hifics_sim.bench import BenchConfig, build_summary
-from hifics_sim.bench.cli import main
+from hifics_sim.bench.cli import build_parser, config_from_args, main
 from hifics_sim.bench.compare import compare_runs
+from hifics_sim.bench.plan import PROTOCOLS
 from hifics_sim.bench.runner import BenchError, prepare_output
 from hifics_sim.bench.stats import (
     bootstrap_mean_interval,
@@ -163,17 +164,36 @@ def folder_state(folder):
     return {path.relative_to(folder): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()}
 
 
-def test_compare_two_real_runs_and_the_protocol_preset(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "options, expected",
+    [
+        ([], ("quick", 1, 4)),
+        (["--protocol", "paper"], ("paper", 5, PROTOCOLS["paper"].episodes_per_cell)),
+        (["--protocol", "paper", "--views", "1", "--episodes-per-cell", "2"], ("paper", 1, 2)),  # explicit wins
+        (["--protocol", "quick", "--views", "5"], ("quick", 5, 4)),
+    ],
+)
+def test_protocol_presets_and_their_overrides(options, expected):
+    config = config_from_args(build_parser().parse_args(options), ("oracle",))
+    assert (config.protocol, config.views, config.episodes_per_cell) == expected
+    assert PROTOCOLS["paper"].episodes_per_cell > PROTOCOLS["quick"].episodes_per_cell
+
+
+def test_compare_two_real_runs(tmp_path, capsys):
+    # 1 view: on this machine a worker's first 5-view reset takes about 100 s
     a, b = tmp_path / "a", tmp_path / "b"
-    # the paper preset (5 views) with its episode count overridden, recorded as the paper protocol
-    paper = ["--protocol", "paper", "--episodes-per-cell", "2", *TINY]
-    assert main(["--grounder", "oracle", *paper, "--out", str(a)]) == 0
+    quick = ["--episodes-per-cell", "2", *TINY]
+    assert main(["--grounder", "oracle", *quick, "--out", str(a)]) == 0
     printed = capsys.readouterr().out
     assert "oracle: SA 100.0 [100.0, 100.0]" in printed and "episodes per cell for SA +-3: 1, for GA +-5:" in printed
-    saved = json.loads((a / "config.json").read_text())
-    assert (saved["protocol"], saved["views"], saved["episodes_per_cell"]) == ("paper", 5, 2)
-    assert main(["--grounder", "oracle", "grounding.oracle:OracleGrounder", *paper, "--out", str(b)]) == 0
+    assert json.loads((a / "config.json").read_text())["protocol"] == "quick"
+    two = ["--grounder", "oracle", "grounding.oracle:OracleGrounder"]
+    assert main([*two, *quick, "--protocol", "paper", "--views", "1", "--out", str(b)]) == 0
     capsys.readouterr()
+    with pytest.raises(BenchError, match=r"protocol: 'quick' -> 'paper'"):
+        compare_runs(a, b)  # the preset is part of the config, even with its settings overridden
+    saved = json.loads((b / "config.json").read_text())
+    (b / "config.json").write_text(json.dumps({**saved, "protocol": "quick"}))
 
     with (a / "results.jsonl").open("a") as results:
         results.write('{"cut short by a kil')  # compare reads, never repairs

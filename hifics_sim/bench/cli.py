@@ -163,24 +163,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return compare_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
-    protocol = PROTOCOLS[args.protocol]
     try:
         grounders = resolve_grounders(args.grounders)
         if not grounders:
             raise BenchError(
                 f"none of the default grounders ({', '.join(DEFAULT_GROUNDERS)}) loads; name one with --grounder"
             )
-        config = BenchConfig(
-            grounders=grounders,
-            objects=args.objects,
-            levels=args.levels,
-            categories=args.categories,
-            episodes_per_cell=protocol.episodes_per_cell if args.episodes_per_cell is None else args.episodes_per_cell,
-            seed=args.seed,
-            views=protocol.views if args.views is None else args.views,
-            protocol=protocol.name,
-            image_size=tuple(args.image_size),
-        )
+        config = config_from_args(args, grounders)
         execution = Execution(workers=args.workers, backend=args.backend, timeout_s=args.timeout, video=args.video)
         summary = run_benchmark(config, args.out, execution, resume=args.resume, progress=not args.no_progress)
     except ValueError as error:  # BenchError, or a config value argparse could not check
@@ -189,6 +178,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(line)
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
     return 0
+
+
+def config_from_args(args: argparse.Namespace, grounders: tuple[str, ...]) -> BenchConfig:
+    """The run's config: the protocol's views and episodes per cell unless given explicitly."""
+    protocol = PROTOCOLS[args.protocol]
+    return BenchConfig(
+        grounders=grounders,
+        objects=args.objects,
+        levels=args.levels,
+        categories=args.categories,
+        episodes_per_cell=protocol.episodes_per_cell if args.episodes_per_cell is None else args.episodes_per_cell,
+        seed=args.seed,
+        views=protocol.views if args.views is None else args.views,
+        protocol=protocol.name,
+        image_size=tuple(args.image_size),
+    )
 
 
 def console_summary(summary: dict) -> list[str]:
