@@ -174,11 +174,10 @@ def test_summary_and_tables_from_known_records():
 
     rows = split_table(summary).splitlines()
     header = "| Method | seen Ov-SA | seen Ov-GA | seen mIoU | novel-instance Ov-SA | novel-instance Ov-GA | "
-    assert header + "novel-instance mIoU | novel-class Ov-SA | novel-class Ov-GA | novel-class mIoU |" in rows
-    assert (
-        "| `oracle` | 43.8 ± 43.8 | 25.0 ± 32.7 | 47.9 ± 34.4 | – | – | – | 50.0 ± 0.0 | 100.0 ± 39.7 | 55.0 ± 0.0 |"
-        in rows
-    )
+    header += "novel-instance mIoU | novel-class Ov-SA | novel-class Ov-GA | novel-class mIoU | all Ov-SA | all Ov-GA |"
+    assert header + " all mIoU |" in rows
+    split_cells = "| 43.8 ± 43.8 | 25.0 ± 32.7 | 47.9 ± 34.4 | – | – | – | 50.0 ± 0.0 | 100.0 ± 39.7 | 55.0 ± 0.0 |"
+    assert f"| `oracle` {split_cells} 45.0 ± 35.0 | 40.0 ± 32.6 | 49.4 ± 21.4 |" in rows  # then every split together
     assert (
         "`oracle`: 1 episode(s) crashed or timed out (scored SA = GA = 0): worker_died 1; tracebacks in errors.log."
         in rows

@@ -103,21 +103,23 @@ def table3(summary: dict[str, Any], split: str | None = None) -> str:
 
 
 def split_table(summary: dict[str, Any]) -> str:
-    """Rows grounder; per object split Ov-SA, Ov-GA and mIoU (percent): the open-vocabulary summary."""
+    """Rows grounder; per object split and over all of them Ov-SA, Ov-GA and mIoU (percent, ± half the
+    interval): the open-vocabulary summary."""
     splits = summary["meta"]["config"]["objects"]
-    header = ["Method"] + [f"{split} {figure}" for split in splits for figure in ("Ov-SA", "Ov-GA", "mIoU")]
+    scopes = [*splits, "all"]
+    header = ["Method"] + [f"{scope} {figure}" for scope in scopes for figure in ("Ov-SA", "Ov-GA", "mIoU")]
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in grounder_sections(summary).items():
         cells = [f"`{name}`"]
-        for split in splits:
-            part = section["by_split"].get(split, {}).get("overall")
+        for scope in scopes:
+            part = section["overall"] if scope == "all" else section["by_split"].get(scope, {}).get("overall")
             cells += [_with_half_width(part, "sa"), _with_half_width(part, "ga"), _with_half_width(part, "miou", 100)]
         lines.append(_row(cells))
     caption = (
         "**Object splits.** Ov-SA, Ov-GA and mIoU in percent per object split of the target: `seen` scenes hold "
         "only objects training data holds; `novel-instance` targets are unseen variants of seen names, "
-        "`novel-class` targets have names no seen object has (both among distractors of every split). "
-        "± is half the width of the 95 % interval (SA and mIoU: bootstrap over episodes; GA: Wilson score)."
+        "`novel-class` targets have names no seen object has (both among distractors of every split); `all`: every "
+        "episode of the grounder. ± is half the width of the 95 % interval (SA and mIoU: bootstrap over episodes; GA: Wilson score)."
     )
     return "\n".join([caption, "", *lines, *_error_notes(grounder_sections(summary))])
 
