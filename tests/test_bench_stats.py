@@ -147,6 +147,11 @@ def test_a_run_compares_its_grounders_and_the_summary_keeps_them_apart():
     assert "| `alpha` | `beta` | all | 179 | +50.0 | [+50.0, +50.0] | < 0.001 | +0.0 |" in table_markdown(summary)
 
 
+def test_grounder_names_cannot_shadow_the_summary_keys():
+    with pytest.raises(ValueError, match=r"grounder names \['comparisons'\] are reserved"):
+        BenchConfig(grounders=("oracle", "comparisons"))
+
+
 def test_compare_refuses_runs_that_differ_in_more_than_grounders(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
     prepare_output(a, BenchConfig(grounders=("oracle",), seed=0, views=1), resume=False)

@@ -1,9 +1,11 @@
 """``hifics-bench``: the paper's protocol (levels x categories, SA/GA, IoU) run in simulation, in parallel.
 
 ``run_benchmark(BenchConfig(grounders=("oracle",)), Path("out"))`` runs it from Python; the reports
-are pure functions of results.jsonl (``build_summary``, ``table_markdown``, ``write_plots``).
+are pure functions of results.jsonl (``build_summary``, ``table_markdown``, ``write_plots``);
+``compare_runs(Path("a"), Path("b"))`` pairs the episodes of two finished runs.
 """
 
+from hifics_sim.bench.compare import compare_runs
 from hifics_sim.bench.plan import DEFAULT_GROUNDERS, BenchConfig, Episode, episode_seed, plan_episodes
 from hifics_sim.bench.runner import BenchError, Execution, read_results, resolve_grounders, run_benchmark, write_reports
 from hifics_sim.bench.summary import build_summary
@@ -16,6 +18,7 @@ __all__ = [
     "Episode",
     "Execution",
     "build_summary",
+    "compare_runs",
     "episode_seed",
     "plan_episodes",
     "read_results",

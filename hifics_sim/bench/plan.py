@@ -79,6 +79,9 @@ class BenchConfig:
         if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
             raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
         _check_unique("grounders", self.grounders)
+        # summary.json keys its grounders by name beside these two
+        if reserved := sorted(set(self.grounders) & {"meta", "comparisons"}):
+            raise ValueError(f"grounder names {reserved} are reserved for summary.json's own keys")
         if not self.objects or any(split not in SPLITS for split in self.objects):
             raise ValueError(f"objects must be one or more of {SPLITS}, got {self.objects!r}")
         _check_unique("objects", self.objects)
