@@ -282,7 +282,10 @@ class HiFiCSGraspEnv(gym.Env):
         if self.views == 1:
             return frames
         if self._view_arm_q is None:
-            self._view_arm_q = oblique_arm_configurations(world.model, world.data.qpos.copy())
+            # IK on the robot-only model: the full one carries every parked object's free joint
+            # (615 DoFs with the 101-object catalog: 94 s instead of well under a second).
+            robot = world.robot_model
+            self._view_arm_q = oblique_arm_configurations(robot, robot.key("observe").qpos.copy())
         saved = world.data.qpos.copy()
         arm_adr = [world.model.jnt_qposadr[world.model.joint(name).id] for name in ARM_JOINTS]
         for view, name in enumerate(VIEW_NAMES[1:], start=1):

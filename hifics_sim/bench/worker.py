@@ -32,7 +32,12 @@ def worker_environment(threads: int) -> dict[str, str]:
     arrays, where OpenBLAS's extra threads only spin (measured: a lone worker burnt 1.33 cores for
     the wall time 1 core gives, and two workers then shared 2 cores with that waste).
     """
-    limits = {"LP_NUM_THREADS": str(threads), "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    limits = {
+        "LP_NUM_THREADS": str(threads),
+        "OPENBLAS_NUM_THREADS": "1",
+        "OMP_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
+    }
     return {name: value for name, value in limits.items() if name not in os.environ}
 
 
