@@ -17,9 +17,9 @@ from assets import SPLITS
 from grounding.oracle import OracleGrounder
 from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed, plan_episodes, run_benchmark
 from hifics_sim.bench.cli import main
-from hifics_sim.bench.plan import Episode
+from hifics_sim.bench.plan import SUITES, Episode
 from hifics_sim.bench.runner import prepare_output, read_results
-from hifics_sim.bench.tables import split_table, table3, table5
+from hifics_sim.bench.tables import split_table, table3, table5, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
 
 SMALL = (160, 120)
@@ -115,8 +115,9 @@ def test_episode_seeds_are_shared_by_grounders_and_stable():
     config = BenchConfig(grounders=("oracle", "other"), episodes_per_cell=2)
     episodes = plan_episodes(config)
     assert len(episodes) == 2 * 3 * 3 * 5 * 2  # grounders x object splits x levels x categories x episodes
-    by_grounder = {g: {e.key[1:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
+    by_grounder = {g: {e.key[2:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
     assert by_grounder["oracle"] == by_grounder["other"]
+    assert {e.conditions for e in episodes} == {"nominal"}
     # every (level, category, index) its own seed, shared by the splits (whose scenes differ all the same)
     assert len(set(by_grounder["oracle"].values())) == 30
     assert {split for split, *_ in by_grounder["oracle"]} == set(SPLITS)
@@ -129,6 +130,15 @@ def test_episode_seeds_are_shared_by_grounders_and_stable():
     )
     assert [e.seed for e in subset] == [by_grounder["oracle"][("novel-class", 2, "hardware", i)] for i in range(2)]
     assert episode_seed(1, 2, "hardware", 0) != episode_seed(0, 2, "hardware", 0)
+    # every condition set of a suite meets the same scenes
+    suite = plan_episodes(BenchConfig(grounders=("oracle",), conditions=SUITES["robustness"], levels=(1,)))
+    by_conditions = {c: [e.seed for e in suite if e.conditions == c] for c in SUITES["robustness"]}
+    assert len(by_conditions) == 7 and len({tuple(seeds) for seeds in by_conditions.values()}) == 1
+    assert SUITES["robustness"][1:3] == ("lighting=dark", "lighting=bright")
+    with pytest.raises(ValueError, match="lighting"):
+        BenchConfig(grounders=("oracle",), conditions=("lighting=dusk",))
+    with pytest.raises(ValueError, match=r"must be written 'lighting=dark,depth_noise=d455'"):
+        BenchConfig(grounders=("oracle",), conditions=("depth_noise=d455,lighting=dark",))
 
 
 def test_summary_and_tables_from_known_records():
@@ -192,6 +202,28 @@ def test_summary_and_tables_from_known_records():
         "| `oracle` | 47.86 | 60.00 (2) | 50.00 (2) | 30.00 (1) | 42.50 (2) | 28.57 | 28.57 | 28.57 | 28.57 | 28.57 |"
         in (table3(summary, "seen").splitlines())
     )
+
+
+def test_condition_sets_are_scored_against_nominal_on_the_same_scenes():
+    labels = ("nominal", "lighting=dark")
+    config = BenchConfig(grounders=("oracle",), objects=("seen",), levels=(1,), categories=("fruit",), conditions=labels)
+    records = []
+    for index in range(20):
+        nominal = record(1, "fruit", index, 100.0, 100.0, [1.0], [1])
+        # in the dark, every other episode needs one more attribute and every fourth grasp fails
+        dark = record(1, "fruit", index, 75.0 if index % 2 else 100.0, 0.0 if index % 4 == 0 else 100.0, [0.9], [1])
+        records += [nominal, {**dark, "conditions": "lighting=dark"}]
+    summary = build_summary(records, config, {"config": config.to_json()})
+    figures = summary["oracle"]["by_conditions"]
+    assert set(figures) == set(labels) and "vs_nominal" not in figures["nominal"]
+    assert figures["lighting=dark"]["overall"]["sa"] == pytest.approx(87.5)
+    paired = figures["lighting=dark"]["vs_nominal"]
+    assert paired["episodes"] == 20
+    assert paired["sa"]["diff"] == pytest.approx(-12.5) and paired["sa"]["ci"][1] < 0 and paired["sa"]["p"] < 0.01
+    assert paired["ga"]["diff"] == pytest.approx(-25.0)
+    table = table_markdown(summary)
+    assert "**Robustness.**" in table
+    assert "| `oracle` | lighting=dark | 20 | 87.5 ±" in table
 
 
 def test_resume_refuses_a_run_made_on_another_catalog(tmp_path):

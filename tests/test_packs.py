@@ -153,3 +153,21 @@ def test_an_env_with_a_pack_grasps_one_of_its_objects(tmp_path: Path, cache: Pat
         assert info["ga"] == 100.0, info["failure"]
     finally:
         env.close()
+
+
+def test_a_benchmark_config_pins_its_packs(tmp_path: Path, cache: Path) -> None:
+    from hifics_sim.bench.cli import build_parser, config_from_args
+    from hifics_sim.bench.runner import prepare_output
+
+    folder = write_pack(tmp_path / "pack", [BRICK])
+    args = build_parser().parse_args(["--object-pack", str(folder), "--objects", "novel-class", "--out", "x"])
+    config = config_from_args(args, ("oracle",))
+    assert config.object_packs == ((str(folder.resolve()), load_pack(folder).content_hash),)
+    out = tmp_path / "run"
+    prepare_output(out, config, resume=False)
+    assert json.loads((out / "config.json").read_text())["object_packs"] == [list(config.object_packs[0])]
+    # the pack changes: a resumed run would meet other objects, so it is refused, naming the key
+    write_pack(folder, [{**BRICK, "mass_kg": 0.3}])
+    changed = config_from_args(args, ("oracle",))
+    with pytest.raises(ValueError, match=r"different config \(object_packs: "):
+        prepare_output(out, changed, resume=True)

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from assets import CATEGORIES, SPLITS
+from assets.packs import load_packs, pack_paths
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     DEFAULT_PROTOCOL,
@@ -19,10 +20,12 @@ from hifics_sim.bench.plan import (
     PAPER_IMAGE_SIZE,
     PROTOCOLS,
     SA_HALF_WIDTH_TARGET,
+    SUITES,
     BenchConfig,
 )
 from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
 from hifics_sim.bench.summary import grounder_sections
+from hifics_sim.conditions import Conditions, parse_assignments
 
 
 def _positive_int(text: str) -> int:
@@ -89,6 +92,30 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPLIT",
         help="object splits, each its own set of cells: seen (objects training data holds), novel-instance "
         "(unseen variants of seen names), novel-class (names no seen object has); default: all three",
+    )
+    parser.add_argument(
+        "--conditions",
+        nargs="+",
+        metavar="NAME=VALUE",
+        default=None,
+        help="one set of robustness conditions for every episode, e.g. lighting=dark depth_noise=d455 "
+        "(names and values: hifics_sim.conditions; default: nominal)",
+    )
+    parser.add_argument(
+        "--suite",
+        choices=tuple(SUITES),
+        default=None,
+        help="robustness: the same scenes under nominal and each single perturbation "
+        f"({', '.join(SUITES['robustness'][1:])}), with each one's paired difference from nominal",
+    )
+    parser.add_argument(
+        "--object-pack",
+        dest="object_packs",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="an asset-pack folder (pack.json + meshes) whose objects join the catalog's; repeatable "
+        "(default: $HIFICS_OBJECT_PACKS); config.json pins each pack's content hash",
     )
     parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
     parser.add_argument(
@@ -183,6 +210,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 def config_from_args(args: argparse.Namespace, grounders: tuple[str, ...]) -> BenchConfig:
     """The run's config: the protocol's views and episodes per cell unless given explicitly."""
     protocol = PROTOCOLS[args.protocol]
+    if args.suite is not None and args.conditions is not None:
+        raise BenchError("give either --conditions or --suite, not both")
+    if args.suite is not None:
+        conditions = SUITES[args.suite]
+    else:
+        conditions = (Conditions.from_mapping(parse_assignments(args.conditions or [])).label,)
+    packs = tuple((str(pack.path), pack.content_hash) for pack in load_packs(pack_paths(args.object_packs)))
     return BenchConfig(
         grounders=grounders,
         objects=args.objects,
@@ -193,6 +227,8 @@ def config_from_args(args: argparse.Namespace, grounders: tuple[str, ...]) -> Be
         views=protocol.views if args.views is None else args.views,
         protocol=protocol.name,
         image_size=tuple(args.image_size),
+        conditions=conditions,
+        object_packs=packs,
     )
 
 

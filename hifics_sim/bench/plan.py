@@ -19,6 +19,7 @@ from scenes import LEVELS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
 DEFAULT_GROUNDERS: tuple[str, ...] = ("oracle", "hifics-sim")
+NOMINAL_LABEL = "nominal"  # hifics_sim.conditions.NOMINAL.label
 PAPER_IMAGE_SIZE = (640, 480)
 # What the paper protocol's episode count aims at: Ov-SA within +-3 points and Ov-GA within +-5 (95 %
 # intervals over all of a grounder's episodes, every object split together) for a grounder like hifics-sim.
@@ -72,10 +73,16 @@ class BenchConfig:
     image_size: tuple[int, int] = PAPER_IMAGE_SIZE
     # The object catalog's content hash: the same seed gives other scenes on another catalog.
     catalog: str = field(default_factory=catalog_version)
+    # Condition sets (``hifics_sim.conditions.Conditions.label``: "nominal", "lighting=dark", ...),
+    # each a set of cells over the same scenes, so differences from nominal are paired.
+    conditions: tuple[str, ...] = (NOMINAL_LABEL,)
+    # Asset packs as (folder, content hash): their objects join the catalog's.
+    object_packs: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
-        for name in ("grounders", "objects", "levels", "categories", "image_size"):
+        for name in ("grounders", "objects", "levels", "categories", "image_size", "conditions"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
+        object.__setattr__(self, "object_packs", tuple(tuple(pack) for pack in self.object_packs))
         if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
             raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
         _check_unique("grounders", self.grounders)
@@ -101,9 +108,19 @@ class BenchConfig:
             raise ValueError(f"protocol must be one of {tuple(PROTOCOLS)}, got {self.protocol!r}")
         if len(self.image_size) != 2 or not all(isinstance(v, int) and 32 <= v <= 2048 for v in self.image_size):
             raise ValueError(f"image_size must be (width, height) ints in [32, 2048], got {self.image_size!r}")
+        if not self.conditions:
+            raise ValueError("conditions must name one or more condition sets (e.g. 'nominal')")
+        for label in self.conditions:
+            conditions_of(label)  # a ValueError naming the valid conditions and values
+        _check_unique("conditions", self.conditions)
+        if not all(len(pack) == 2 and all(isinstance(v, str) and v for v in pack) for pack in self.object_packs):
+            raise ValueError(f"object_packs must be (folder, content hash) pairs, got {self.object_packs!r}")
 
     def to_json(self) -> dict[str, Any]:
-        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+        return {
+            key: [list(v) if isinstance(v, tuple) else v for v in value] if isinstance(value, tuple) else value
+            for key, value in asdict(self).items()
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> BenchConfig:
@@ -135,14 +152,28 @@ class Episode:
     category: str
     index: int
     seed: int
+    conditions: str = NOMINAL_LABEL
 
     @property
-    def key(self) -> tuple[str, str, int, str, int]:
-        return (self.grounder, self.split, self.level, self.category, self.index)
+    def key(self) -> tuple[str, str, str, int, str, int]:
+        return (self.grounder, self.conditions, self.split, self.level, self.category, self.index)
 
 
-def record_key(record: dict[str, Any]) -> tuple[str, str, int, str, int]:
-    return (record["grounder"], record["split"], record["level"], record["category"], record["index"])
+def record_key(record: dict[str, Any]) -> tuple[str, str, str, int, str, int]:
+    conditions = record.get("conditions", NOMINAL_LABEL)  # records made before conditions existed
+    return (record["grounder"], conditions, record["split"], record["level"], record["category"], record["index"])
+
+
+def conditions_of(label: str) -> dict[str, str]:
+    """``{name: value}`` of a condition-set label ("nominal" is {}); ValueError on an unknown one."""
+    from hifics_sim.conditions import Conditions, parse_assignments
+
+    if not isinstance(label, str) or not label:
+        raise ValueError(f"a condition set is 'nominal' or NAME=VALUE[,NAME=VALUE...], got {label!r}")
+    mapping = {} if label == NOMINAL_LABEL else parse_assignments(label.split(","))
+    if Conditions.from_mapping(mapping).label != label:
+        raise ValueError(f"condition set {label!r} must be written {Conditions.from_mapping(mapping).label!r}")
+    return mapping
 
 
 def episode_seed(seed: int, level: int, category: str, index: int) -> int:
@@ -159,16 +190,39 @@ def plan_episodes(config: BenchConfig) -> list[Episode]:
     """All episodes of a run; per grounder, index-major so a partial run covers every cell evenly.
 
     The splits share seeds; their scenes differ all the same, as ``scenes.sample_scene`` draws each
-    split from a stream of its own.
+    split from a stream of its own. The condition sets share scenes (all but ``clutter``), so each
+    one's difference from nominal is paired.
     """
     return [
-        Episode(grounder, split, level, category, index, episode_seed(config.seed, level, category, index))
+        Episode(grounder, split, level, category, index, episode_seed(config.seed, level, category, index), conditions)
         for grounder in config.grounders
         for index in range(config.episodes_per_cell)
+        for conditions in config.conditions
         for split in config.objects
         for level in config.levels
         for category in config.categories
     ]
+
+
+def _suite(*changes: dict[str, str]) -> tuple[str, ...]:
+    from hifics_sim.conditions import Conditions
+
+    return tuple(Conditions.from_mapping(change).label for change in changes)
+
+
+# Named sets of condition sets: the paper's test-set labels (lighting) and the sensor, table, camera and
+# clutter perturbations, each alone against nominal on the same scenes.
+SUITES: dict[str, tuple[str, ...]] = {
+    "robustness": _suite(
+        {},
+        {"lighting": "dark"},
+        {"lighting": "bright"},
+        {"depth_noise": "d455"},
+        {"background": "random"},
+        {"camera_jitter": "uncalibrated"},
+        {"clutter": "dense"},
+    )
+}
 
 
 def _check_unique(name: str, values: tuple) -> None:

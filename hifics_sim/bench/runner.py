@@ -19,7 +19,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hifics_sim.bench.plan import DEFAULT_GROUNDERS, BenchConfig, config_differences, plan_episodes, record_key
+from hifics_sim.bench.plan import (
+    DEFAULT_GROUNDERS,
+    NOMINAL_LABEL,
+    BenchConfig,
+    config_differences,
+    plan_episodes,
+    record_key,
+)
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.summary import build_summary, collect_meta
@@ -219,15 +226,19 @@ def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[
 
 def episode_label(record: dict[str, Any]) -> str:
     """Which episode a record is, for people: grounder, object split, level, category, index and seed."""
+    conditions = record.get("conditions", NOMINAL_LABEL)
     return (
         f"{record['grounder']} {record['split']} level {record['level']} {record['category']} #{record['index']}"
-        f" seed {record['seed']}"
+        f" seed {record['seed']}" + ("" if conditions == NOMINAL_LABEL else f" [{conditions}]")
     )
 
 
 def clip_name(record: dict[str, Any]) -> str:
     grounder = re.sub(r"[^A-Za-z0-9_-]+", "_", record["grounder"])
     category = record["category"].replace(" ", "_")
+    conditions = record.get("conditions", NOMINAL_LABEL)
+    if conditions != NOMINAL_LABEL:
+        grounder += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", conditions)
     return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}.gif"
 
 
@@ -235,12 +246,13 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset,
     """Execute ``todo`` on the chosen backend; returns the number of workers used."""
     if not todo:
         return 0
+    packs = tuple(folder for folder, _ in config.object_packs)
     if execution.backend == "local":
         workers = execution.workers or min(2, os.cpu_count() or 1)
         threads = max(1, (os.cpu_count() or 1) // workers)
         supervise(
             todo,
-            lambda: LocalWorker(config.views, config.image_size, threads),
+            lambda: LocalWorker(config.views, config.image_size, threads, packs),
             workers,
             config.views,
             execution.timeout_s,
@@ -259,7 +271,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset,
         workers = min(execution.workers or cpus, cpus)
         supervise(
             todo,
-            lambda: RayWorker(config.views, config.image_size, threads=1),
+            lambda: RayWorker(config.views, config.image_size, threads=1, object_packs=packs),
             workers,
             config.views,
             execution.timeout_s,

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from assets import CATEGORIES, SPLITS
+from assets.packs import load_pack
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
-from hifics_sim.bench.plan import GA_HALF_WIDTH_TARGET, SA_HALF_WIDTH_TARGET, BenchConfig, record_key
+from hifics_sim.bench.plan import GA_HALF_WIDTH_TARGET, NOMINAL_LABEL, SA_HALF_WIDTH_TARGET, BenchConfig, record_key
 from hifics_sim.bench.stats import (
     CONFIDENCE,
     bootstrap_mean_interval,
@@ -34,7 +35,6 @@ from hifics_sim.bench.stats import (
 from hifics_sim.bench.worker import TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 COMPARISONS = "comparisons"  # the one top-level key of a summary besides "meta" that is not a grounder
-NOMINAL_CONDITIONS = "nominal"
 MAX_ATTRIBUTE_BIN = 4  # queries with 4 or more attributes share the paper's "A = 4" column
 
 DEFINITIONS = {
@@ -58,6 +58,9 @@ DEFINITIONS = {
     "sample_size": "per grounder: the per-episode standard deviations of SA and GA (all its episodes) and the "
     "episodes per cell that would bring Ov-SA and Ov-GA to the half-width targets at that spread "
     "(normal approximation: n = (1.96 std / half-width)^2 over all cells of the run, per cell rounded up)",
+    "by_conditions": "with more than one condition set (--conditions, --suite robustness): per set, the scores over "
+    "its episodes and vs_nominal, its paired difference from nominal (the set minus nominal on the same scenes: "
+    "paired bootstrap interval, sign-flip p-value); the other figures pool every set",
     "comparisons": "every pair of grounders (a, b) in config order, on the episodes both have (same object split, "
     "level, category, seed and conditions; errored episodes count with their SA = GA = 0): diff = mean of "
     f"a - b (percentage points), ci its {CONFIDENCE:.0%} paired-bootstrap interval (episodes resampled as pairs), "
@@ -71,12 +74,21 @@ VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "tor
 
 
 def sort_records(records: Iterable[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
-    """Records in the config's order: grounder as listed, object split, then level, category (paper order), index."""
+    """Records in the config's order: grounder and condition set as listed, object split, then level,
+    category (paper order), index."""
     grounder_rank = {name: i for i, name in enumerate(config.grounders)}
+    conditions_rank = {label: i for i, label in enumerate(config.conditions)}
 
     def rank(record: dict[str, Any]) -> tuple:
-        grounder, split, level, category, index = record_key(record)
-        return (grounder_rank[grounder], SPLITS.index(split), level, CATEGORIES.index(category), index)
+        grounder, conditions, split, level, category, index = record_key(record)
+        return (
+            grounder_rank[grounder],
+            conditions_rank[conditions],
+            SPLITS.index(split),
+            level,
+            CATEGORIES.index(category),
+            index,
+        )
 
     return sorted(records, key=rank)
 
@@ -178,6 +190,8 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
             "by_split": {split: summarize_grounder(rows, grounder, split) for split, rows in by_split.items() if rows},
             "sample_size": sample_size(part, cells),
         }
+        if len(config.conditions) > 1:
+            summary[grounder]["by_conditions"] = conditions_figures(part, grounder, config.conditions)
     names = list(mine)
     summary[COMPARISONS] = [
         compare_records(mine[a], mine[b], a, b, config.objects) for i, a in enumerate(names) for b in names[i + 1 :]
@@ -205,11 +219,27 @@ def sample_size(records: Sequence[dict[str, Any]], cells: int) -> dict[str, Any]
     }
 
 
+def conditions_figures(records: Sequence[dict[str, Any]], grounder: str, labels: Sequence[str]) -> dict[str, Any]:
+    """Per condition set: its scores, and (but for nominal) the paired difference from nominal on the
+    same scenes (split, level, category, seed): what the condition costs."""
+    nominal = {pair_key(r)[:4]: r for r in records if conditions_label(r) == NOMINAL_LABEL}
+    figures = {}
+    for label in labels:
+        rows = [r for r in records if conditions_label(r) == label]
+        if not rows:
+            continue
+        figures[label] = {"overall": scores(rows, grounder, "conditions", label)}
+        if label != NOMINAL_LABEL and nominal:
+            pairs = [(r, nominal[key]) for r in rows if (key := pair_key(r)[:4]) in nominal]
+            figures[label]["vs_nominal"] = paired_figures(pairs, grounder, label, "vs nominal")
+    return figures
+
+
 def conditions_label(record: dict[str, Any]) -> str:
     """The episode's conditions as a matching key; records without the key ran the nominal conditions."""
     conditions = record.get("conditions")
     if conditions is None:
-        return NOMINAL_CONDITIONS
+        return NOMINAL_LABEL
     return conditions if isinstance(conditions, str) else json.dumps(conditions, sort_keys=True)
 
 
@@ -268,6 +298,8 @@ def collect_meta(config: BenchConfig, execution: dict[str, Any]) -> dict[str, An
         "versions": {name: _version(name) for name in VERSIONED_PACKAGES},
         "git_commit": _git_commit(),
         "config": config.to_json(),
+        # What a reader of the results must credit: each pack's licence and attribution.
+        "object_packs": [load_pack(folder).describe() for folder, _ in config.object_packs],
         "machine": {
             "platform": platform.platform(),
             "python": platform.python_version(),

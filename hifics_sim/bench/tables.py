@@ -152,10 +152,53 @@ def comparison_table(comparisons: list[dict[str, Any]]) -> str:
     return "\n".join([caption, "", *lines])
 
 
+def robustness_table(summary: dict[str, Any]) -> str:
+    """Rows grounder x condition set: Ov-SA and Ov-GA (± half the interval), and the paired difference
+    from nominal on the same scenes with its interval and p-value."""
+    header = [
+        "Method",
+        "Conditions",
+        "Episodes",
+        "Ov-SA",
+        "Ov-GA",
+        "ΔSA vs nominal",
+        "p (SA)",
+        "ΔGA vs nominal",
+        "p (GA)",
+    ]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for name, section in grounder_sections(summary).items():
+        for label, figures in section.get("by_conditions", {}).items():
+            part = figures["overall"]
+            cells = [
+                f"`{name}`",
+                label,
+                str(part["episodes"]),
+                _with_half_width(part, "sa"),
+                _with_half_width(part, "ga"),
+            ]
+            for metric in ("sa", "ga"):
+                paired = figures.get("vs_nominal", {}).get(metric)
+                cells += (
+                    [MISSING, MISSING]
+                    if paired is None
+                    else [f"{paired['diff']:+.1f} [{paired['ci'][0]:+.1f}, {paired['ci'][1]:+.1f}]", _p(paired["p"])]
+                )
+            lines.append(_row(cells))
+    caption = (
+        "**Robustness.** Per condition set, Ov-SA and Ov-GA in percent (± half the 95 % interval) and the paired "
+        "difference from nominal on the same scenes in points, with its paired-bootstrap 95 % interval and "
+        "sign-flip p-value. The other tables pool every condition set."
+    )
+    return "\n".join([caption, "", *lines])
+
+
 def table_markdown(summary: dict[str, Any]) -> str:
     """table.md: the split summary, the paired comparisons (two or more grounders), then the paper's
     Table 5 and Table 3 layouts per object split."""
     parts = ["# hifics-bench results", split_table(summary)]
+    if any("by_conditions" in section for section in grounder_sections(summary).values()):
+        parts.append(robustness_table(summary))
     if summary[COMPARISONS]:
         parts.append(comparison_table(summary[COMPARISONS]))
     for split in summary["meta"]["config"]["objects"]:

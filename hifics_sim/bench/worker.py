@@ -16,7 +16,7 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
-from hifics_sim.bench.plan import Episode
+from hifics_sim.bench.plan import Episode, conditions_of
 
 ERROR_FAILURE = "error"
 # ``error_type`` of the failures that are not an exception raised inside the episode.
@@ -73,6 +73,7 @@ def error_record(episode: Episode, views: int, message: str, error_type: str) ->
 def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
     return {
         "grounder": episode.grounder,
+        "conditions": episode.conditions,
         "split": episode.split,
         "level": episode.level,
         "category": episode.category,
@@ -89,10 +90,13 @@ class EpisodeServer:
     process should also start with ``worker_environment(threads)`` (read as libraries load).
     """
 
-    def __init__(self, views: int, image_size: tuple[int, int], threads: int = 1) -> None:
+    def __init__(
+        self, views: int, image_size: tuple[int, int], threads: int = 1, object_packs: tuple[str, ...] = ()
+    ) -> None:
         self.views = views
         self.image_size = tuple(image_size)
         self.threads = threads
+        self.object_packs = tuple(object_packs)  # exactly the run's packs, never $HIFICS_OBJECT_PACKS
         self._env = None
         self._grounders: dict[str, Any] = {}
         self._load_errors: dict[str, tuple[str, str, str]] = {}  # grounder -> (message, type, traceback)
@@ -138,7 +142,9 @@ class EpisodeServer:
         from hifics_sim.env import HiFiCSGraspEnv
 
         if self._env is None:
-            self._env = HiFiCSGraspEnv(level=1, views=self.views, image_size=self.image_size)
+            self._env = HiFiCSGraspEnv(
+                level=1, views=self.views, image_size=self.image_size, object_packs=list(self.object_packs)
+            )
         self._grounders[grounder] = load_grounder(grounder)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(self.threads)
@@ -155,7 +161,12 @@ class EpisodeServer:
         predict_s = plan_s = 0.0
         recorder = EpisodeVideo(env) if video else None
         with recorder if recorder is not None else contextlib.nullcontext():
-            options = {"level": episode.level, "target_category": episode.category, "objects": episode.split}
+            options = {
+                "level": episode.level,
+                "target_category": episode.category,
+                "objects": episode.split,
+                "conditions": conditions_of(episode.conditions),
+            }
             obs, info = env.reset(seed=episode.seed, options=options)
             done = False
             while not done:
