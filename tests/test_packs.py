@@ -171,3 +171,37 @@ def test_a_benchmark_config_pins_its_packs(tmp_path: Path, cache: Path) -> None:
     changed = config_from_args(args, ("oracle",))
     with pytest.raises(ValueError, match=r"different config \(object_packs: "):
         prepare_output(out, changed, resume=True)
+
+
+@pytest.mark.slow
+def test_the_robosuite_pack_fetches_prepares_and_is_grasped(tmp_path: Path, cache: Path) -> None:
+    from assets.robosuite_pack import fetch_robosuite_pack
+    from grounding import load_grounder
+    from hifics_sim.agent import RGSAgent
+    from hifics_sim.env import HiFiCSGraspEnv
+
+    folder = fetch_robosuite_pack(tmp_path / "robosuite")  # $HIFICS_ROBOSUITE_WHEEL or a 157 MB download
+    assert (folder / "LICENSE").read_text().startswith("MIT License")
+    pack = load_pack(folder)
+    assert {a.variant: a.split for a in pack.objects} == {
+        "robosuite_can": "novel-class",
+        "robosuite_lemon": "novel-instance",
+        "robosuite_milk": "novel-class",
+        "robosuite_cereal": "novel-class",
+    }
+    env = HiFiCSGraspEnv(level=1, image_size=(320, 240), object_packs=[folder])
+    try:
+        grasped = {}
+        for seed in range(40):
+            obs, info = env.reset(seed=seed, options={"target_category": "soda can", "objects": "novel-class"})
+            if info["target_variant"] != "robosuite_can":
+                continue
+            agent, done = RGSAgent(load_grounder("oracle")), False
+            while not done:
+                obs, _, done, _, info = env.step(agent.act(obs, info))
+            grasped[seed] = info["ga"]
+            if len(grasped) == 2:
+                break
+        assert grasped and max(grasped.values()) == 100.0, grasped
+    finally:
+        env.close()
