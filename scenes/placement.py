@@ -34,8 +34,9 @@ CLUTTER_LAYOUTS = {
     "sparse": ClutterLayout(area=1.0, gaps=(0.10, 0.08, 0.06, *GAPS_M)),
     "default": ClutterLayout(area=1.0, gaps=GAPS_M),
     # Footprints may touch, packed into the middle of the table: tall objects lean over their
-    # neighbours in perspective and occlude them in part (the visibility limits still hold).
-    "dense": ClutterLayout(area=0.7, gaps=(0.0,)),
+    # neighbours in perspective and occlude them in part (the visibility limits still hold). 85 % of
+    # the workspace: at 70 % fifteen level-3 footprints did not fit in 47 of 48 draws (measured).
+    "dense": ClutterLayout(area=0.85, gaps=(0.0,)),
 }
 
 
