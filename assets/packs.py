@@ -213,12 +213,16 @@ def _prepare(folder: Path, pack: str, record: dict[str, Any]) -> ObjectAsset:
             if not summary_file.is_file():  # another process may have prepared it meanwhile
                 _prepare_into(prepared, folder, record, mesh_path, texture)
     summary = json.loads(summary_file.read_text())
-    variant = f"{pack}_{record['id']}"
-    rgba = tuple(record.get("rgba", (1.0, 1.0, 1.0, 1.0) if texture is not None else (0.7, 0.7, 0.7, 1.0)))
+    return _object_asset(prepared, f"{pack}_{record['id']}", record, summary, textured=texture is not None)
+
+
+def _object_asset(folder: Path, variant: str, record: dict[str, Any], summary: dict, textured: bool) -> ObjectAsset:
+    """The ``ObjectAsset`` of a prepared object whose files are in ``folder``."""
+    rgba = tuple(record.get("rgba", (1.0, 1.0, 1.0, 1.0) if textured else (0.7, 0.7, 0.7, 1.0)))
     part = VisualPart(
-        mesh=prepared / "visual_0.obj",
+        mesh=folder / "visual_0.obj",
         rgba=rgba,
-        texture=prepared / "texture.png" if texture is not None else None,
+        texture=folder / "texture.png" if textured else None,
         specular=0.3,
         shininess=0.3,
     )
@@ -234,7 +238,7 @@ def _prepare(folder: Path, pack: str, record: dict[str, Any]) -> ObjectAsset:
         nouns=tuple(record["nouns"]),
         category_nouns=_category_nouns(record["category"]),
         visual_parts=(part,),
-        collision_meshes=tuple(prepared / f"collision_{k}.obj" for k in range(summary["hulls"])),
+        collision_meshes=tuple(folder / f"collision_{k}.obj" for k in range(summary["hulls"])),
         upright=True,
         split=record["split"],
     )
@@ -292,7 +296,7 @@ def _prepare_into(prepared: Path, folder: Path, record: dict[str, Any], mesh_pat
             write_obj(staging / f"collision_{k}.obj", hull)
         summary = {"size_cm": [round(float(v), 2) for v in size_cm], "mass_kg": round(mass, 4), "hulls": len(hulls)}
         (staging / "prepared.json").write_text(json.dumps(summary))
-        tilt = _drop_tilt_deg(staging, record, summary)
+        tilt = _drop_tilt_deg(_object_asset(staging, "drop", record, summary, textured=texture is not None))
         if tilt > MAX_REST_TILT_DEG:
             raise PackError(
                 f"{where}: after a drop on a plane it tipped {tilt:.0f} degrees; rotate the mesh so that the face "
@@ -310,26 +314,12 @@ def _parent(prepared: Path) -> Path:
     return prepared.parent
 
 
-def _drop_tilt_deg(folder: Path, record: dict[str, Any], summary: dict[str, Any]) -> float:
-    """Tilt in degrees after the prepared object is released 2 mm above a plane and left for 1.5 s."""
+def _drop_tilt_deg(asset: ObjectAsset) -> float:
+    """Tilt in degrees after ``asset`` is released 2 mm above a plane and left for 1.5 s."""
     import mujoco
 
     from assets.catalog import add_object_body
 
-    asset = ObjectAsset(
-        variant="drop",
-        name=record["name"],
-        category=record["category"],
-        color=record["color"],
-        shape=record["shape"],
-        size_cm=tuple(summary["size_cm"]),
-        mass_kg=summary["mass_kg"],
-        friction=float(record.get("friction", DEFAULT_FRICTION)),
-        nouns=tuple(record["nouns"]),
-        category_nouns=(record["category"],),
-        visual_parts=(VisualPart(folder / "visual_0.obj", (0.7, 0.7, 0.7, 1.0)),),
-        collision_meshes=tuple(folder / f"collision_{k}.obj" for k in range(summary["hulls"])),
-    )
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.002
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC

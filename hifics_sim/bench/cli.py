@@ -25,6 +25,7 @@ from hifics_sim.bench.plan import (
 )
 from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
 from hifics_sim.bench.summary import grounder_sections
+from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
 
 
@@ -108,15 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="robustness: the same scenes under nominal and each single perturbation "
         f"({', '.join(SUITES['robustness'][1:])}), with each one's paired difference from nominal",
     )
-    parser.add_argument(
-        "--object-pack",
-        dest="object_packs",
-        action="append",
-        default=None,
-        metavar="DIR",
-        help="an asset-pack folder (pack.json + meshes) whose objects join the catalog's; repeatable "
-        "(default: $HIFICS_OBJECT_PACKS); config.json pins each pack's content hash",
-    )
+    add_object_pack_option(parser)  # config.json pins each pack's content hash
     parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
     parser.add_argument(
         "--categories",
