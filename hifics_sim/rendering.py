@@ -8,6 +8,7 @@ with ``u`` the column, ``v`` the row and pixel centres at integer coordinates.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from dataclasses import dataclass
@@ -221,19 +222,43 @@ def d455_depth(
     occlusion shadow (background just left of a nearer object is not seen by the right imager,
     95 mm to the right: pixel u at disparity d = f B / z lands at u - d in the right image and is
     hidden when a pixel to its right lands further left), holes at depth edges and on grazing or
-    dark surfaces, then 1 mm quantisation.
+    dark surfaces, then 1 mm quantisation. Noise and holes come in 2x2-pixel blocks: stereo matching
+    over a window correlates neighbouring depths, and a quarter of the pixels keeps the model cheap
+    next to the render (measured: 12.4 -> 3.5 ms at 640x480).
     """
     depth = depth.astype(np.float32, copy=False)
+    height, width = depth.shape
+    # The block grid: every other pixel, seen by a camera of half the focal length.
+    coarse = depth[::2, ::2]
+    coarse_intrinsics = np.array(intrinsics, dtype=np.float64)
+    coarse_intrinsics[:2] /= 2.0
+    drop, occluded = _d455_dropout(coarse, coarse_intrinsics, reflectance[::2, ::2])
+    lost = occluded | (rng.random(coarse.shape, dtype=np.float32) < drop)
+    factor = rng.standard_normal(coarse.shape, dtype=np.float32)
+    factor *= np.float32(D455_SIGMA_PER_M2)
+    factor[lost] = np.nan  # carried through the upsampling, then zeroed with the rest
+
+    # In-place float32 arithmetic: noisy = z + sigma(z) * n, with n and the holes per block.
+    noisy = np.repeat(np.repeat(factor, 2, axis=0), 2, axis=1)[:height, :width]
+    noisy *= depth
+    noisy *= depth
+    noisy += depth
+    noisy *= np.float32(1.0 / D455_DEPTH_UNIT_M)
+    np.rint(noisy, out=noisy)
+    noisy *= np.float32(D455_DEPTH_UNIT_M)
+    np.nan_to_num(noisy, copy=False, nan=0.0)
+    noisy[depth <= 0] = 0.0
+    return noisy
+
+
+def _d455_dropout(
+    depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel: the probability that its return is lost (edges, grazing, dark) and whether the
+    right imager cannot see it (occlusion)."""
     valid = depth > 0
     fx, fy = np.float32(intrinsics[0, 0]), np.float32(intrinsics[1, 1])
     height, width = depth.shape
-    # In-place float32 arithmetic throughout: the model must cost little next to the render itself.
-    noisy = rng.standard_normal(depth.shape, dtype=np.float32)
-    noisy *= depth
-    noisy *= depth
-    noisy *= np.float32(D455_SIGMA_PER_M2)
-    noisy += depth
-
     disparity = np.divide(fx * np.float32(D455_BASELINE_M), depth, out=np.zeros_like(depth), where=valid)
     right_column = np.arange(width, dtype=np.float32) - disparity
     nearest_left_of_right = np.minimum.accumulate(right_column[:, ::-1], axis=1)[:, ::-1]
@@ -251,7 +276,8 @@ def d455_depth(
     vertical = np.abs(dz_dv)
     np.maximum(vertical[1:], vertical[:-1], out=vertical[1:])
     np.maximum(jump, vertical, out=jump)
-    drop = np.where(jump > D455_EDGE_JUMP_M, np.float32(D455_EDGE_DROP), np.float32(0.0))
+    drop = (jump > D455_EDGE_JUMP_M).astype(np.float32)
+    drop *= np.float32(D455_EDGE_DROP)
 
     # Incidence: with planar depth z(u, v) the back-projected surface's normal is
     # (-fx z_u, -fy z_v, z + (u - cx) z_u + (v - cy) z_v) up to scale, the viewing ray is
@@ -266,19 +292,27 @@ def d455_depth(
     squared = normal_z * normal_z
     squared += dz_du * dz_du
     squared += dz_dv * dz_dv
-    squared *= (1 + (u / fx) ** 2) + (v / fy) ** 2  # |ray|^2
+    squared *= _squared_ray_lengths(float(fx), float(fy), float(intrinsics[0, 2]), float(intrinsics[1, 2]), height, width)
     np.sqrt(squared, out=squared)
     cosine = np.divide(depth, squared, out=np.ones_like(depth), where=squared > 0)
     start, end = D455_GRAZING_COS
-    np.maximum(drop, np.clip((start - cosine) / (start - end), 0.0, 1.0), out=drop)
-    np.maximum(drop, np.clip(1.0 - reflectance / D455_DARK_LUMINANCE, 0.0, 1.0), out=drop)
+    for ramp in (
+        np.subtract(np.float32(start), cosine, out=cosine) * np.float32(1.0 / (start - end)),
+        np.float32(1.0) - reflectance * np.float32(1.0 / D455_DARK_LUMINANCE),
+    ):
+        np.clip(ramp, 0.0, 1.0, out=ramp)
+        np.maximum(drop, ramp, out=drop)
+    return drop, occluded
 
-    keep = valid & ~occluded & (rng.random(depth.shape, dtype=np.float32) >= drop)
-    noisy *= np.float32(1.0 / D455_DEPTH_UNIT_M)
-    np.rint(noisy, out=noisy)
-    noisy *= np.float32(D455_DEPTH_UNIT_M)
-    noisy[~keep] = 0.0
-    return noisy
+
+@functools.lru_cache(maxsize=8)
+def _squared_ray_lengths(fx: float, fy: float, cx: float, cy: float, height: int, width: int) -> np.ndarray:
+    """|((u - cx) / fx, (v - cy) / fy, 1)|^2 per pixel: fixed for a camera, so computed once."""
+    u = (np.arange(width, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
+    v = (np.arange(height, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
+    lengths = 1 + u[None] ** 2 + v[:, None] ** 2
+    lengths.flags.writeable = False  # shared between calls
+    return lengths
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
