@@ -134,15 +134,7 @@ def comparison_table(comparisons: list[dict[str, Any]]) -> str:
             cells = [f"`{comparison['a']}`", f"`{comparison['b']}`", scope, str(figures["episodes"])]
             for metric in ("sa", "ga"):
                 paired = figures[metric]
-                cells += (
-                    [MISSING] * 3
-                    if paired is None
-                    else [
-                        f"{paired['diff']:+.1f}",
-                        f"[{paired['ci'][0]:+.1f}, {paired['ci'][1]:+.1f}]",
-                        _p(paired["p"]),
-                    ]
-                )
+                cells += _paired_cells(paired)
             lines.append(_row(cells))
     caption = (
         "**Paired comparisons.** A − B in percentage points on the episodes both have (the same scenes), all "
@@ -179,11 +171,8 @@ def robustness_table(summary: dict[str, Any]) -> str:
             ]
             for metric in ("sa", "ga"):
                 paired = figures.get("vs_nominal", {}).get(metric)
-                cells += (
-                    [MISSING, MISSING]
-                    if paired is None
-                    else [f"{paired['diff']:+.1f} [{paired['ci'][0]:+.1f}, {paired['ci'][1]:+.1f}]", _p(paired["p"])]
-                )
+                diff, interval, p = _paired_cells(paired)
+                cells += [MISSING if paired is None else f"{diff} {interval}", p]
             lines.append(_row(cells))
     caption = (
         "**Robustness.** Per condition set, Ov-SA and Ov-GA in percent (± half the 95 % interval) and the paired "
@@ -204,6 +193,14 @@ def table_markdown(summary: dict[str, Any]) -> str:
     for split in summary["meta"]["config"]["objects"]:
         parts += [f"## Objects: {split}", table5(summary, split), table3(summary, split)]
     return "\n\n".join(parts) + "\n"
+
+
+def _paired_cells(paired: dict[str, Any] | None) -> list[str]:
+    """A paired difference as [difference, its 95 % interval, p-value] cells (missing without pairs)."""
+    if paired is None:
+        return [MISSING] * 3
+    low, high = paired["ci"]
+    return [f"{paired['diff']:+.1f}", f"[{low:+.1f}, {high:+.1f}]", _p(paired["p"])]
 
 
 def _p(value: float) -> str:
