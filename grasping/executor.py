@@ -20,8 +20,8 @@ import mujoco
 import numpy as np
 
 from grasping.ik import TcpIK
+from grasping.pose import PREGRASP_DISTANCE
 
-PREGRASP_DISTANCE = 0.10  # m back along the approach axis
 LIFT_HEIGHT = 0.15  # m
 SUCCESS_LIFT = 0.05  # m above the rest height
 MAX_WIDTH = 0.08
@@ -40,6 +40,9 @@ PREGRASP_POSITION_TOL = 1e-2
 IK_ORIENTATION_TOL = 3e-2
 # A non-target object pushed further than this during the approach means the hand ran into it.
 SHOVE_DISTANCE = 0.03
+# rad^2 over joints 1-6 from the start posture turned to face the grasp: a plan within it is taken at
+# once. A natural low grasp measured 1.7; a folded-back one (joints 1 and 3 off by ~2 rad) 9.6.
+NATURAL_POSTURE_COST = 3.0
 TABLE_PENETRATION = 0.003
 
 FAILURE_REASONS = ("unreachable", "collision", "missed", "slipped", "no_points")
@@ -77,6 +80,12 @@ def quaternion_to_matrix(quaternion_wxyz: np.ndarray) -> np.ndarray:
     return matrix.reshape(3, 3)
 
 
+def _half_turn_about_z(quaternion_wxyz: np.ndarray) -> np.ndarray:
+    """The orientation turned by 180 deg about its own z axis: q * (0, 0, 0, 1)."""
+    w, x, y, z = quaternion_wxyz
+    return np.array([-z, y, -x, w])
+
+
 class GraspExecutor:
     """Runs grasp attempts in ``model``/``data``; ``target_body`` is given per attempt."""
 
@@ -99,6 +108,7 @@ class GraspExecutor:
         self._is_robot_body = np.zeros(model.nbody, dtype=bool)
         self._is_robot_body[[model.body(n).id for n in h.robot_bodies]] = True
         self._fingers = [model.body(n).id for n in h.finger_bodies]
+        self._base_body = model.body(h.robot_bodies[0]).id  # on the first joint's axis
         self._table = model.geom(h.table_geom).id
         self.frame_callback: Callable[[mujoco.MjData, str], None] | None = None
         self.frame_every = 25  # physics steps between frame callbacks
@@ -134,17 +144,69 @@ class GraspExecutor:
                     return problem
         return None
 
-    def _solve_pregrasp(self, seed: np.ndarray, pregrasp: np.ndarray, quaternion: np.ndarray):
-        """IK for the pre-grasp; differential IK from the current posture can stall at a joint limit,
-        so a failed solve is retried from a top-down posture above the pre-grasp point."""
-        result = self.ik.solve(seed, pregrasp, quaternion, max_iterations=200)
-        if result.converged(PREGRASP_POSITION_TOL, IK_ORIENTATION_TOL):
-            return result
+    def _pregrasp_seeds(self, seed: np.ndarray, pregrasp: np.ndarray, grasp: np.ndarray, quaternion: np.ndarray):
+        """Postures to start the pre-grasp IK from, most natural first (a generator: later ones cost a solve).
+
+        Differential IK from the current posture can stall at a joint limit or diverge on a tilted
+        approach far to one side, while the grasp pose itself solves; so the later starts are the
+        solution at the grasp pose (10 cm from the pre-grasp), a top-down posture above the
+        pre-grasp point, and the current posture turned to face the target.
+        """
+        yield seed
+        yield self.ik.solve(seed, grasp, quaternion, max_iterations=200).qpos
         above = np.array([pregrasp[0], pregrasp[1], max(pregrasp[2], 0.35)])
         down = np.array([0.0, 1.0, 0.0, 0.0])  # hand z = world -z
-        via = self.ik.solve(seed, above, down, max_iterations=200)
-        retry = self.ik.solve(via.qpos, pregrasp, quaternion, max_iterations=300)
-        return retry if retry.position_error < result.position_error else result
+        yield self.ik.solve(seed, above, down, max_iterations=200).qpos
+        facing = seed.copy()
+        base = self.data.xpos[self._base_body]
+        facing[self._arm_qpos[0]] = np.arctan2(pregrasp[1] - base[1], pregrasp[0] - base[0])
+        yield facing
+
+    def _plan_motion(self, seed: np.ndarray, position: np.ndarray, quaternion: np.ndarray, width: float):
+        """Joint paths to the pre-grasp, along the approach and up the lift, or the reason there are none.
+
+        The hand is symmetric under a half turn about its approach axis, so that turned hand is the
+        same grasp; both are tried, each from the postures of ``_pregrasp_seeds``. The first plan
+        whose three motions solve with the arm near its start posture (``NATURAL_POSTURE_COST``) is
+        used, else the nearest one. Returns ``(first, approach, lift, None)`` or
+        ``(None, None, None, (reason, detail))`` with the first attempt's reason.
+        """
+        approach = quaternion_to_matrix(quaternion)[:, 2]
+        pregrasp = position - PREGRASP_DISTANCE * approach
+        lifted = position + np.array([0.0, 0.0, LIFT_HEIGHT])
+        turned = _half_turn_about_z(quaternion)
+        base = self.data.xpos[self._base_body]
+        reference = seed[self._arm_qpos].copy()  # the posture the arm starts from, turned to face the grasp
+        reference[0] = np.arctan2(position[1] - base[1], position[0] - base[0])
+        failure, best, best_cost = None, None, np.inf
+        for hand_quaternion in (quaternion, turned):
+            for start in self._pregrasp_seeds(seed, pregrasp, position, hand_quaternion):
+                first = self.ik.solve(start, pregrasp, hand_quaternion, max_iterations=300)
+                if not first.converged(PREGRASP_POSITION_TOL, IK_ORIENTATION_TOL):
+                    failure = failure or ("unreachable", f"pre-grasp IK error {first.position_error * 1000:.1f} mm")
+                    continue
+                approach_path = self._solve_line(first.qpos, pregrasp, position, hand_quaternion, APPROACH_WAYPOINTS)
+                if approach_path is None:
+                    failure = failure or ("unreachable", "approach line leaves the reachable set")
+                    continue
+                grasp_qpos = first.qpos.copy()
+                grasp_qpos[self._arm_qpos] = approach_path[-1]
+                lift_path = self._solve_line(grasp_qpos, position, lifted, hand_quaternion, LIFT_WAYPOINTS)
+                if lift_path is None:
+                    failure = failure or ("unreachable", "lift line leaves the reachable set")
+                    continue
+                if self._kinematic_collision(approach_path[-1], width):
+                    failure = failure or ("collision", "the hand would penetrate the table at the grasp pose")
+                    continue
+                # A folded-back arm (IK can land there from the high observation posture) tracks
+                # worse and sweeps more of the table; take the first plan near the reference posture.
+                offset = approach_path[-1][:6] - reference[:6]  # joint 7 only turns the hand
+                cost = float(offset @ offset)
+                if cost < best_cost:
+                    best, best_cost = (first, approach_path, lift_path, None), cost
+                if cost <= NATURAL_POSTURE_COST:
+                    return best
+        return best if best is not None else (None, None, None, failure)
 
     def _solve_line(self, seed: np.ndarray, start: np.ndarray, end: np.ndarray, quaternion: np.ndarray, n: int) -> list[np.ndarray] | None:
         path = []
@@ -215,24 +277,9 @@ class GraspExecutor:
             return GraspOutcome(False, "unreachable", detail="zero-norm quaternion")
         quaternion = quaternion / norm
         width = float(np.clip(width, 0.0, MAX_WIDTH))
-        approach = quaternion_to_matrix(quaternion)[:, 2]
-        pregrasp = position - PREGRASP_DISTANCE * approach
-        lifted = position + np.array([0.0, 0.0, LIFT_HEIGHT])
-        seed = self.data.qpos.copy()
-
-        first = self._solve_pregrasp(seed, pregrasp, quaternion)
-        if not first.converged(PREGRASP_POSITION_TOL, IK_ORIENTATION_TOL):
-            return GraspOutcome(False, "unreachable", detail=f"pre-grasp IK error {first.position_error * 1000:.1f} mm")
-        approach_path = self._solve_line(first.qpos, pregrasp, position, quaternion, APPROACH_WAYPOINTS)
-        if approach_path is None:
-            return GraspOutcome(False, "unreachable", detail="approach line leaves the reachable set")
-        grasp_qpos = first.qpos.copy()
-        grasp_qpos[self._arm_qpos] = approach_path[-1]
-        lift_path = self._solve_line(grasp_qpos, position, lifted, quaternion, LIFT_WAYPOINTS)
-        if lift_path is None:
-            return GraspOutcome(False, "unreachable", detail="lift line leaves the reachable set")
-        if self._kinematic_collision(approach_path[-1], width):
-            return GraspOutcome(False, "collision", detail="the hand would penetrate the table at the grasp pose")
+        first, approach_path, lift_path, failure = self._plan_motion(self.data.qpos.copy(), position, quaternion, width)
+        if failure is not None:
+            return GraspOutcome(False, failure[0], detail=failure[1])
 
         rest_z = self.data.xpos[target_body][2]
         others = np.asarray(other_bodies, dtype=int)

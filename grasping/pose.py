@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 MAX_WIDTH = 0.08  # Panda hand maximum opening, metres
+PREGRASP_DISTANCE = 0.10  # m: the executor starts each approach this far back along the approach axis
 # A quaternion further than this from unit norm is a caller bug, not rounding noise.
 _QUATERNION_NORM_TOLERANCE = 1e-3
 

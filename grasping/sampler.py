@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 
 from grasping import hand_model as hand
 from grasping.pointcloud import TABLE_HEIGHT, cell_index, mask_to_points, scene_points, validate_rgbd, voxel_downsample
-from grasping.pose import MAX_WIDTH, GraspPose
+from grasping.pose import MAX_WIDTH, PREGRASP_DISTANCE, GraspPose
 
 MIN_TARGET_POINTS = 50  # fewer cleaned points than this is "no_points": too little to size a grasp
 FAILURE_NO_POINTS = "no_points"
@@ -147,12 +147,13 @@ class AntipodalGraspSampler:
 
     Score (in [0, 1], weights sum to 1): antipodal contact normals, contact patch spread across the
     pads, pad overlap with the object, centring on the footprint, grasp height (lower = nearer the
-    centre of mass), a downward / outward approach, a narrow closing axis and spare opening.
+    centre of mass), a downward / outward approach, a narrow closing axis and spare opening; minus
+    up to ``reach_penalty`` for a pre-grasp near the arm's reach (it may be negative there).
     """
 
     width_margin: float = 0.016  # opening = object's cross-section + this (clipped to 0.08)
     max_object_width: float = 0.078  # wider cross-sections are not graspable
-    table_clearance: float = 0.01  # every hand part stays this far above the table
+    table_clearance: float = 0.005  # every hand part stays this far above the table
     collision_margin: float = 0.003
     tilts_deg: tuple[float, ...] = (0.0, 20.0, -20.0, 40.0, -40.0)
     yaw_count: int = 12
@@ -164,6 +165,12 @@ class AntipodalGraspSampler:
     obstacle_radius: float = 0.3  # obstacles farther than this (xy) from the target cannot touch the hand
     reach_x: tuple[float, float] = (0.2, 0.75)
     reach_abs_y: float = 0.38
+    # Reach: the executor's IK solves every pose whose flange at the pre-grasp is within 0.70 m of the
+    # shoulder, 56 % at 0.75-0.80 and 4 % beyond 0.80 (240 random poses, 0-40 deg tilts); so farther
+    # grasps rank lower and grasps past reach_limit are dropped.
+    shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
+    reach_sure: float = 0.70
+    reach_limit: float = 0.80
     table_height: float = TABLE_HEIGHT
     weights: dict[str, float] = field(
         default_factory=lambda: {
@@ -177,6 +184,7 @@ class AntipodalGraspSampler:
             "slack": 0.05,
         }
     )
+    reach_penalty: float = 0.3  # subtracted from the score at reach_limit, linearly from 0 at reach_sure
 
     def sample(self, observation: GraspObservation, rng: np.random.Generator) -> list[GraspPose]:
         points = observation.target_points
@@ -302,11 +310,18 @@ class AntipodalGraspSampler:
         feasible = np.isfinite(needed) & (needed <= self.max_object_width)
         # Centre the TCP between the two contacts so the closing fingers do not push the object.
         tcp = tcp + np.where(feasible, features["shift"], 0.0)[:, None] * rotation[:, :, 1]
+        flange_distance = np.linalg.norm(
+            tcp - (PREGRASP_DISTANCE + hand.TCP_OFFSET) * rotation[:, :, 2] - np.asarray(self.shoulder), axis=1
+        )
         reachable = (
-            (tcp[:, 0] >= self.reach_x[0]) & (tcp[:, 0] <= self.reach_x[1]) & (np.abs(tcp[:, 1]) <= self.reach_abs_y)
+            (tcp[:, 0] >= self.reach_x[0])
+            & (tcp[:, 0] <= self.reach_x[1])
+            & (np.abs(tcp[:, 1]) <= self.reach_abs_y)
+            & (flange_distance <= self.reach_limit)
         )
         keep = feasible & reachable
         tcp, rotation, tilt, needed = tcp[keep], rotation[keep], tilt[keep], needed[keep]
+        far = np.clip((flange_distance[keep] - self.reach_sure) / (self.reach_limit - self.reach_sure), 0, 1)
         width = np.minimum(needed + self.width_margin, MAX_WIDTH)
         radial = tcp[:, :2] / np.maximum(np.linalg.norm(tcp[:, :2], axis=1, keepdims=True), 1e-9)
         outward = np.einsum("ci,ci->c", rotation[:, :2, 2], radial)
@@ -321,7 +336,7 @@ class AntipodalGraspSampler:
             "narrow": 1 - needed / self.max_object_width,
             "slack": np.clip((width - needed) / self.width_margin, 0, 1),
         }
-        score = sum(self.weights[name] * value for name, value in terms.items())
+        score = sum(self.weights[name] * value for name, value in terms.items()) - self.reach_penalty * far
         order = np.argsort(-score, kind="stable")
         return {"tcp": tcp[order], "rotation": rotation[order], "width": width[order], "score": score[order]}
 
