@@ -29,6 +29,10 @@ MAX_WIDTH = 0.08
 MOVE_TIME = 1.0
 APPROACH_TIME = 0.6
 CLOSE_TIME = 0.6
+# The servos lag the approach's last waypoint (~8 mm on a low grasp); the fingers close only once the
+# TCP is within SETTLE_TOLERANCE of the grasp, or after SETTLE_TIME at most.
+SETTLE_TIME = 0.4
+SETTLE_TOLERANCE = 0.002
 LIFT_TIME = 1.0
 HOLD_TIME = 1.0
 CONTROL_STEPS = 10  # physics steps per control update (50 Hz at dt = 0.002)
@@ -45,7 +49,9 @@ SHOVE_DISTANCE = 0.03
 NATURAL_POSTURE_COST = 3.0
 TABLE_PENETRATION = 0.003
 
-FAILURE_REASONS = ("unreachable", "collision", "missed", "slipped", "no_points")
+# The executor's four, and the env's for a "no grasp" action (agents may refine it to the planner's
+# no_points / no_grasp; see hifics_sim.env).
+FAILURE_REASONS = ("unreachable", "collision", "missed", "slipped", "no_grasp", "no_points")
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,7 @@ class GraspExecutor:
         self._is_robot_body[[model.body(n).id for n in h.robot_bodies]] = True
         self._fingers = [model.body(n).id for n in h.finger_bodies]
         self._base_body = model.body(h.robot_bodies[0]).id  # on the first joint's axis
+        self._tcp = model.site(h.tcp_site).id
         self._table = model.geom(h.table_geom).id
         self.frame_callback: Callable[[mujoco.MjData, str], None] | None = None
         self.frame_every = 25  # physics steps between frame callbacks
@@ -142,6 +149,17 @@ class GraspExecutor:
                 problem = watch()
                 if problem:
                     return problem
+        return None
+
+    def _settle(self, position: np.ndarray, watch: Callable[[], str | None]) -> str | None:
+        """Hold the last waypoint until the TCP is at ``position`` (or SETTLE_TIME passed)."""
+        for _ in range(max(1, round(SETTLE_TIME / (self.model.opt.timestep * CONTROL_STEPS)))):
+            if np.linalg.norm(self.data.site_xpos[self._tcp] - position) <= SETTLE_TOLERANCE:
+                return None
+            self._run(CONTROL_STEPS, "approach")
+            problem = watch()
+            if problem:
+                return problem
         return None
 
     def _pregrasp_seeds(self, seed: np.ndarray, pregrasp: np.ndarray, grasp: np.ndarray, quaternion: np.ndarray):
@@ -300,6 +318,8 @@ class GraspExecutor:
         if problem is None:
             phases.append("approach")
             problem = self._track(approach_path, APPROACH_TIME, "approach", approach_watch)
+        if problem is None:
+            problem = self._settle(position, approach_watch)
         if problem is not None:
             return GraspOutcome(False, "collision", detail=problem, phases=phases)
 

@@ -25,7 +25,7 @@ from hifics_sim.world import TabletopWorld
 from scenes import LEVELS, Scene, sample_scene
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
-# The grasp action that says "no grasp": the env scores it as a failure with reason ``no_points``.
+# The grasp action that says "no grasp": the env scores it as a failure with reason ``no_grasp``.
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
 
 
@@ -84,7 +84,7 @@ class HiFiCSGraspEnv(gym.Env):
     (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
     views. Grasping: GA = 100 if after the hold the target is >= 5 cm above its rest height and
     held by both fingers, else 0 with a failure reason (``unreachable``, ``collision``,
-    ``missed``, ``slipped``, ``no_points``).
+    ``missed``, ``slipped``, ``no_grasp``).
 
     **Observation** (dict): ``rgb`` (H,W,3) uint8; ``depth`` (H,W) float32 metres, planar z, 0 =
     no return; ``query`` text; ``intrinsics`` (3,3); ``camera_pose`` (4,4) world-from-camera,
@@ -99,7 +99,8 @@ class HiFiCSGraspEnv(gym.Env):
     1), which the grounder must threshold itself. ``grasp`` (8,) float: TCP xyz (world), hand
     quaternion wxyz (hand z = approach, y = finger closing axis), opening width in [0, 0.08] m,
     read in the grasp phase. An all-zero quaternion (``NO_GRASP``) means "no grasp found": a
-    failed attempt, ``no_points``.
+    failed attempt, ``no_grasp`` (the env cannot tell why: ``RGSAgent.last_plan.failure`` says
+    whether the planner had too few target points, ``no_points``, or found no feasible grasp).
 
     **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
 
@@ -263,7 +264,7 @@ class HiFiCSGraspEnv(gym.Env):
         others = [b for i, b in enumerate(bodies) if i != self.scene.target]
         if not np.any(grasp[3:7]):
             # The agent's convention for "my planner found nothing to grasp" (see NO_GRASP).
-            success, reason, detail = False, "no_points", "no grasp proposed (all-zero quaternion)"
+            success, reason, detail = False, "no_grasp", "no grasp proposed (all-zero quaternion)"
         else:
             outcome = self.executor.execute(grasp[:3], grasp[3:7], float(grasp[7]), target_body, others)
             success, reason, detail = outcome.success, outcome.reason, outcome.detail

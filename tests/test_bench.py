@@ -115,7 +115,7 @@ def test_episode_seeds_are_shared_by_grounders_and_stable():
     config = BenchConfig(grounders=("oracle", "other"), episodes_per_cell=2)
     episodes = plan_episodes(config)
     assert len(episodes) == 2 * 3 * 3 * 5 * 2  # grounders x object splits x levels x categories x episodes
-    by_grounder = {g: {e.key[2:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
+    by_grounder = {g: {e.key[3:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
     assert by_grounder["oracle"] == by_grounder["other"]
     assert {e.conditions for e in episodes} == {"nominal"}
     # every (level, category, index) its own seed, shared by the splits (whose scenes differ all the same)
@@ -515,3 +515,33 @@ def test_ray_backend_matches_the_local_backend(tmp_path):
         for name in ("ray", "local")
     )
     assert ray_records == local_records and len(ray_records) == 2
+
+
+def test_every_grounder_runs_with_each_grasp_planner_on_the_same_scenes(tmp_path, capsys):
+    planners = ("antipodal", "tests.test_grasp_planners:FixedWidthSampler")
+    config = BenchConfig(
+        grounders=("oracle",),
+        grasp_planners=planners,
+        objects=("seen",),
+        levels=(1,),
+        categories=("fruit",),
+        episodes_per_cell=1,
+        image_size=SMALL,
+    )
+    summary = run_benchmark(config, tmp_path, Execution(workers=1), progress=False)
+    records = [json.loads(line) for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert sorted(r["planner"] for r in records) == sorted(planners)
+    assert len({r["seed"] for r in records}) == 1  # the same scene for both planners
+    labels = [f"oracle + {planner}" for planner in planners]
+    assert [name for name in summary if name not in ("meta", "comparisons")] == labels
+    assert [(c["a"], c["b"]) for c in summary["comparisons"]] == [tuple(labels)]
+    assert json.loads((tmp_path / "config.json").read_text())["grasp_planners"] == list(planners)
+    assert f"Grasp planners: {', '.join(planners)}." in (tmp_path / "table.md").read_text()
+    # one planner: results keep the grounder's name, and the planner is in the config
+    single = BenchConfig(grounders=("oracle",), grasp_planners=(planners[1],), image_size=SMALL)
+    assert single.agents == ("oracle",)
+    # resuming with other planners is refused, naming the key
+    with pytest.raises(ValueError, match=r"grasp_planners: \['antipodal', 'tests.test_grasp_planners:Fixed"):
+        prepare_output(tmp_path, BenchConfig(**{**config.__dict__, "grasp_planners": ("antipodal",)}), resume=True)
+    message = run_cli(["--grounder", "oracle", "--grasp-planner", "nope", "--out", str(tmp_path / "x")], capsys)
+    assert "grasp planner 'nope' could not be loaded: unknown grasp planner 'nope'" in message

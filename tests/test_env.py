@@ -89,11 +89,11 @@ def test_oracle_episode_grasps_and_terminates(env):
         env.step(agent.act(obs, info))
 
 
-def test_no_grasp_is_a_no_points_failure(env):
+def test_no_grasp_is_a_no_grasp_failure(env):
     obs, info = env.reset(seed=4)
     env.step(ground_action(info["target_mask"]))
     obs, reward, terminated, _, info = env.step(ground_action(np.zeros_like(info["target_mask"])))
-    assert terminated and info["ga"] == 0.0 and info["failure"] == "no_points"
+    assert terminated and info["ga"] == 0.0 and info["failure"] == "no_grasp"
 
 
 def test_same_seed_same_observation_and_info():

@@ -13,6 +13,7 @@ from pathlib import Path
 
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_packs, pack_paths
+from grasping.planners import DEFAULT_PLANNER, available_grasp_planners
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     DEFAULT_PROTOCOL,
@@ -23,7 +24,14 @@ from hifics_sim.bench.plan import (
     SUITES,
     BenchConfig,
 )
-from hifics_sim.bench.runner import BACKENDS, BenchError, Execution, resolve_grounders, run_benchmark
+from hifics_sim.bench.runner import (
+    BACKENDS,
+    BenchError,
+    Execution,
+    resolve_grasp_planners,
+    resolve_grounders,
+    run_benchmark,
+)
 from hifics_sim.bench.summary import grounder_sections
 from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
@@ -84,6 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="registered grounder names or plug-ins 'package.module:ClassName' "
         f"(default: those of {', '.join(DEFAULT_GROUNDERS)} that are registered and load)",
+    )
+    parser.add_argument(
+        "--grasp-planner",
+        nargs="+",
+        dest="grasp_planners",
+        metavar="NAME",
+        help="grasp planners: registered names (" + ", ".join(available_grasp_planners()) + ") or plug-ins "
+        f"'package.module:ClassName' with a GraspSampler's sample(); every grounder runs with each, on the same "
+        f"scenes, reported as 'grounder + planner' when there are several (default: {DEFAULT_PLANNER})",
     )
     parser.add_argument(
         "--objects",
@@ -189,7 +206,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise BenchError(
                 f"none of the default grounders ({', '.join(DEFAULT_GROUNDERS)}) loads; name one with --grounder"
             )
-        config = config_from_args(args, grounders)
+        config = config_from_args(args, grounders, resolve_grasp_planners(args.grasp_planners))
         execution = Execution(workers=args.workers, backend=args.backend, timeout_s=args.timeout, video=args.video)
         summary = run_benchmark(config, args.out, execution, resume=args.resume, progress=not args.no_progress)
     except ValueError as error:  # BenchError, or a config value argparse could not check
@@ -200,7 +217,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def config_from_args(args: argparse.Namespace, grounders: tuple[str, ...]) -> BenchConfig:
+def config_from_args(
+    args: argparse.Namespace, grounders: tuple[str, ...], grasp_planners: tuple[str, ...] = (DEFAULT_PLANNER,)
+) -> BenchConfig:
     """The run's config: the protocol's views and episodes per cell unless given explicitly."""
     protocol = PROTOCOLS[args.protocol]
     if args.suite is not None and args.conditions is not None:
@@ -222,6 +241,7 @@ def config_from_args(args: argparse.Namespace, grounders: tuple[str, ...]) -> Be
         image_size=tuple(args.image_size),
         conditions=conditions,
         object_packs=packs,
+        grasp_planners=grasp_planners,
     )
 
 

@@ -1,9 +1,10 @@
-"""``hifics-bench compare DIR_A DIR_B``: paired differences between the grounders of two finished runs.
+"""``hifics-bench compare DIR_A DIR_B``: paired differences between the agents of two finished runs.
 
-Both runs must share every setting but their grounders (same seed, splits, cells, views, episodes, catalog,
-image size, protocol), so that their episodes are the same scenes; episodes are matched by object split,
-level, category, seed and conditions (``summary.pair_key``). Every grounder of A is compared with every
-grounder of B, same-named ones included (a grounder against its own earlier run). Nothing is written
+Both runs must share every setting but their grounders and grasp planners (same seed, splits, cells,
+views, episodes, catalog, image size, protocol), so that their episodes are the same scenes; episodes
+are matched by object split, level, category, seed and conditions (``summary.pair_key``). Every agent
+(grounder, or grounder + planner) of A is compared with every agent of B, same-named ones included (a
+grounder against its own earlier run, or the same grounder with another planner). Nothing is written
 into either folder: a results.jsonl cut short by a kill is read up to its last complete line, untouched.
 """
 
@@ -16,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from hifics_sim.bench.plan import BenchConfig, config_differences
+from hifics_sim.bench.plan import BenchConfig, config_differences, record_agent
 from hifics_sim.bench.runner import CONFIG_FILE, RESULTS_FILE, BenchError, planned_records, read_results
 from hifics_sim.bench.summary import compare_records, sort_records
 from hifics_sim.bench.tables import comparison_table
@@ -36,26 +37,31 @@ def load_run(folder: Path) -> tuple[BenchConfig, list[dict[str, Any]]]:
 
 
 def compare_runs(folder_a: Path, folder_b: Path) -> dict[str, Any]:
-    """Every grounder of run A against every grounder of run B, as summary.json's ``comparisons`` entries
-    (labelled 'A:name' and 'B:name'); refuses runs whose configs differ in anything but the grounders."""
+    """Every agent of run A against every agent of run B, as summary.json's ``comparisons`` entries
+    (labelled 'A:name' and 'B:name'); refuses runs whose configs differ in anything but the grounders
+    and grasp planners."""
     config_a, records_a = load_run(folder_a)
     config_b, records_b = load_run(folder_b)
-    differences = [line for line in config_differences(config_a, config_b) if not line.startswith("grounders:")]
+    differences = [
+        line
+        for line in config_differences(config_a, config_b)
+        if not line.startswith(("grounders:", "grasp_planners:"))
+    ]
     if differences:
         raise BenchError(
-            f"the runs in {str(folder_a)!r} and {str(folder_b)!r} differ in more than their grounders, so their "
-            f"episodes are not the same scenes: {'; '.join(differences)}"
+            f"the runs in {str(folder_a)!r} and {str(folder_b)!r} differ in more than their grounders and grasp "
+            f"planners, so their episodes are not the same scenes: {'; '.join(differences)}"
         )
     comparisons = [
         compare_records(
-            [r for r in records_a if r["grounder"] == a],
-            [r for r in records_b if r["grounder"] == b],
+            [r for r in records_a if record_agent(r, config_a) == a],
+            [r for r in records_b if record_agent(r, config_b) == b],
             f"A:{a}",
             f"B:{b}",
             config_a.objects,
         )
-        for a in config_a.grounders
-        for b in config_b.grounders
+        for a in config_a.agents
+        for b in config_b.agents
     ]
     return {"a": str(folder_a), "b": str(folder_b), "config": config_a.to_json(), "comparisons": comparisons}
 
@@ -67,12 +73,14 @@ def comparison_markdown(result: dict[str, Any]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hifics-bench compare",
-        description="Paired SA and GA differences between every grounder of run A and every grounder of run B, on "
-        "the episodes both finished; the runs must differ in their grounders only. Prints a table; writes nothing "
-        "into either folder.",
+        description="Paired SA and GA differences between every agent (grounder, or grounder + grasp planner) of "
+        "run A and every agent of run B, on the episodes both finished; the runs must differ in their grounders and "
+        "grasp planners only. Prints a table; writes nothing into either folder.",
     )
     parser.add_argument("run_a", type=Path, metavar="DIR_A", help="a hifics-bench output folder")
-    parser.add_argument("run_b", type=Path, metavar="DIR_B", help="another one, on the same config but grounders")
+    parser.add_argument(
+        "run_b", type=Path, metavar="DIR_B", help="another one, on the same config but grounders and planners"
+    )
     parser.add_argument(
         "--out", type=Path, metavar="FILE", help="also write the comparison: JSON if FILE ends in .json, else markdown"
     )

@@ -15,6 +15,7 @@ import numpy as np
 
 from assets import CATEGORIES, SPLITS
 from assets.catalog import catalog_version
+from grasping.planners import DEFAULT_PLANNER
 from scenes import LEVELS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
@@ -78,16 +79,21 @@ class BenchConfig:
     conditions: tuple[str, ...] = (NOMINAL_LABEL,)
     # Asset packs as (folder, content hash): their objects join the catalog's.
     object_packs: tuple[tuple[str, str], ...] = ()
+    # Grasp planners (``grasping.planners`` names or 'module:Class'): every grounder runs with each.
+    grasp_planners: tuple[str, ...] = (DEFAULT_PLANNER,)
 
     def __post_init__(self) -> None:
-        for name in ("grounders", "objects", "levels", "categories", "image_size", "conditions"):
+        for name in ("grounders", "objects", "levels", "categories", "image_size", "conditions", "grasp_planners"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         object.__setattr__(self, "object_packs", tuple(tuple(pack) for pack in self.object_packs))
         if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
             raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
         _check_unique("grounders", self.grounders)
-        # summary.json keys its grounders by name beside these two
-        if reserved := sorted(set(self.grounders) & {"meta", "comparisons"}):
+        if not self.grasp_planners or not all(isinstance(p, str) and p for p in self.grasp_planners):
+            raise ValueError(f"grasp_planners must be one or more non-empty names, got {self.grasp_planners!r}")
+        _check_unique("grasp_planners", self.grasp_planners)
+        # summary.json keys its agents (grounder, or grounder + planner) by label beside these two
+        if reserved := sorted(set(self.agents) & {"meta", "comparisons"}):
             raise ValueError(f"grounder names {reserved} are reserved for summary.json's own keys")
         if not self.objects or any(split not in SPLITS for split in self.objects):
             raise ValueError(f"objects must be one or more of {SPLITS}, got {self.objects!r}")
@@ -116,6 +122,11 @@ class BenchConfig:
         if not all(len(pack) == 2 and all(isinstance(v, str) and v for v in pack) for pack in self.object_packs):
             raise ValueError(f"object_packs must be (folder, content hash) pairs, got {self.object_packs!r}")
 
+    @property
+    def agents(self) -> tuple[str, ...]:
+        """The labels results are reported under, one per (grounder, planner): see ``agent_label``."""
+        return tuple(agent_label(g, p, self.grasp_planners) for g in self.grounders for p in self.grasp_planners)
+
     def to_json(self) -> dict[str, Any]:
         return {
             key: [list(v) if isinstance(v, tuple) else v for v in value] if isinstance(value, tuple) else value
@@ -142,6 +153,12 @@ def config_differences(old: BenchConfig, new: BenchConfig) -> list[str]:
     return [f"{key}: {a[key]!r} -> {b[key]!r}" for key in a if a[key] != b[key]]
 
 
+def agent_label(grounder: str, planner: str, planners: tuple[str, ...]) -> str:
+    """How summaries and tables name a grounder run with a grasp planner: the grounder's name when the
+    run has one planner (config.json says which), else 'grounder + planner'."""
+    return grounder if len(planners) == 1 else f"{grounder} + {planner}"
+
+
 @dataclass(frozen=True)
 class Episode:
     """One episode of a run; ``key`` identifies it in results.jsonl."""
@@ -153,15 +170,24 @@ class Episode:
     index: int
     seed: int
     conditions: str = NOMINAL_LABEL
+    planner: str = DEFAULT_PLANNER
 
     @property
-    def key(self) -> tuple[str, str, str, int, str, int]:
-        return (self.grounder, self.conditions, self.split, self.level, self.category, self.index)
+    def key(self) -> tuple[str, str, str, str, int, str, int]:
+        return (self.grounder, self.planner, self.conditions, self.split, self.level, self.category, self.index)
 
 
-def record_key(record: dict[str, Any]) -> tuple[str, str, str, int, str, int]:
+def record_key(record: dict[str, Any]) -> tuple[str, str, str, str, int, str, int]:
     conditions = record.get("conditions", NOMINAL_LABEL)  # records made before conditions existed
-    return (record["grounder"], conditions, record["split"], record["level"], record["category"], record["index"])
+    planner = record.get("planner", DEFAULT_PLANNER)  # and before the planner axis
+    return (
+        record["grounder"], planner, conditions, record["split"], record["level"], record["category"], record["index"]
+    )  # fmt: skip
+
+
+def record_agent(record: dict[str, Any], config: BenchConfig) -> str:
+    """The label the record is reported under (``agent_label``)."""
+    return agent_label(record["grounder"], record.get("planner", DEFAULT_PLANNER), config.grasp_planners)
 
 
 def conditions_of(label: str) -> dict[str, str]:
@@ -187,15 +213,25 @@ def episode_seed(seed: int, level: int, category: str, index: int) -> int:
 
 
 def plan_episodes(config: BenchConfig) -> list[Episode]:
-    """All episodes of a run; per grounder, index-major so a partial run covers every cell evenly.
+    """All episodes of a run; per grounder and planner, index-major so a partial run covers every cell evenly.
 
     The splits share seeds; their scenes differ all the same, as ``scenes.sample_scene`` draws each
     split from a stream of its own. The condition sets share scenes (all but ``clutter``), so each
     one's difference from nominal is paired.
     """
     return [
-        Episode(grounder, split, level, category, index, episode_seed(config.seed, level, category, index), conditions)
+        Episode(
+            grounder,
+            split,
+            level,
+            category,
+            index,
+            episode_seed(config.seed, level, category, index),
+            conditions,
+            planner,
+        )
         for grounder in config.grounders
+        for planner in config.grasp_planners
         for index in range(config.episodes_per_cell)
         for conditions in config.conditions
         for split in config.objects

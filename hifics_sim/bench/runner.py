@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
@@ -92,6 +93,21 @@ def resolve_grounders(names: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(names)
 
 
+def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
+    """The run's grasp planners (default: the built-in one), each built once here so a bad name or a
+    missing optional dependency fails before any episode."""
+    from grasping.planners import load_grasp_planner
+
+    if names is None:
+        return (DEFAULT_PLANNER,)
+    for name in names:
+        try:
+            load_grasp_planner(name)
+        except Exception as error:
+            raise BenchError(f"grasp planner {name!r} could not be loaded: {error}") from error
+    return tuple(names)
+
+
 def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
     """The records in results.jsonl; a last line cut short by a kill is dropped (and, with ``repair``,
     cut from the file, so that appending resumes on a line of its own)."""
@@ -161,7 +177,8 @@ def run_benchmark(
     video_keys = frozenset(
         episode.key
         for grounder in config.grounders
-        for episode in [e for e in episodes if e.grounder == grounder][: execution.video]
+        for planner in config.grasp_planners
+        for episode in [e for e in episodes if (e.grounder, e.planner) == (grounder, planner)][: execution.video]
     )
     sa_total, ga_total = sum(r["sa"] for r in done), sum(r["ga"] for r in done)
     errors, count = sum(r["error"] is not None for r in done), len(done)
@@ -225,16 +242,21 @@ def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[
 
 
 def episode_label(record: dict[str, Any]) -> str:
-    """Which episode a record is, for people: grounder, object split, level, category, index and seed."""
+    """Which episode a record is, for people: grounder (+ planner), object split, level, category, index and seed."""
     conditions = record.get("conditions", NOMINAL_LABEL)
+    planner = record.get("planner", DEFAULT_PLANNER)
     return (
-        f"{record['grounder']} {record['split']} level {record['level']} {record['category']} #{record['index']}"
-        f" seed {record['seed']}" + ("" if conditions == NOMINAL_LABEL else f" [{conditions}]")
+        f"{record['grounder']}{'' if planner == DEFAULT_PLANNER else ' + ' + planner} {record['split']} level "
+        f"{record['level']} {record['category']} #{record['index']} seed {record['seed']}"
+        + ("" if conditions == NOMINAL_LABEL else f" [{conditions}]")
     )
 
 
 def clip_name(record: dict[str, Any]) -> str:
     grounder = re.sub(r"[^A-Za-z0-9_-]+", "_", record["grounder"])
+    planner = record.get("planner", DEFAULT_PLANNER)
+    if planner != DEFAULT_PLANNER:
+        grounder += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", planner)
     category = record["category"].replace(" ", "_")
     conditions = record.get("conditions", NOMINAL_LABEL)
     if conditions != NOMINAL_LABEL:

@@ -21,7 +21,14 @@ import numpy as np
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_pack
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
-from hifics_sim.bench.plan import GA_HALF_WIDTH_TARGET, NOMINAL_LABEL, SA_HALF_WIDTH_TARGET, BenchConfig, record_key
+from hifics_sim.bench.plan import (
+    GA_HALF_WIDTH_TARGET,
+    NOMINAL_LABEL,
+    SA_HALF_WIDTH_TARGET,
+    BenchConfig,
+    record_agent,
+    record_key,
+)
 from hifics_sim.bench.stats import (
     CONFIDENCE,
     bootstrap_mean_interval,
@@ -47,6 +54,8 @@ DEFINITIONS = {
     f"A >= {MAX_ATTRIBUTE_BIN} is binned into '{MAX_ATTRIBUTE_BIN}'",
     "precision": "P@X: fraction of the asked queries' IoUs >= X/100",
     "overall": "mean over all episodes of the grounder (not a mean of cell means), every object split together",
+    "agents": "results are keyed by grounder; with more than one grasp planner (--grasp-planner) by 'grounder + "
+    "planner', each a grounder run with that planner on the same scenes (meta.config.grasp_planners lists them)",
     "by_split": "the same figures per object split (the target's): 'seen' scenes hold seen objects only (those "
     "training exports hold); 'novel-instance' targets are unseen variants of seen names, 'novel-class' targets "
     "have names no seen object has; novel targets stand among distractors of every split",
@@ -74,15 +83,17 @@ VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "tor
 
 
 def sort_records(records: Iterable[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
-    """Records in the config's order: grounder and condition set as listed, object split, then level,
-    category (paper order), index."""
+    """Records in the config's order: grounder, planner and condition set as listed, object split, then
+    level, category (paper order), index."""
     grounder_rank = {name: i for i, name in enumerate(config.grounders)}
+    planner_rank = {name: i for i, name in enumerate(config.grasp_planners)}
     conditions_rank = {label: i for i, label in enumerate(config.conditions)}
 
     def rank(record: dict[str, Any]) -> tuple:
-        grounder, conditions, split, level, category, index = record_key(record)
+        grounder, planner, conditions, split, level, category, index = record_key(record)
         return (
             grounder_rank[grounder],
+            planner_rank[planner],
             conditions_rank[conditions],
             SPLITS.index(split),
             level,
@@ -174,14 +185,14 @@ def summarize_grounder(records: Sequence[dict[str, Any]], *identity: object) -> 
 
 
 def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: dict[str, Any]) -> dict[str, Any]:
-    """summary.json: ``meta``; one entry per grounder of the config that has records: its figures over
-    all of its episodes, the same figures per object split under ``by_split`` and the episodes per cell
-    its spread asks for (``sample_size``); and ``comparisons``, every pair of those grounders on the
-    episodes both finished."""
+    """summary.json: ``meta``; one entry per agent of the config (a grounder, or with several grasp
+    planners each grounder + planner) that has records: its figures over all of its episodes, the
+    same figures per object split under ``by_split`` and the episodes per cell its spread asks for
+    (``sample_size``); and ``comparisons``, every pair of those agents on the episodes both finished."""
     ordered = sort_records(records, config)
     summary: dict[str, Any] = {"meta": {**meta, "definitions": DEFINITIONS}}
     cells = len(config.objects) * len(config.levels) * len(config.categories)
-    mine = {grounder: [r for r in ordered if r["grounder"] == grounder] for grounder in config.grounders}
+    mine = {agent: [r for r in ordered if record_agent(r, config) == agent] for agent in config.agents}
     mine = {grounder: part for grounder, part in mine.items() if part}
     for grounder, part in mine.items():
         by_split = {split: [r for r in part if r["split"] == split] for split in config.objects}

@@ -185,7 +185,9 @@ def robustness_table(summary: dict[str, Any]) -> str:
 def table_markdown(summary: dict[str, Any]) -> str:
     """table.md: the split summary, the paired comparisons (two or more grounders), then the paper's
     Table 5 and Table 3 layouts per object split."""
-    parts = ["# hifics-bench results", split_table(summary)]
+    planners = summary["meta"]["config"].get("grasp_planners", ["antipodal"])  # older runs had one planner
+    parts = ["# hifics-bench results", f"Grasp planner{'s' if len(planners) > 1 else ''}: {', '.join(planners)}."]
+    parts.append(split_table(summary))
     if any("by_conditions" in section for section in grounder_sections(summary).values()):
         parts.append(robustness_table(summary))
     if summary[COMPARISONS]:

@@ -73,6 +73,7 @@ def error_record(episode: Episode, views: int, message: str, error_type: str) ->
 def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
     return {
         "grounder": episode.grounder,
+        "planner": episode.planner,
         "conditions": episode.conditions,
         "split": episode.split,
         "level": episode.level,
@@ -99,6 +100,7 @@ class EpisodeServer:
         self.object_packs = tuple(object_packs)  # exactly the run's packs, never $HIFICS_OBJECT_PACKS
         self._env = None
         self._grounders: dict[str, Any] = {}
+        self._planners: dict[str, Any] = {}
         self._load_errors: dict[str, tuple[str, str, str]] = {}  # grounder -> (message, type, traceback)
 
     def prepare(self, grounder: str) -> None:
@@ -154,8 +156,12 @@ class EpisodeServer:
         from hifics_sim.bench.video import EpisodeVideo
 
         env = self._env
+        if episode.planner not in self._planners:
+            from grasping.planners import load_grasp_planner
+
+            self._planners[episode.planner] = load_grasp_planner(episode.planner)
         # The planner's seed is the episode's, so the grasp does not depend on what ran before.
-        agent = RGSAgent(self._grounders[episode.grounder], seed=episode.seed)
+        agent = RGSAgent(self._grounders[episode.grounder], sampler=self._planners[episode.planner], seed=episode.seed)
         start = time.perf_counter()
         clip = None
         predict_s = plan_s = 0.0
@@ -199,7 +205,10 @@ class EpisodeServer:
             "correct_round": info["correct_round"],
             "sa": info["sa"],
             "ga": info["ga"],
-            "failure": info["failure"],
+            # The env calls every "no grasp" action no_grasp; the planner knows whether it lacked points.
+            "failure": agent.last_plan.failure
+            if info["failure"] == "no_grasp" and agent.last_plan is not None and agent.last_plan.failure
+            else info["failure"],
             "grasp_detail": info["grasp_detail"],
             "error": None,
             "error_type": None,
