@@ -29,14 +29,22 @@ MAX_WIDTH = 0.08
 MOVE_TIME = 1.0
 APPROACH_TIME = 0.6
 CLOSE_TIME = 0.6
-# The servos lag the approach's last waypoint (~8 mm on a low grasp); the fingers close only once the
-# TCP is within SETTLE_TOLERANCE of the grasp, or after SETTLE_TIME at most.
+# The servos lag a motion's last waypoint (~8 mm on a low grasp): the approach starts once the joints
+# are within SETTLE_JOINT_TOLERANCE of the pre-grasp, the fingers close once the TCP is within
+# SETTLE_TOLERANCE of the grasp, each after SETTLE_TIME at most.
 SETTLE_TIME = 0.4
 SETTLE_TOLERANCE = 0.002
+SETTLE_JOINT_TOLERANCE = 0.01
 LIFT_TIME = 1.0
 HOLD_TIME = 1.0
 CONTROL_STEPS = 10  # physics steps per control update (50 Hz at dt = 0.002)
 APPROACH_WAYPOINTS = 6
+# The arm moves (in joint space) to a point HOVER_HEIGHT above the table over the pre-grasp, clear of
+# every object (the tallest is 21 cm), and goes straight down to the pre-grasp: a joint-space sweep
+# straight to a low pre-grasp can swing the hand through a tall neighbour.
+HOVER_HEIGHT = 0.28
+DESCENT_TIME = 0.4
+DESCENT_WAYPOINTS = 4
 LIFT_WAYPOINTS = 8
 IK_POSITION_TOL = 3e-3
 # The pre-grasp only has to be near the approach line's start; the line itself is solved to 3 mm.
@@ -47,6 +55,7 @@ SHOVE_DISTANCE = 0.03
 # rad^2 over joints 1-6 from the start posture turned to face the grasp: a plan within it is taken at
 # once. A natural low grasp measured 1.7; a folded-back one (joints 1 and 3 off by ~2 rad) 9.6.
 NATURAL_POSTURE_COST = 3.0
+NO_HOVER_COST = 1000.0
 TABLE_PENETRATION = 0.003
 
 # The executor's four, and the env's for a "no grasp" action (agents may refine it to the planner's
@@ -117,6 +126,7 @@ class GraspExecutor:
         self._base_body = model.body(h.robot_bodies[0]).id  # on the first joint's axis
         self._tcp = model.site(h.tcp_site).id
         self._table = model.geom(h.table_geom).id
+        self._table_top = float(model.geom_pos[self._table][2] + model.geom_size[self._table][2])  # a box
         self.frame_callback: Callable[[mujoco.MjData, str], None] | None = None
         self.frame_every = 25  # physics steps between frame callbacks
         self._steps = 0
@@ -151,12 +161,12 @@ class GraspExecutor:
                     return problem
         return None
 
-    def _settle(self, position: np.ndarray, watch: Callable[[], str | None]) -> str | None:
-        """Hold the last waypoint until the TCP is at ``position`` (or SETTLE_TIME passed)."""
+    def _settle(self, arrived: Callable[[], bool], phase: str, watch: Callable[[], str | None]) -> str | None:
+        """Hold the last waypoint until ``arrived()`` (or SETTLE_TIME passed); ``watch`` as in ``_track``."""
         for _ in range(max(1, round(SETTLE_TIME / (self.model.opt.timestep * CONTROL_STEPS)))):
-            if np.linalg.norm(self.data.site_xpos[self._tcp] - position) <= SETTLE_TOLERANCE:
+            if arrived():
                 return None
-            self._run(CONTROL_STEPS, "approach")
+            self._run(CONTROL_STEPS, phase)
             problem = watch()
             if problem:
                 return problem
@@ -186,8 +196,9 @@ class GraspExecutor:
         The hand is symmetric under a half turn about its approach axis, so that turned hand is the
         same grasp; both are tried, each from the postures of ``_pregrasp_seeds``. The first plan
         whose three motions solve with the arm near its start posture (``NATURAL_POSTURE_COST``) is
-        used, else the nearest one. Returns ``(first, approach, lift, None)`` or
-        ``(None, None, None, (reason, detail))`` with the first attempt's reason.
+        used, else the nearest one. Returns ``(transfer, approach, lift, None)`` — joint waypoints to
+        the pre-grasp (via the hover point above it when that line solves), along the approach and up
+        the lift — or ``(None, None, None, (reason, detail))`` with the first attempt's reason.
         """
         approach = quaternion_to_matrix(quaternion)[:, 2]
         pregrasp = position - PREGRASP_DISTANCE * approach
@@ -216,12 +227,20 @@ class GraspExecutor:
                 if self._kinematic_collision(approach_path[-1], width):
                     failure = failure or ("collision", "the hand would penetrate the table at the grasp pose")
                     continue
+                transfer = [first.qpos[self._arm_qpos].copy()]
+                hover = np.array([pregrasp[0], pregrasp[1], max(pregrasp[2], self._table_top + HOVER_HEIGHT)])
+                if hover[2] > pregrasp[2] + 0.01:
+                    # solved upwards from the pre-grasp so that the descent ends exactly on it
+                    up = self._solve_line(first.qpos, pregrasp, hover, hand_quaternion, DESCENT_WAYPOINTS)
+                    if up is not None:
+                        transfer = [*up[::-1], transfer[0]]
                 # A folded-back arm (IK can land there from the high observation posture) tracks
                 # worse and sweeps more of the table; take the first plan near the reference posture.
+                # A plan without the hover point (its line did not solve) ranks after every plan with one.
                 offset = approach_path[-1][:6] - reference[:6]  # joint 7 only turns the hand
-                cost = float(offset @ offset)
+                cost = float(offset @ offset) + (0.0 if len(transfer) > 1 else NO_HOVER_COST)
                 if cost < best_cost:
-                    best, best_cost = (first, approach_path, lift_path, None), cost
+                    best, best_cost = (transfer, approach_path, lift_path, None), cost
                 if cost <= NATURAL_POSTURE_COST:
                     return best
         return best if best is not None else (None, None, None, failure)
@@ -295,7 +314,9 @@ class GraspExecutor:
             return GraspOutcome(False, "unreachable", detail="zero-norm quaternion")
         quaternion = quaternion / norm
         width = float(np.clip(width, 0.0, MAX_WIDTH))
-        first, approach_path, lift_path, failure = self._plan_motion(self.data.qpos.copy(), position, quaternion, width)
+        transfer, approach_path, lift_path, failure = self._plan_motion(
+            self.data.qpos.copy(), position, quaternion, width
+        )
         if failure is not None:
             return GraspOutcome(False, failure[0], detail=failure[1])
 
@@ -314,12 +335,25 @@ class GraspExecutor:
 
         self.data.ctrl[self._gripper] = width
         phases.append("pregrasp")
-        problem = self._track([first.qpos[self._arm_qpos]], MOVE_TIME, "pregrasp", approach_watch)
+        pregrasp_q = transfer[-1]
+        problem = self._track(transfer[:1], MOVE_TIME, "pregrasp", approach_watch)
+        if problem is None and len(transfer) > 1:
+            problem = self._track(transfer[1:], DESCENT_TIME, "pregrasp", approach_watch)
+        if problem is None:  # the approach line starts from the pre-grasp, not from where the lag left the arm
+            problem = self._settle(
+                lambda: np.abs(self.data.qpos[self._arm_qpos] - pregrasp_q).max() <= SETTLE_JOINT_TOLERANCE,
+                "pregrasp",
+                approach_watch,
+            )
         if problem is None:
             phases.append("approach")
             problem = self._track(approach_path, APPROACH_TIME, "approach", approach_watch)
         if problem is None:
-            problem = self._settle(position, approach_watch)
+            problem = self._settle(
+                lambda: np.linalg.norm(self.data.site_xpos[self._tcp] - position) <= SETTLE_TOLERANCE,
+                "approach",
+                approach_watch,
+            )
         if problem is not None:
             return GraspOutcome(False, "collision", detail=problem, phases=phases)
 

@@ -167,10 +167,13 @@ class AntipodalGraspSampler:
     reach_abs_y: float = 0.38
     # Reach: the executor's IK solves every pose whose flange at the pre-grasp is within 0.70 m of the
     # shoulder, 56 % at 0.75-0.80 and 4 % beyond 0.80 (240 random poses, 0-40 deg tilts); so farther
-    # grasps rank lower and grasps past reach_limit are dropped.
+    # grasps rank lower and grasps past reach_limit are dropped. Near the base (flange 0.25-0.30 m from
+    # the shoulder) poses solve but the arm cannot hover above them: those rank lower too.
     shoulder: tuple[float, float, float] = (0.0, 0.0, 0.333)
     reach_sure: float = 0.70
     reach_limit: float = 0.80
+    reach_near: float = 0.30
+    reach_nearest: float = 0.25
     table_height: float = TABLE_HEIGHT
     weights: dict[str, float] = field(
         default_factory=lambda: {
@@ -184,7 +187,8 @@ class AntipodalGraspSampler:
             "slack": 0.05,
         }
     )
-    reach_penalty: float = 0.3  # subtracted from the score at reach_limit, linearly from 0 at reach_sure
+    # subtracted from the score at reach_limit (reach_nearest), linearly from 0 at reach_sure (reach_near)
+    reach_penalty: float = 0.3
 
     def sample(self, observation: GraspObservation, rng: np.random.Generator) -> list[GraspPose]:
         points = observation.target_points
@@ -322,6 +326,7 @@ class AntipodalGraspSampler:
         keep = feasible & reachable
         tcp, rotation, tilt, needed = tcp[keep], rotation[keep], tilt[keep], needed[keep]
         far = np.clip((flange_distance[keep] - self.reach_sure) / (self.reach_limit - self.reach_sure), 0, 1)
+        far += np.clip((self.reach_near - flange_distance[keep]) / (self.reach_near - self.reach_nearest), 0, 1)
         width = np.minimum(needed + self.width_margin, MAX_WIDTH)
         radial = tcp[:, :2] / np.maximum(np.linalg.norm(tcp[:, :2], axis=1, keepdims=True), 1e-9)
         outward = np.einsum("ci,ci->c", rotation[:, :2, 2], radial)
@@ -343,7 +348,8 @@ class AntipodalGraspSampler:
     def _collision_free(
         self, scored: dict[str, np.ndarray], obstacles: np.ndarray, columns: np.ndarray
     ) -> list[GraspPose]:
-        """The best ``max_grasps`` candidates whose hand clears everything, checked in score order."""
+        """The best ``max_grasps`` candidates whose hand clears everything at the grasp and on the approach
+        line (its start, the pre-grasp, and its middle), checked in score order."""
         grasps: list[GraspPose] = []
         if len(scored["score"]) == 0:
             return grasps
@@ -355,6 +361,15 @@ class AntipodalGraspSampler:
             free = hand.collision_free(
                 tcp, rotation, width, near, columns, self.table_height, self.table_clearance, self.collision_margin
             )
+            # The hand also has to get there: the pre-grasp and the middle of the approach line clear too
+            # (a hand tilted in beside a tall neighbour can clear it at the grasp and not on the way).
+            for back in (PREGRASP_DISTANCE, PREGRASP_DISTANCE / 2):
+                if free.any():
+                    along = tcp[free] - back * rotation[free][:, :, 2]
+                    free[free] = hand.collision_free(
+                        along, rotation[free], width[free], near, columns, self.table_height,
+                        self.table_clearance, self.collision_margin,
+                    )  # fmt: skip
             for index in chunk[free]:
                 pose = GraspPose.from_rotation(
                     scored["tcp"][index],

@@ -18,7 +18,11 @@ LEVELS = (1, 2, 3)
 MAX_ATTEMPTS = 25
 MIN_TARGET_VISIBLE = 0.5  # the requirement: the target at least half unoccluded
 MIN_OBJECT_VISIBLE = 0.25  # every object clearly visible, so distractors are real distractors
-MIN_TARGET_IN_FRAME = 0.95  # the target (nearly) whole in the picture, not cut by the image border
+# The target whole in the picture, not cut by the image border (0.998: a target that merely touches
+# the border in the low-resolution check). At 0.95, 11 of 180 targets touched it, all tall bottles and
+# cans at the workspace's near edge whose tops lean out of the frame (0.954-0.991 in frame): a pump
+# bottle's head, unseen, met the palm, and oracle-mask grasps failed on them.
+MIN_TARGET_IN_FRAME = 0.998
 
 
 class SettledLayoutLike(Protocol):

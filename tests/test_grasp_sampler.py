@@ -11,6 +11,7 @@ from grasping import (
     FAILURE_NO_GRASP,
     FAILURE_NO_POINTS,
     MAX_WIDTH,
+    AntipodalGraspSampler,
     GraspObservation,
     GraspPose,
     GraspSampler,
@@ -83,7 +84,8 @@ def test_best_grasp_is_centred_wide_enough_and_clear(shape: Shape) -> None:
         assert not _parts_containing(grasp, solid, hand.hand_boxes(grasp.width)), "the hand must not enter the object"
         origin = hand.hand_origin(grasp.position, grasp.rotation)
         for box in hand.hand_boxes(grasp.width):
-            assert hand.box_corners_world(box, origin, grasp.rotation)[:, 2].min() >= 0.01  # table clearance
+            clearance = AntipodalGraspSampler().table_clearance
+            assert hand.box_corners_world(box, origin, grasp.rotation)[:, 2].min() >= clearance - 1e-9
 
 
 def test_no_part_of_the_hand_enters_a_neighbour_3cm_away() -> None:
