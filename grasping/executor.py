@@ -43,6 +43,7 @@ APPROACH_WAYPOINTS = 6
 # every object (the tallest is 21 cm), and goes straight down to the pre-grasp: a joint-space sweep
 # straight to a low pre-grasp can swing the hand through a tall neighbour.
 HOVER_HEIGHT = 0.28
+HOVER_MOVE_TIME = 0.7  # to the hover point: a free-space move, so faster than MOVE_TIME's
 DESCENT_TIME = 0.4
 DESCENT_WAYPOINTS = 4
 LIFT_WAYPOINTS = 8
@@ -72,7 +73,16 @@ class RobotHandles:
     gripper_actuator: str = "gripper"
     tcp_site: str = "tcp"
     robot_bodies: tuple[str, ...] = (
-        "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand", "left_finger", "right_finger",
+        "link1",
+        "link2",
+        "link3",
+        "link4",
+        "link5",
+        "link6",
+        "link7",
+        "hand",
+        "left_finger",
+        "right_finger",
     )
     finger_bodies: tuple[str, ...] = ("left_finger", "right_finger")
     table_geom: str = "table"
@@ -142,7 +152,9 @@ class GraspExecutor:
                 self._last_frame = self._steps
                 self.frame_callback(self.data, phase)
 
-    def _track(self, joint_path: list[np.ndarray], duration: float, phase: str, watch: Callable[[], str | None] | None = None) -> str | None:
+    def _track(
+        self, joint_path: list[np.ndarray], duration: float, phase: str, watch: Callable[[], str | None] | None = None
+    ) -> str | None:
         """Follow joint waypoints (smoothly interpolated) for ``duration`` seconds."""
         start = self.data.ctrl[self._arm_ctrl].copy()
         path = [start, *joint_path]
@@ -245,7 +257,9 @@ class GraspExecutor:
                     return best
         return best if best is not None else (None, None, None, failure)
 
-    def _solve_line(self, seed: np.ndarray, start: np.ndarray, end: np.ndarray, quaternion: np.ndarray, n: int) -> list[np.ndarray] | None:
+    def _solve_line(
+        self, seed: np.ndarray, start: np.ndarray, end: np.ndarray, quaternion: np.ndarray, n: int
+    ) -> list[np.ndarray] | None:
         path = []
         qpos = seed.copy()
         for s in np.linspace(0.0, 1.0, n + 1)[1:]:
@@ -271,7 +285,9 @@ class GraspExecutor:
         ncon = self.data.ncon
         geoms = self.data.contact.geom[:ncon]
         deep = self.data.contact.dist[:ncon] < -TABLE_PENETRATION
-        other = np.concatenate([geoms[deep & (geoms[:, 0] == self._table), 1], geoms[deep & (geoms[:, 1] == self._table), 0]])
+        other = np.concatenate(
+            [geoms[deep & (geoms[:, 0] == self._table), 1], geoms[deep & (geoms[:, 1] == self._table), 0]]
+        )
         return bool(self._is_robot_body[self.model.geom_bodyid[other]].any())
 
     def _kinematic_collision(self, arm_q: np.ndarray, width: float) -> bool:
@@ -302,8 +318,13 @@ class GraspExecutor:
         """Attempt the grasp at TCP ``position`` / hand ``quaternion_wxyz`` opened to ``width``."""
         wall_start = time.perf_counter()
         sim_start = self.data.time
-        outcome = self._attempt(np.asarray(position, float), np.asarray(quaternion_wxyz, float), float(width),
-                                target_body, other_bodies or [])
+        outcome = self._attempt(
+            np.asarray(position, float),
+            np.asarray(quaternion_wxyz, float),
+            float(width),
+            target_body,
+            other_bodies or [],
+        )
         outcome.sim_time = self.data.time - sim_start
         outcome.wall_time = time.perf_counter() - wall_start
         return outcome
@@ -336,7 +357,9 @@ class GraspExecutor:
         self.data.ctrl[self._gripper] = width
         phases.append("pregrasp")
         pregrasp_q = transfer[-1]
-        problem = self._track(transfer[:1], MOVE_TIME, "pregrasp", approach_watch)
+        problem = self._track(
+            transfer[:1], HOVER_MOVE_TIME if len(transfer) > 1 else MOVE_TIME, "pregrasp", approach_watch
+        )
         if problem is None and len(transfer) > 1:
             problem = self._track(transfer[1:], DESCENT_TIME, "pregrasp", approach_watch)
         if problem is None:  # the approach line starts from the pre-grasp, not from where the lag left the arm
