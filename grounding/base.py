@@ -7,12 +7,13 @@ in torch.
 
 from __future__ import annotations
 
-import importlib
 import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+
+from assets.plugins import PluginRegistry
 
 Camera = Mapping[str, np.ndarray]  # {"intrinsics": K (3, 3), "pose": world-from-camera (4, 4)}
 
@@ -89,7 +90,9 @@ def check_mask(mask: Any, shape: tuple[int, ...], name: str = "mask") -> np.ndar
     if np.issubdtype(array.dtype, np.floating):
         nan, inf = int(np.isnan(array).sum()), int(np.isinf(array).sum())
         if nan or inf:
-            raise ValueError(f"{name} ({array.dtype}) holds {nan} NaN and {inf} inf of {array.size} values; a mask is 0 or 1")
+            raise ValueError(
+                f"{name} ({array.dtype}) holds {nan} NaN and {inf} inf of {array.size} values; a mask is 0 or 1"
+            )
         if ((array > 0) & (array < 1)).any():
             raise ValueError(
                 f"{name} holds values strictly between 0 and 1 (min {array.min():g}, max {array.max():g}): a "
@@ -126,30 +129,27 @@ def check_batch(
 
 
 # name -> factory, or "module:attribute" (imported on first use); see load_grounder.
-_REGISTRY: dict[str, Callable[..., Grounder] | str] = {
-    "oracle": "grounding.oracle:OracleGrounder",
-    "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
-    "hifics-sim": "grounding.hifics:load_sim_grounder",
-    "proposals": "grounding.proposals:ObjectProposer",
-    "clip-zeroshot": "grounding.clip_zeroshot:ClipZeroShotGrounder.create",
-    "hybrid": "grounding.hybrid:HybridGrounder.create",
-}
+_REGISTRY = PluginRegistry(
+    "grounder",
+    {
+        "oracle": "grounding.oracle:OracleGrounder",
+        "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
+        "hifics-sim": "grounding.hifics:load_sim_grounder",
+        "proposals": "grounding.proposals:ObjectProposer",
+        "clip-zeroshot": "grounding.clip_zeroshot:ClipZeroShotGrounder.create",
+        "hybrid": "grounding.hybrid:HybridGrounder.create",
+    },
+)
 
 
 def register_grounder(name: str, factory: Callable[..., Grounder] | str, *, overwrite: bool = False) -> None:
     """Register ``factory`` (a callable returning a Grounder, or ``"module:attribute"``) under ``name``."""
-    if not isinstance(name, str) or not name or ":" in name:
-        raise ValueError(f"grounder name must be a non-empty string without ':', got {name!r}")
-    if not (callable(factory) or (isinstance(factory, str) and ":" in factory)):
-        raise ValueError(f"factory for {name!r} must be callable or 'module:attribute', got {factory!r}")
-    if name in _REGISTRY and not overwrite:
-        raise ValueError(f"grounder {name!r} is already registered (pass overwrite=True to replace it)")
-    _REGISTRY[name] = factory
+    _REGISTRY.register(name, factory, overwrite=overwrite)
 
 
 def available_grounders() -> tuple[str, ...]:
     """The registered grounder names, sorted."""
-    return tuple(sorted(_REGISTRY))
+    return _REGISTRY.names()
 
 
 def load_grounder(name: str, **kwargs: Any) -> Grounder:
@@ -159,20 +159,7 @@ def load_grounder(name: str, **kwargs: Any) -> Grounder:
     What it builds needs a callable ``predict``; one without ``predict_batch`` is given
     ``BaseGrounder.predict_batch`` (the loop over ``predict``) as a method of its own.
     """
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"grounder name must be a non-empty string, got {name!r}")
-    if name in _REGISTRY:
-        factory = _REGISTRY[name]
-    elif ":" in name:
-        factory = name
-    else:
-        raise ValueError(
-            f"unknown grounder {name!r}; known: {', '.join(available_grounders())} "
-            "(or give a plug-in as 'package.module:ClassName')"
-        )
-    if isinstance(factory, str):
-        factory = _import_attribute(factory)
-    grounder = factory(**kwargs)
+    grounder = _REGISTRY.factory(name)(**kwargs)
     if not callable(getattr(grounder, "predict", None)):
         raise ValueError(
             f"{name!r} built a {type(grounder).__name__}, which has no callable predict method; a grounder needs "
@@ -187,20 +174,3 @@ def load_grounder(name: str, **kwargs: Any) -> Grounder:
                 "new attribute to hold the loop over predict; subclass grounding.BaseGrounder or define predict_batch"
             ) from error
     return grounder
-
-
-def _import_attribute(spec: str) -> Callable[..., Grounder]:
-    module_name, _, attribute_path = spec.partition(":")
-    if not module_name or not attribute_path:
-        raise ValueError(f"plug-in must look like 'package.module:ClassName', got {spec!r}")
-    try:
-        target: Any = importlib.import_module(module_name)
-    except ImportError as error:
-        raise ValueError(f"cannot import module {module_name!r} of plug-in {spec!r}: {error}") from error
-    for part in attribute_path.split("."):
-        if not hasattr(target, part):
-            raise ValueError(f"plug-in {spec!r}: {target!r} has no attribute {part!r}")
-        target = getattr(target, part)
-    if not callable(target):
-        raise ValueError(f"plug-in {spec!r} is not callable")
-    return target

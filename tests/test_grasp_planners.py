@@ -29,7 +29,7 @@ def test_clear_errors() -> None:
         load_grasp_planner("nope")
     with pytest.raises(ValueError, match=r"cannot import module 'no_such_module'"):
         load_grasp_planner("no_such_module:Planner")
-    with pytest.raises(ValueError, match=r"has no 'Missing'"):
+    with pytest.raises(ValueError, match=r"has no attribute 'Missing'"):
         load_grasp_planner("tests.test_grasp_planners:Missing")
     with pytest.raises(ValueError, match=r"NoSample, which has no callable sample method"):
         load_grasp_planner("tests.test_grasp_planners:NoSample")
