@@ -7,6 +7,14 @@ per ``predict`` call.
 
     python benchmarks/grounder_sa.py --grounder hifics-sim --level 3 --episodes 100
     python benchmarks/grounder_sa.py --arg checkpoint=run/hifics.safetensors --arg threshold=0.3
+    python benchmarks/grounder_sa.py --views 5 --objects novel-instance --episodes 100
+
+With ``--views 5`` the grounder is asked once per view (top, front, back, left, right) with the
+same query, and SA is the env's: the mean over views of each view's SA. "Grounded by the minimal
+query" is then the share of (episode, view) pairs whose first mask was correct, and IoUs are
+averaged over views and rounds. ``--objects`` picks the target's object split (the env's
+``objects=``: seen scenes hold seen objects only; a novel split's target sits among distractors
+of every split); figures are also broken down per view.
 """
 
 from __future__ import annotations
@@ -20,10 +28,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from assets import SPLITS
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
-from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
+from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv, segmentation_accuracy
 from hifics_sim.export import SPLIT_SEED_BASE
+from hifics_sim.views import VIEW_NAMES
 
 # Past the exported test scenes (1000 per level at most), so these scenes were never exported.
 HELD_OUT_SEED_BASE = SPLIT_SEED_BASE["test"] + 500_000
@@ -34,6 +44,8 @@ def main() -> None:
     parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument("--views", type=int, default=1, choices=(1, 5), help="wrist-camera views per scene (default 1)")
+    parser.add_argument("--objects", default="seen", choices=SPLITS, help="object split of the target (default seen)")
     add_grounder_args_option(parser)
     parser.add_argument(
         "--out", type=Path, default=None, help="write the figures, and each episode's queries and IoUs, as JSON"
@@ -41,26 +53,44 @@ def main() -> None:
     args = parser.parse_args()
 
     grounder = load_grounder(args.grounder, **dict(args.grounder_args))
-    env = HiFiCSGraspEnv(level=args.level)
+    env = HiFiCSGraspEnv(level=args.level, views=args.views, objects=args.objects)
+    views = VIEW_NAMES[: args.views]
     sa, minimal, ious, predict_times, episodes = [], [], [], [], []
+    view_sa = {name: [] for name in views}
+    view_minimal = {name: [] for name in views}
+    start_time = time.perf_counter()
     with tqdm(range(args.episodes), unit="episode") as bar:
         for k in bar:
             seed = HELD_OUT_SEED_BASE + 1000 * args.level + k
             obs, info = env.reset(seed=seed)
             while obs["phase"] == 0:
-                camera = {"intrinsics": obs["intrinsics"], "pose": obs["camera_pose"]}
-                start = time.perf_counter()
-                mask = grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera)
-                predict_times.append(time.perf_counter() - start)
-                obs, _, _, _, info = env.step({"mask": np.asarray(mask, np.uint8), "grasp": NO_GRASP.copy()})
+                rgbs = obs["rgb"] if args.views > 1 else obs["rgb"][None]
+                depths = obs["depth"] if args.views > 1 else obs["depth"][None]
+                intrinsics = obs["intrinsics"] if args.views > 1 else obs["intrinsics"][None]
+                poses = obs["camera_pose"] if args.views > 1 else obs["camera_pose"][None]
+                masks = []
+                for v in range(args.views):
+                    camera = {"intrinsics": intrinsics[v], "pose": poses[v]}
+                    start = time.perf_counter()
+                    mask = grounder.predict(rgbs[v], obs["query"], depth=depths[v], camera=camera)
+                    predict_times.append(time.perf_counter() - start)
+                    masks.append(np.asarray(mask, np.uint8))
+                action_mask = np.stack(masks) if args.views > 1 else masks[0]
+                obs, _, _, _, info = env.step({"mask": action_mask, "grasp": NO_GRASP.copy()})
+            rounds = info["correct_round"] if args.views > 1 else [info["correct_round"]]
             sa.append(info["sa"])
-            minimal.append(info["correct_round"] == 0)
-            ious.extend(info["iou"])
+            for name, r in zip(views, rounds, strict=True):
+                view_sa[name].append(segmentation_accuracy(r))
+                view_minimal[name].append(r == 0)
+            minimal.extend(r == 0 for r in rounds)
+            ious.extend(np.ravel(info["iou"]).tolist())
             episodes.append(
                 {
                     "seed": seed,
                     "target": info["target_name"],
+                    "target_split": info["target_split"],
                     "sa": info["sa"],
+                    "correct_round": info["correct_round"],
                     "queries": [q["text"] for q in info["queries"]],
                     "iou": info["iou"],
                 }
@@ -69,13 +99,22 @@ def main() -> None:
     env.close()
     figures = {
         "grounder": args.grounder,
+        "grounder_args": dict(args.grounder_args),
         "level": args.level,
+        "views": args.views,
+        "objects": args.objects,
         "episodes": args.episodes,
         "sa": float(np.mean(sa)),
         "grounded_by_minimal_query": float(np.mean(minimal)),
         "miou_all_rounds": float(np.mean(ious)),
         "median_predict_ms_on_cpu": 1000 * statistics.median(predict_times),
+        "wall_s": time.perf_counter() - start_time,
     }
+    if args.views > 1:
+        figures["per_view"] = {
+            name: {"sa": float(np.mean(view_sa[name])), "grounded_by_minimal_query": float(np.mean(view_minimal[name]))}
+            for name in views
+        }
     print(json.dumps(figures, indent=1))
     if args.out:
         args.out.write_text(json.dumps({**figures, "per_episode": episodes}, indent=1))

@@ -7,8 +7,11 @@ Layout of a data directory (what ``hifics-sim export-dataset`` writes)::
 
 A record holds the HiFi-CS repository's keys ``rgb_path``, ``mask_path`` and ``text`` (so its
 loaders read our splits unchanged, with the data directory as their ``./datasets``), plus
-``depth_path``, ``attributes``, ``count``, ``level``, ``category``, ``name``, ``seed`` and ``split``
-(the target's object split: ``seen``, ``novel-instance`` or ``novel-class``). Files:
+``depth_path``, ``attributes``, ``count``, ``level``, ``category``, ``name``, ``seed``, ``split``
+(the target's object split: ``seen``, ``novel-instance`` or ``novel-class``) and ``view`` (the wrist
+camera's view of the image: ``top``, ``front``, ``back``, ``left`` or ``right``, as
+``hifics_sim.views.VIEW_NAMES``; None in files written before views were exported, which were all
+top views). Files:
 RGB as 8-bit RGB PNG; mask as 8-bit greyscale PNG, 255 on the referred object and 0 elsewhere
 (read back as ``> 127``); depth as float32 ``.npy`` in metres (planar z). Paths are relative
 POSIX paths inside the data directory.
@@ -47,6 +50,7 @@ class GroundingRecord:
     name: str | None = None  # the target's name
     seed: int | None = None  # the scene seed
     split: str | None = None  # the target's object split (assets.SPLITS)
+    view: str | None = None  # the image's wrist-camera view (top, front, back, left, right); None = top
 
     def __post_init__(self) -> None:
         for key in ("rgb_path", "mask_path", "depth_path"):
@@ -68,7 +72,7 @@ class GroundingRecord:
             value = getattr(self, key)
             if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 0):
                 raise ValueError(f"{key} must be a non-negative int or None, got {value!r}")
-        for key in ("category", "name", "split"):
+        for key in ("category", "name", "split", "view"):
             value = getattr(self, key)
             if value is not None and not isinstance(value, str):
                 raise ValueError(f"{key} must be a string or None, got {value!r}")
@@ -86,6 +90,7 @@ class GroundingRecord:
             "name": self.name,
             "seed": self.seed,
             "split": self.split,
+            "view": self.view,
         }
 
     @classmethod
@@ -104,6 +109,7 @@ class GroundingRecord:
             "name",
             "seed",
             "split",
+            "view",
         }
         unknown = sorted(set(data) - known)
         missing = sorted({"rgb_path", "mask_path", "text"} - set(data))

@@ -3,6 +3,7 @@
 Layout of ``--out``::
 
     scenes/L{level}_S{seed}[_{objects}]/rgb.png, depth.npy, mask_{k}.png, scene.json   (one folder per scene)
+        + rgb_{view}.png, depth_{view}.npy, mask_{k}_{view}.png for the oblique views (--views 5)
     train.json, val.json, test.json, test_novel-instance.json, test_novel-class.json   (--layout native, the default)
     datasets/final_dataset/{split}/roborefit_{split}.json                  (--layout hifics)
 
@@ -26,6 +27,20 @@ distractors of every split, every object of the scene asked about). Every object
 about with every query of its ladder (templates and synonyms drawn per object). A scene folder
 is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable), whatever
 the layout, and rewrites the index of the layout asked for.
+
+Views: ``--views 1`` (the default) renders the top view only (the ``observe`` pose). ``--views 5``
+renders every scene from the env's five wrist-camera views (``hifics_sim.views.VIEW_NAMES``: top,
+front, back, left, right), the arm teleported to each view's configuration exactly as
+``HiFiCSGraspEnv(views=5)`` does, so the images are the env's at nominal conditions. The top view
+keeps the files above; an oblique view's files carry its name (``rgb_front.png``, ``mask_3_front.png``).
+Every record names its view (``GroundingRecord.view``); an object is asked about in each view where
+it is visible, with the same queries (the ladder is the scene's, not the view's: position words
+refer to the table as seen from behind the robot, in every view). ``scene.json`` keeps the top
+view's objects under ``objects`` and the oblique views' under ``views``; a scene exported with fewer
+views than asked for is rendered again.
+
+``--scenes`` takes one count for every level, or one per level of ``--levels`` (more level-3 scenes:
+``--levels 1 2 3 --scenes 100 100 300``).
 """
 
 from __future__ import annotations
@@ -61,55 +76,117 @@ def split_sizes(scenes: int) -> dict[str, int]:
     return {"train": max(1, scenes - val - test), "val": val, "test": test}
 
 
-def _write_scene(world, scene, folder: Path) -> dict:
-    """Render one settled scene into ``folder``; returns its scene.json content."""
+VIEW_COUNTS = (1, 5)
+
+
+def view_suffix(view: str) -> str:
+    """File-name suffix of a view's files: none for the top view (the files of a one-view export)."""
+    return "" if view == "top" else f"_{view}"
+
+
+def render_views(world, views: int, arm_q: dict | None = None) -> list:
+    """The wrist camera's frames of the settled scene from the first ``views`` of ``VIEW_NAMES``.
+
+    As ``HiFiCSGraspEnv._render_views`` at nominal conditions: the top view from ``observe``, then
+    the arm teleported to each oblique view's configuration (``arm_q``: ``oblique_arm_configurations``
+    of the robot-only model) for one kinematic pass and a render; the state is restored afterwards.
+    """
+    import mujoco
+
+    from hifics_sim.robot import ARM_JOINTS
+    from hifics_sim.views import VIEW_NAMES
+
+    frames = [world.render_wrist()]
+    if views == 1:
+        return frames
+    if arm_q is None:
+        raise ValueError("oblique views need arm_q (oblique_arm_configurations)")
+    saved = world.data.qpos.copy()
+    arm_adr = [world.model.jnt_qposadr[world.model.joint(name).id] for name in ARM_JOINTS]
+    try:
+        for name in VIEW_NAMES[1:views]:
+            world.data.qpos[arm_adr] = arm_q[name]
+            mujoco.mj_kinematics(world.model, world.data)
+            mujoco.mj_camlight(world.model, world.data)
+            frames.append(world.render_wrist())
+    finally:
+        world.data.qpos[:] = saved
+        mujoco.mj_forward(world.model, world.data)
+    return frames
+
+
+def _write_scene(world, scene, folder: Path, views: int = 1, arm_q: dict | None = None) -> dict:
+    """Render one settled scene into ``folder`` from ``views`` views; returns its scene.json content."""
     from grounding.dataset import save_depth, save_mask, save_rgb
+    from hifics_sim.views import VIEW_NAMES
     from scenes import AmbiguousTargetError, query_ladder
 
-    frame = world.render_wrist()
-    folder.mkdir(parents=True, exist_ok=True)
-    save_rgb(folder / "rgb.png", frame.rgb)
-    save_depth(folder / "depth.npy", frame.depth)
-    objects = []
-    for index, obj in enumerate(scene.objects):
-        mask = frame.segmentation == index
-        if not mask.any():
-            continue
-        save_mask(folder / f"mask_{index}.png", mask)
-        rows, cols = np.nonzero(mask)
+    ladders = {}
+    for index in range(len(scene.objects)):
         try:
             # A distinct text seed per object: templates and synonyms vary across the data set.
             ladder = query_ladder(dataclasses.replace(scene, target=index), seed=scene.seed * 100 + index)
         except AmbiguousTargetError:
             ladder = []
-        objects.append(
-            {
-                "index": index,
-                "variant": obj.asset.variant,
-                "split": obj.asset.split,
-                "category": obj.asset.category,
-                "name": obj.asset.name,
-                "attributes": dict(obj.attributes),
-                "bbox": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
-                "queries": [{"text": q.text, "attributes": dict(q.attributes), "count": q.count} for q in ladder],
-            }
-        )
-    record = {"level": scene.level, "seed": scene.seed, "target": scene.target, "objects": objects}
+        ladders[index] = [{"text": q.text, "attributes": dict(q.attributes), "count": q.count} for q in ladder]
+    folder.mkdir(parents=True, exist_ok=True)
+    per_view = {}
+    for name, frame in zip(VIEW_NAMES[:views], render_views(world, views, arm_q), strict=True):
+        suffix = view_suffix(name)
+        save_rgb(folder / f"rgb{suffix}.png", frame.rgb)
+        save_depth(folder / f"depth{suffix}.npy", frame.depth)
+        objects = []
+        for index, obj in enumerate(scene.objects):
+            mask = frame.segmentation == index
+            if not mask.any():
+                continue
+            save_mask(folder / f"mask_{index}{suffix}.png", mask)
+            rows, cols = np.nonzero(mask)
+            objects.append(
+                {
+                    "index": index,
+                    "variant": obj.asset.variant,
+                    "split": obj.asset.split,
+                    "category": obj.asset.category,
+                    "name": obj.asset.name,
+                    "attributes": dict(obj.attributes),
+                    "bbox": [int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1],
+                    "queries": ladders[index],
+                }
+            )
+        per_view[name] = objects
+    record = {"level": scene.level, "seed": scene.seed, "target": scene.target, "objects": per_view.pop("top")}
+    if per_view:
+        record["views"] = per_view
     temporary = folder / "scene.json.tmp"
     temporary.write_text(json.dumps(record, indent=1))
     os.replace(temporary, folder / "scene.json")
     return record
 
 
-def _records(folder_name: str, scene: dict):
+def scene_views(scene: dict) -> list[str]:
+    """The views a scene.json was rendered from, top first."""
+    return ["top", *scene.get("views", {})]
+
+
+def _records(folder_name: str, scene: dict, views: int = 1):
+    from hifics_sim.views import VIEW_NAMES
+
+    for view in VIEW_NAMES[:views]:
+        objects = scene["objects"] if view == "top" else scene["views"][view]
+        yield from _view_records(folder_name, scene, view, objects)
+
+
+def _view_records(folder_name: str, scene: dict, view: str, objects: list):
     from grounding.dataset import GroundingRecord
 
-    for obj in scene["objects"]:
+    suffix = view_suffix(view)
+    for obj in objects:
         for query in obj["queries"]:
             yield GroundingRecord(
-                rgb_path=f"scenes/{folder_name}/rgb.png",
-                mask_path=f"scenes/{folder_name}/mask_{obj['index']}.png",
-                depth_path=f"scenes/{folder_name}/depth.npy",
+                rgb_path=f"scenes/{folder_name}/rgb{suffix}.png",
+                mask_path=f"scenes/{folder_name}/mask_{obj['index']}{suffix}.png",
+                depth_path=f"scenes/{folder_name}/depth{suffix}.npy",
                 text=query["text"],
                 attributes=query["attributes"],
                 count=query["count"],
@@ -118,6 +195,7 @@ def _records(folder_name: str, scene: dict):
                 name=obj["name"],
                 seed=scene["seed"],
                 split=obj["split"],
+                view=view,
             )
 
 
@@ -143,54 +221,67 @@ def _write_index(records: list, out: Path, split: str, layout: str) -> Path:
 def export_dataset(
     out: Path,
     levels: list[int],
-    scenes: int,
+    scenes: int | Sequence[int],
     image_size: tuple[int, int] = (640, 480),
     layout: str = "native",
     object_packs: Sequence[str | Path] | None = None,
+    views: int = 1,
 ) -> dict[str, int]:
     """Render ``scenes`` scenes per level and split, index them in ``layout``; returns the records per split.
 
-    ``object_packs``: asset-pack folders whose objects join the catalog's (None: ``$HIFICS_OBJECT_PACKS``);
-    their splits apply, so a pack's novel objects stay out of train and val."""
+    ``scenes``: one count for every level, or one per level of ``levels``. ``views``: 1 (top view) or 5
+    (the env's five views; every record names its view). ``object_packs``: asset-pack folders whose
+    objects join the catalog's (None: ``$HIFICS_OBJECT_PACKS``); their splits apply, so a pack's novel
+    objects stay out of train and val."""
     from tqdm import tqdm
 
     from assets.packs import scene_objects
     from hifics_sim.robot import CameraConfig, SceneConfig
+    from hifics_sim.views import oblique_arm_configurations
     from hifics_sim.world import TabletopWorld
     from scenes import sample_scene
 
     if layout not in LAYOUTS:
         raise ValueError(f"layout must be one of {LAYOUTS}, got {layout!r}")
+    if views not in VIEW_COUNTS:
+        raise ValueError(f"views must be one of {VIEW_COUNTS}, got {views!r}")
+    per_level = [int(scenes)] * len(levels) if isinstance(scenes, (int, np.integer)) else [int(n) for n in scenes]
+    if len(per_level) != len(levels):
+        raise ValueError(f"scenes must be one count or one per level ({len(levels)}), got {list(per_level)}")
+    if min(per_level) < 3:
+        raise ValueError(f"scenes must be >= 3 per level (one each for train, val and test), got {per_level}")
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
         raise OSError(f"output folder {out} is not writable")
-    sizes = split_sizes(scenes)
-    sizes.update({split: sizes["test"] for split in OBJECT_SPLITS if split not in sizes})
     seed_base = {split: SPLIT_SEED_BASE[split.partition("_")[0]] for split in OBJECT_SPLITS}
-    jobs = [
-        (split, level, seed_base[split] + index)
-        for split, count in sizes.items()
-        for level in levels
-        for index in range(count)
-    ]
+    jobs = []
+    for split in OBJECT_SPLITS:
+        for level, count in zip(levels, per_level, strict=True):
+            sizes = split_sizes(count)
+            n = sizes.get(split, sizes["test"])
+            jobs.extend((split, level, seed_base[split] + index) for index in range(n))
     world = None
-    by_split: dict[str, list] = {split: [] for split in sizes}
+    arm_q = None
+    by_split: dict[str, list] = {split: [] for split in OBJECT_SPLITS}
     try:
         for split, level, seed in tqdm(jobs, desc="export-dataset", unit="scene"):
             objects = OBJECT_SPLITS[split]
             folder_name = f"L{level}_S{seed}" if objects == "seen" else f"L{level}_S{seed}_{objects}"
             folder = out / "scenes" / folder_name
             done = folder / "scene.json"
-            if done.is_file():
-                record = json.loads(done.read_text())
-            else:
+            record = json.loads(done.read_text()) if done.is_file() else None
+            if record is None or len(scene_views(record)) < views:
                 if world is None:
                     width, height = image_size
                     config = SceneConfig(camera=CameraConfig(width=width, height=height))
                     world = TabletopWorld(config, object_assets=scene_objects(object_packs)[0])
+                if views > 1 and arm_q is None:
+                    # IK on the robot-only model, as the env does (the full one carries every parked object).
+                    robot = world.robot_model
+                    arm_q = oblique_arm_configurations(robot, robot.key("observe").qpos.copy())
                 scene = sample_scene(level, seed, objects=objects, world=world)
-                record = _write_scene(world, scene, folder)
-            by_split[split].extend(_records(folder_name, record))
+                record = _write_scene(world, scene, folder, views, arm_q)
+            by_split[split].extend(_records(folder_name, record, views))
     finally:
         if world is not None:
             world.close()
@@ -207,9 +298,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenes",
         type=int,
-        default=100,
-        help="scenes per level, split 80/10/10 into train/val/test (seen objects), plus as many test scenes again"
-        " per novel object split (default 100)",
+        nargs="+",
+        default=[100],
+        help="scenes per level (one count, or one per level of --levels), split 80/10/10 into train/val/test"
+        " (seen objects), plus as many test scenes again per novel object split (default 100)",
+    )
+    parser.add_argument(
+        "--views",
+        type=int,
+        choices=VIEW_COUNTS,
+        default=1,
+        help="wrist-camera views per scene: 1 (top) or 5 (top, front, back, left, right, as the env's views=5;"
+        " default 1)",
     )
     parser.add_argument("--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)")
     parser.add_argument(
@@ -223,10 +323,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.scenes < 3:
-        raise ValueError(f"--scenes must be >= 3 (one each for train, val and test), got {args.scenes}")
+    scenes = list(args.scenes)
+    if len(scenes) not in (1, len(args.levels)):
+        raise ValueError(f"--scenes takes one count or one per level ({len(args.levels)}), got {scenes}")
+    if min(scenes) < 3:
+        raise ValueError(f"--scenes must be >= 3 (one each for train, val and test), got {scenes}")
     counts = export_dataset(
-        args.out, list(args.levels), args.scenes, tuple(args.image_size), args.layout, args.object_packs
+        args.out,
+        list(args.levels),
+        scenes[0] if len(scenes) == 1 else scenes,
+        tuple(args.image_size),
+        args.layout,
+        args.object_packs,
+        args.views,
     )
     print(" ".join(f"{split}: {n} queries" for split, n in counts.items()), f"-> {args.out} ({args.layout} layout)")
     return 0

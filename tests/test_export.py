@@ -93,3 +93,66 @@ def test_hifics_layout_reads_the_way_their_loader_does(tmp_path, monkeypatch):
             assert set(np.unique(mask)) == {0, 255}  # white object on black
             assert np.array_equal(mask == 255, dataset.load_mask(data / record.mask_path))
             assert not os.path.isabs(item["rgb_path"]) and not os.path.isabs(item["mask_path"])
+
+
+def test_five_view_export_is_the_envs_five_views(tmp_path):
+    """--views 5: each scene from the env's five views, pixel for pixel; every record names its view."""
+    from hifics_sim.env import HiFiCSGraspEnv
+    from hifics_sim.export import view_suffix
+    from hifics_sim.views import VIEW_NAMES
+
+    data = tmp_path / "data"
+    argv = ["export-dataset", "--out", str(data), "--levels", "2", "--scenes", "3", "--image-size", "160", "120"]
+    assert cli_main([*argv, "--views", "5"]) == 0
+    train_records = dataset.read_split(data, "train")
+    assert {r.view for r in train_records} == set(VIEW_NAMES)
+    for split in ("train", "val"):
+        assert {r.split for r in dataset.read_split(data, split)} == {"seen"}
+    seed = SPLIT_SEED_BASE["train"]
+    scene = json.loads((data / f"scenes/L2_S{seed}/scene.json").read_text())
+    assert list(scene["views"]) == list(VIEW_NAMES[1:])
+    env = HiFiCSGraspEnv(level=2, views=5, image_size=(160, 120))
+    try:
+        obs, info = env.reset(seed=seed)
+        target = env.scene.target
+    finally:
+        env.close()
+    for v, name in enumerate(VIEW_NAMES):
+        folder = data / f"scenes/L2_S{seed}"
+        assert np.array_equal(dataset.load_rgb(folder / f"rgb{view_suffix(name)}.png"), obs["rgb"][v]), name
+        assert np.array_equal(np.load(folder / f"depth{view_suffix(name)}.npy"), obs["depth"][v]), name
+        mask_file = folder / f"mask_{target}{view_suffix(name)}.png"
+        assert mask_file.is_file() == bool(info["target_mask"][v].any())
+        if mask_file.is_file():
+            assert np.array_equal(dataset.load_mask(mask_file), info["target_mask"][v]), name
+        view_records = [r for r in train_records if r.seed == seed and r.view == name]
+        assert view_records and all(r.rgb_path.endswith(f"rgb{view_suffix(name)}.png") for r in view_records)
+    # the same queries in every view: the ladder is the scene's, not the view's
+    top_queries = {obj["index"]: obj["queries"] for obj in scene["objects"]}
+    for name in VIEW_NAMES[1:]:
+        for obj in scene["views"][name]:
+            assert obj["index"] not in top_queries or obj["queries"] == top_queries[obj["index"]]
+
+    # A one-view rerun reuses the five-view scenes and indexes the top views only.
+    stamp = (data / f"scenes/L2_S{seed}/scene.json").stat().st_mtime_ns
+    assert cli_main(argv) == 0
+    assert (data / f"scenes/L2_S{seed}/scene.json").stat().st_mtime_ns == stamp
+    assert {r.view for r in dataset.read_split(data, "train")} == {"top"}
+
+
+def test_scenes_per_level(tmp_path):
+    """--scenes takes one count per level; a scene exported with fewer views is rendered again."""
+    data = tmp_path / "data"
+    argv = ["export-dataset", "--out", str(data), "--levels", "1", "2", "--image-size", "96", "72"]
+    assert cli_main([*argv, "--scenes", "3", "4"]) == 0
+    train = dataset.read_split(data, "train")
+    assert {(r.level, r.seed) for r in train} == {
+        (1, SPLIT_SEED_BASE["train"]),
+        (2, SPLIT_SEED_BASE["train"]),
+        (2, SPLIT_SEED_BASE["train"] + 1),
+    }
+    assert {r.view for r in train} == {"top"}
+    assert cli_main([*argv, "--scenes", "3", "4", "--views", "5"]) == 0
+    assert {r.view for r in dataset.read_split(data, "train")} == {"top", "front", "back", "left", "right"}
+    scene = json.loads((data / f"scenes/L1_S{SPLIT_SEED_BASE['train']}/scene.json").read_text())
+    assert set(scene["views"]) == {"front", "back", "left", "right"}

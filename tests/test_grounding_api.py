@@ -204,6 +204,7 @@ def test_split_round_trip_and_validation(tmp_path):
         "name",
         "seed",
         "split",
+        "view",
     } == set(raw[0])
     item = dataset.GroundingDataset(tmp_path, "val", with_depth=True)[2]
     assert item["rgb"].shape == (8, 10, 3) and item["mask"].sum() == 16 and item["depth"].dtype == np.float32

@@ -5,6 +5,7 @@ set -euo pipefail
 DATA="${1:-data/hifics_v2}"
 RUNS="${2:-runs}"
 LARGE_DATA="${3:-data/hifics_v3}"
+VIEWS_DATA="${4:-data/hifics_v5}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 resume_if() { [[ -f "$1" ]] && echo --resume || true; }
 
@@ -103,4 +104,34 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_
   --dice-weight 1.0 --seed 1 --init-decoder "$RUNS/decoder_lit/hifics.safetensors" \
   --out "$RUNS/decoder_lit_nouns" --film every --steps 400 --eval-splits "" \
   $(resume_if "$RUNS/decoder_lit_nouns/train_state.pt")
-cp "$RUNS/decoder_lit_nouns/hifics.safetensors" "$HERE/hifics-sim.safetensors"
+cp "$RUNS/decoder_lit_nouns/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # shipped until issue #22 (step 12 replaces it)
+
+# 11. Issue #22: the 101-object catalog, seen objects only in train and val, every scene from the env's five
+#     views (top, front, back, left, right; each record names its view), weighted toward level 3:
+#     40 / 60 / 150 scenes per level (train 32 / 48 / 120). Then step 10's text tower tuned on it (LiT, as
+#     steps 9-10: whole-scene batches, query captions with synonyms) so it learns the catalog's new seen
+#     names, and step 10's decoder trained on the five views with that tower (a warm restart, seed 2).
+hifics-sim export-dataset --out "$VIEWS_DATA" --levels 1 2 3 --scenes 40 60 150 --views 5
+python - "$RUNS/decoder_lit_nouns/hifics.safetensors" "$RUNS/backbone_lit_nouns.safetensors" <<'PY'
+import sys
+from safetensors.torch import save_file
+from grounding.hifics import HiFiCS
+clip = HiFiCS.load(sys.argv[1]).clip
+save_file({k: v.float().contiguous() for k, v in clip.state_dict().items()}, sys.argv[2])
+PY
+hifics-sim pretrain-clip --data "$VIEWS_DATA" --out "$RUNS/clip_lit_v5" --init "$RUNS/backbone_lit_nouns.safetensors" \
+  --image-size 320 --lock-image --batch-by scene --captions queries --steps 400 --batch-size 64 --lr 2e-4 \
+  --warmup 20 $(resume_if "$RUNS/clip_lit_v5/pretrain_state.pt")
+hifics-sim train-grounder --data "$VIEWS_DATA" --cache "$RUNS/cache/train_v5" "${backbone[@]}" \
+  --pretrained "$RUNS/clip_lit_v5/clip.safetensors" --image-guided-upsample --lr 5e-4 --warmup 30 \
+  --dice-weight 1.0 --seed 2 --init-decoder "$RUNS/decoder_lit_nouns/hifics.safetensors" \
+  --out "$RUNS/decoder_v5" --film every --steps 200 --eval-splits "" \
+  $(resume_if "$RUNS/decoder_v5/train_state.pt")
+
+# 12. Step 11's decoder trained 300 more steps on the same data and tower (a warm restart, lr 3e-4, seed 3).
+hifics-sim train-grounder --data "$VIEWS_DATA" --cache "$RUNS/cache/train_v5" "${backbone[@]}" \
+  --pretrained "$RUNS/clip_lit_v5/clip.safetensors" --image-guided-upsample --lr 3e-4 --warmup 20 \
+  --dice-weight 1.0 --seed 3 --save-every 50 --init-decoder "$RUNS/decoder_v5/hifics.safetensors" \
+  --out "$RUNS/decoder_v5b" --film every --steps 300 --eval-splits "" \
+  $(resume_if "$RUNS/decoder_v5b/train_state.pt")
+cp "$RUNS/decoder_v5b/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # the shipped model since issue #22
