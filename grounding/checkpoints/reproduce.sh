@@ -8,6 +8,16 @@ LARGE_DATA="${3:-data/hifics_v3}"
 VIEWS_DATA="${4:-data/hifics_v5}"
 HERE="$(cd "$(dirname "$0")" && pwd)"
 resume_if() { [[ -f "$1" ]] && echo --resume || true; }
+# The CLIP (image and text towers) of a HiFi-CS checkpoint, as float32 safetensors for --pretrained / --init.
+backbone_of() {
+  python - "$1" "$2" <<'PY'
+import sys
+from safetensors.torch import save_file
+from grounding.hifics import HiFiCS
+clip = HiFiCS.load(sys.argv[1]).clip
+save_file({k: v.float().contiguous() for k, v in clip.state_dict().items()}, sys.argv[2])
+PY
+}
 
 # 1. Referring-segmentation data: 150 scenes per level (120 train / 15 val / 15 test), levels 1-3.
 hifics-sim export-dataset --out "$DATA" --levels 1 2 3 --scenes 150
@@ -43,13 +53,7 @@ hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large"
 # 5. Step 4's decoder trained further with a per-sample Dice term beside the BCE, on the backbone exactly
 #    as step 4 stored it (float16, position embeddings already at 320 px).
 #    Flags after "${backbone[@]}" (--pretrained, --lr) override the array's: argparse keeps the last.
-python - "$RUNS/decoder_guided/hifics.safetensors" "$RUNS/backbone_320.safetensors" <<'PY'
-import sys
-from safetensors.torch import save_file
-from grounding.hifics import HiFiCS
-clip = HiFiCS.load(sys.argv[1]).clip
-save_file({k: v.float().contiguous() for k, v in clip.state_dict().items()}, sys.argv[2])
-PY
+backbone_of "$RUNS/decoder_guided/hifics.safetensors" "$RUNS/backbone_320.safetensors"
 hifics-sim train-grounder --data "$LARGE_DATA" --cache "$RUNS/cache/train_large_320" "${backbone[@]}" \
   --pretrained "$RUNS/backbone_320.safetensors" --image-guided-upsample --lr 5e-4 --warmup 50 --dice-weight 1.0 \
   --init-decoder "$RUNS/decoder_guided/hifics.safetensors" \
@@ -112,13 +116,7 @@ cp "$RUNS/decoder_lit_nouns/hifics.safetensors" "$HERE/hifics-sim.safetensors"  
 #     steps 9-10: whole-scene batches, query captions with synonyms) so it learns the catalog's new seen
 #     names, and step 10's decoder trained on the five views with that tower (a warm restart, seed 2).
 hifics-sim export-dataset --out "$VIEWS_DATA" --levels 1 2 3 --scenes 40 60 150 --views 5
-python - "$RUNS/decoder_lit_nouns/hifics.safetensors" "$RUNS/backbone_lit_nouns.safetensors" <<'PY'
-import sys
-from safetensors.torch import save_file
-from grounding.hifics import HiFiCS
-clip = HiFiCS.load(sys.argv[1]).clip
-save_file({k: v.float().contiguous() for k, v in clip.state_dict().items()}, sys.argv[2])
-PY
+backbone_of "$RUNS/decoder_lit_nouns/hifics.safetensors" "$RUNS/backbone_lit_nouns.safetensors"
 hifics-sim pretrain-clip --data "$VIEWS_DATA" --out "$RUNS/clip_lit_v5" --init "$RUNS/backbone_lit_nouns.safetensors" \
   --image-size 320 --lock-image --batch-by scene --captions queries --steps 400 --batch-size 64 --lr 2e-4 \
   --warmup 20 $(resume_if "$RUNS/clip_lit_v5/pretrain_state.pt")
