@@ -184,6 +184,11 @@ class GraspExecutor:
                 return problem
         return None
 
+    def _azimuth(self, point: np.ndarray) -> float:
+        """The first joint's angle that faces ``point`` (its axis is vertical through the base)."""
+        base = self.data.xpos[self._base_body]
+        return float(np.arctan2(point[1] - base[1], point[0] - base[0]))
+
     def _pregrasp_seeds(self, seed: np.ndarray, pregrasp: np.ndarray, grasp: np.ndarray, quaternion: np.ndarray):
         """Postures to start the pre-grasp IK from, most natural first (a generator: later ones cost a solve).
 
@@ -198,8 +203,7 @@ class GraspExecutor:
         down = np.array([0.0, 1.0, 0.0, 0.0])  # hand z = world -z
         yield self.ik.solve(seed, above, down, max_iterations=200).qpos
         facing = seed.copy()
-        base = self.data.xpos[self._base_body]
-        facing[self._arm_qpos[0]] = np.arctan2(pregrasp[1] - base[1], pregrasp[0] - base[0])
+        facing[self._arm_qpos[0]] = self._azimuth(pregrasp)
         yield facing
 
     def _plan_motion(self, seed: np.ndarray, position: np.ndarray, quaternion: np.ndarray, width: float):
@@ -216,9 +220,8 @@ class GraspExecutor:
         pregrasp = position - PREGRASP_DISTANCE * approach
         lifted = position + np.array([0.0, 0.0, LIFT_HEIGHT])
         turned = _half_turn_about_z(quaternion)
-        base = self.data.xpos[self._base_body]
         reference = seed[self._arm_qpos].copy()  # the posture the arm starts from, turned to face the grasp
-        reference[0] = np.arctan2(position[1] - base[1], position[0] - base[0])
+        reference[0] = self._azimuth(position)
         failure, best, best_cost = None, None, np.inf
         for hand_quaternion in (quaternion, turned):
             for start in self._pregrasp_seeds(seed, pregrasp, position, hand_quaternion):
