@@ -45,8 +45,7 @@ def run_episode(env: HiFiCSGraspEnv, agent: RGSAgent, split: str, level: int, ca
         "name": info["target_name"],
         "variant": info["target_variant"],
         "ga": info["ga"],
-        # the env calls every "no grasp" action no_grasp; the planner knows whether it lacked points
-        "failure": agent.last_plan.failure if info["failure"] == "no_grasp" and agent.last_plan else info["failure"],
+        "failure": agent.failure(info),
         "detail": info["grasp_detail"],
         "grasp_s": info["timings"].grasp_s,
         "plan_failure": agent.last_plan.failure if agent.last_plan else None,

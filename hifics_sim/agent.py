@@ -43,6 +43,14 @@ class RGSAgent:
         mask = self.grounder.predict(rgb, obs["query"], depth=depth, camera=camera, **kwargs)
         return check_mask(mask, rgb.shape[:2], f"mask returned by {type(self.grounder).__name__}.predict")
 
+    def failure(self, info: dict[str, Any]) -> str | None:
+        """The episode's failure reason (``info["failure"]``), with the planner's cause for a "no grasp"
+        action: the env calls every such action ``no_grasp``; the plan says ``no_points`` (too few
+        target points) or ``no_grasp`` (no feasible, collision-free grasp)."""
+        if info["failure"] == "no_grasp" and self.last_plan is not None and self.last_plan.failure:
+            return self.last_plan.failure
+        return info["failure"]
+
     def act(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, np.ndarray]:
         views = obs["rgb"].shape[0] if obs["rgb"].ndim == 4 else None
         if obs["phase"] == 0 and obs["round"] == 0:

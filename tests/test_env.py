@@ -96,6 +96,23 @@ def test_no_grasp_is_a_no_grasp_failure(env):
     assert terminated and info["ga"] == 0.0 and info["failure"] == "no_grasp"
 
 
+class EmptyMaskGrounder:
+    """Grounds nothing: the planner gets no target points."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.zeros(rgb.shape[:2], dtype=bool)
+
+
+def test_the_agent_says_why_it_proposed_no_grasp(env):
+    agent = RGSAgent(EmptyMaskGrounder())
+    obs, info = env.reset(seed=4)
+    done = False
+    while not done:
+        obs, _, done, _, info = env.step(agent.act(obs, info))
+    assert info["failure"] == "no_grasp" and agent.last_plan.failure == "no_points"
+    assert agent.failure(info) == "no_points"
+
+
 def test_same_seed_same_observation_and_info():
     first = HiFiCSGraspEnv(level=3, image_size=SMALL)
     second = HiFiCSGraspEnv(level=3, image_size=SMALL)

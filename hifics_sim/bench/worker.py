@@ -205,10 +205,7 @@ class EpisodeServer:
             "correct_round": info["correct_round"],
             "sa": info["sa"],
             "ga": info["ga"],
-            # The env calls every "no grasp" action no_grasp; the planner knows whether it lacked points.
-            "failure": agent.last_plan.failure
-            if info["failure"] == "no_grasp" and agent.last_plan is not None and agent.last_plan.failure
-            else info["failure"],
+            "failure": agent.failure(info),
             "grasp_detail": info["grasp_detail"],
             "error": None,
             "error_type": None,
