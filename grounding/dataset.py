@@ -183,6 +183,11 @@ def read_split(data_dir: str | Path, split: str) -> list[GroundingRecord]:
     return records
 
 
+def view_suffix(view: str) -> str:
+    """File-name suffix of a view's files: none for the top view (the files of a one-view export)."""
+    return "" if view == "top" else f"_{view}"
+
+
 def save_rgb(path: str | Path, rgb: np.ndarray) -> None:
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:

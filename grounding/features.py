@@ -189,7 +189,7 @@ def build_feature_cache(
 
     size = model.config.input_size
     tokens = 1 + model.grid[0] * model.grid[1]
-    width = model.clip.visual.transformer.width
+    width = model.activation_width
     shape = (len(image_paths), len(model.config.extract_layers), tokens, width)
     images = np.lib.format.open_memmap(cache_dir / "images.npy", mode="w+", dtype=np.float16, shape=shape)
     inputs = np.lib.format.open_memmap(

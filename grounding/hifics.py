@@ -32,6 +32,7 @@ from torch import nn
 
 from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
 from grounding.film import HiFiCSDecoder
+from grounding.image_prior import ImagePrior
 from grounding.regions import most_probable_region
 from grounding.sentence_encoder import SentenceEncoder
 
@@ -60,6 +61,7 @@ class HiFiCSConfig:
     text_tokens: bool = False  # the FiLM condition also reads the text tower's token states (film.TextTokenPool)
     attention_dropout: float | None = None  # dropout on the decoder's attention probabilities; None: ``dropout``
     sentence_encoder: str | None = None  # a pretrained sentence encoder appended to the text embedding
+    image_prior: str | None = None  # a frozen ImageNet CNN whose features join every block's (image_prior.py)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -75,6 +77,7 @@ class HiFiCSConfig:
         data.setdefault("text_tokens", False)
         data.setdefault("attention_dropout", None)
         data.setdefault("sentence_encoder", None)
+        data.setdefault("image_prior", None)
         if set(data) != expected:
             raise ValueError(f"HiFiCS config keys {sorted(data)} differ from the expected {sorted(expected)}")
         for key in ("extract_layers", "mean", "std"):
@@ -180,9 +183,17 @@ class HiFiCS(nn.Module):
                 raise ValueError(f"text_tokens needs open_clip's CLIP text tower; {config.arch!r} has none")
             token_width = int(text_tower.width)
         self.sentence_encoder = SentenceEncoder(config.sentence_encoder) if config.sentence_encoder else None
+        # Random weights until loaded: HiFiCS.load restores them from the checkpoint, train-grounder from
+        # torchvision's file (image_prior.load_image_prior_weights).
+        self.image_prior = ImagePrior(config.image_prior, config.mean, config.std) if config.image_prior else None
+        if self.image_prior is not None and self.image_prior.spec.stride != patch:
+            raise ValueError(
+                f"image prior {config.image_prior!r}: the ViT's patch size must be the prior's stride "
+                f"{self.image_prior.spec.stride}, so that its map lies on the patch grid; {config.arch!r} has {patch}"
+            )
         text_dim = int(config.open_clip_config["embed_dim"])
         self.decoder = HiFiCSDecoder(
-            vision_width=visual.transformer.width,
+            vision_width=self.activation_width,
             text_dim=text_dim + (self.sentence_encoder.dim if self.sentence_encoder else 0),
             num_layers=len(layers),
             patch_size=patch,
@@ -220,6 +231,7 @@ class HiFiCS(nn.Module):
         text_tokens: bool = False,
         attention_dropout: float | None = None,
         sentence_encoder: str | None = None,
+        image_prior: str | None = None,
     ) -> HiFiCS:
         """Build HiFi-CS on the open_clip ViT ``arch`` (``model_cfg`` registers a custom config first).
 
@@ -227,7 +239,9 @@ class HiFiCS(nn.Module):
         random-init backbone. ``seed`` fixes the decoder's (and a random backbone's) initial weights.
         For a local OpenAI checkpoint use a ``-quickgelu`` arch; with the ``openai`` tag QuickGELU is set
         automatically. ``sentence_encoder`` (a name of ``grounding.sentence_encoder.SENTENCE_ENCODERS``)
-        appends that frozen pretrained encoder's embedding to the text embedding the decoder reads.
+        appends that frozen pretrained encoder's embedding to the text embedding the decoder reads;
+        ``image_prior`` (a name of ``grounding.image_prior.IMAGE_PRIORS``) appends that frozen CNN's features
+        to every extracted block (its weights start random: load them with ``load_image_prior_weights``).
         """
         if model_cfg is not None:
             register_open_clip_config(arch, model_cfg)
@@ -257,6 +271,7 @@ class HiFiCS(nn.Module):
                 text_tokens=text_tokens,
                 attention_dropout=attention_dropout,
                 sentence_encoder=sentence_encoder,
+                image_prior=image_prior,
             )
             model = cls(clip_model, open_clip.get_tokenizer(arch), config)
         return model.to(device)
@@ -265,9 +280,16 @@ class HiFiCS(nn.Module):
     def device(self) -> torch.device:
         return self.mean.device
 
+    @property
+    def activation_width(self) -> int:
+        """W of ``encode_image``'s activations: the ViT's width, plus the image prior's channels if any."""
+        return int(self.clip.visual.transformer.width) + (self.image_prior.width if self.image_prior else 0)
+
     def train(self, mode: bool = True) -> HiFiCS:
         super().train(mode)
         self.clip.eval()  # the backbone stays frozen, dropout-free
+        if self.image_prior is not None:
+            self.image_prior.eval()
         return self
 
     def preprocess(self, rgbs: Sequence[np.ndarray]) -> torch.Tensor:
@@ -285,7 +307,10 @@ class HiFiCS(nn.Module):
 
     @torch.no_grad()
     def encode_image(self, images: torch.Tensor) -> torch.Tensor:
-        """Activations (B, K, 1 + N, W) of the extract_layers blocks (class token first) for model input."""
+        """Activations (B, K, 1 + N, W) of the extract_layers blocks (class token first) for model input.
+
+        With an image prior, each block's W channels are followed by the prior's (the same for every block).
+        """
         out = self.clip.visual.forward_intermediates(
             images,
             indices=list(self.config.extract_layers),
@@ -298,6 +323,9 @@ class HiFiCS(nn.Module):
             torch.cat([prefix, tokens], dim=1)
             for prefix, tokens in zip(out["image_intermediates_prefix"], out["image_intermediates"], strict=True)
         ]
+        if self.image_prior is not None:
+            prior = self.image_prior(images, self.grid)
+            blocks = [torch.cat([block, prior], dim=2) for block in blocks]
         return torch.stack(blocks, dim=1)
 
     @torch.no_grad()
@@ -385,7 +413,10 @@ class HiFiCS(nn.Module):
         digest = hashlib.blake2b(digest_size=16)
         if extracted:
             digest.update(json.dumps([self.config.extract_layers, self.config.input_size]).encode())
-        for key, tensor in sorted(self.clip.state_dict().items()):
+        weights = dict(self.clip.state_dict())
+        if self.image_prior is not None:  # an image prior counts as part of the image tower
+            weights.update({f"visual.prior.{k}": v for k, v in self.image_prior.state_dict().items()})
+        for key, tensor in sorted(weights.items()):
             if include(key):
                 digest.update(key.encode())
                 digest.update(tensor.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
@@ -403,6 +434,8 @@ class HiFiCS(nn.Module):
         if not include_backbone and self.config.pretrained is None:
             raise ValueError("this model's backbone is randomly initialised: save it with include_backbone=True")
         tensors = {f"decoder.{k}": v for k, v in self.decoder.state_dict().items()}
+        if self.image_prior is not None:  # always: a few MB, and the file then needs no weights file to load
+            tensors.update({f"image_prior.{k}": v for k, v in self.image_prior.state_dict().items()})
         if include_backbone:
             tensors.update({f"clip.{k}": v for k, v in self.clip.state_dict().items()})
         dtype = torch.float16 if half else torch.float32
@@ -446,6 +479,10 @@ class HiFiCS(nn.Module):
         model.decoder.load_state_dict(
             {k.removeprefix("decoder."): v for k, v in tensors.items() if k.startswith("decoder.")}
         )
+        if model.image_prior is not None:
+            model.image_prior.load_state_dict(
+                {k.removeprefix("image_prior."): v for k, v in tensors.items() if k.startswith("image_prior.")}
+            )
         return model.to(device)
 
 

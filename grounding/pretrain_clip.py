@@ -6,7 +6,9 @@ export-dataset``): for every object of every training scene, the image is the fu
 with everything but that object (a slightly dilated mask) painted the table's colour — the same
 framing, scale and resolution the grounder later sees — and the caption names the object's
 attributes (colour, shape, size, name or category, a coarse position on the table) in a random
-subset and order, so the text tower learns partial descriptions too. Loss: open_clip's
+subset and order, so the text tower learns partial descriptions too. With ``--views all`` on a
+five-view export, each object comes once per view it is visible in (position words only in the top
+view, whose image axes are the table's). Loss: open_clip's
 ``ClipLoss``; AdamW with warm-up and cosine decay; checkpoints for ``--resume``.
 
 A second mode refines the text tower of a trained CLIP (``--init`` and ``--lock-image``: locked-image
@@ -41,6 +43,7 @@ MASK_DILATION_PX = 4
 # Pretraining runs at half the deployed resolution (4x fewer tokens: it fits a 2-core CPU); open_clip
 # interpolates the position embeddings when the weights are loaded at 320 px.
 PRETRAIN_IMAGE_SIZE = 160
+VIEW_CHOICES = ("top", "all")
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,12 @@ class ObjectView:
     bbox: tuple[int, int, int, int]
     nouns: tuple[str, ...] = ()  # the asset's ways to name it (ObjectAsset.nouns), for query captions
     category_nouns: tuple[str, ...] = ()  # and its category (ObjectAsset.category_nouns)
+    view: str = "top"  # the wrist-camera view the image and mask come from
+
+    @property
+    def frame(self) -> tuple[Path, str]:
+        """The image this view of the object is in: its scene and camera view."""
+        return self.scene_dir, self.view
 
 
 def coarse_position(bbox: tuple[int, int, int, int], width: int, height: int) -> str | None:
@@ -112,38 +121,50 @@ def scene_batch(scenes: list[np.ndarray], batch_size: int, rng: np.random.Genera
     return np.array(batch)
 
 
-def load_views(data_dir: Path, split: str) -> list[ObjectView]:
-    """Every visible object of the scenes that the exported ``split`` uses."""
+def load_views(data_dir: Path, split: str, views: str = "top") -> list[ObjectView]:
+    """Every visible object of the scenes that the exported ``split`` uses.
+
+    ``views``: ``"top"``, the top view's objects only; ``"all"``, each object in every view the scene
+    was exported from (``export-dataset --views 5``) where it is visible.
+    """
     from assets.catalog import get_asset
     from grounding.dataset import read_split
 
+    if views not in VIEW_CHOICES:
+        raise ValueError(f"views must be one of {VIEW_CHOICES}, not {views!r}")
+
     scene_dirs = sorted({(data_dir / record.rgb_path).parent for record in read_split(data_dir, split)})
-    views = []
+    found = []
     for scene_dir in scene_dirs:
         scene_json = scene_dir / "scene.json"
         if not scene_json.is_file():
             raise ValueError(f"{scene_dir} has no scene.json: export it with hifics-sim export-dataset")
         scene = json.loads(scene_json.read_text())
-        for obj in scene["objects"]:
-            asset = get_asset(obj["variant"])
-            views.append(
-                ObjectView(
-                    scene_json.parent,
-                    obj["index"],
-                    obj["attributes"],
-                    tuple(obj["bbox"]),
-                    asset.nouns,
-                    asset.category_nouns,
+        per_view = {"top": scene["objects"], **(scene.get("views", {}) if views == "all" else {})}
+        for view, objects in per_view.items():
+            for obj in objects:
+                asset = get_asset(obj["variant"])
+                found.append(
+                    ObjectView(
+                        scene_json.parent,
+                        obj["index"],
+                        obj["attributes"],
+                        tuple(obj["bbox"]),
+                        asset.nouns,
+                        asset.category_nouns,
+                        view,
+                    )
                 )
-            )
-    return views
+    return found
 
 
 def isolate(view: ObjectView, size: int) -> np.ndarray:
     """The wrist view with everything but the object painted the table's median colour, resized."""
-    from grounding.dataset import load_mask, load_rgb
+    from grounding.dataset import load_mask, load_rgb, view_suffix
 
-    return isolate_rgb(load_rgb(view.scene_dir / "rgb.png"), load_mask(view.scene_dir / f"mask_{view.index}.png"), size)
+    suffix = view_suffix(view.view)
+    rgb = load_rgb(view.scene_dir / f"rgb{suffix}.png")
+    return isolate_rgb(rgb, load_mask(view.scene_dir / f"mask_{view.index}{suffix}.png"), size)
 
 
 def isolate_rgb(rgb: np.ndarray, mask: np.ndarray, size: int) -> np.ndarray:
@@ -188,6 +209,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="a batch is random objects, or whole scenes (same-category instances together); default object",
     )
     parser.add_argument(
+        "--views",
+        choices=VIEW_CHOICES,
+        default="top",
+        help="train on the top view's objects, or on every exported view of each object (--views 5 exports); "
+        "default top",
+    )
+    parser.add_argument(
         "--captions",
         choices=("attributes", "queries"),
         default="attributes",
@@ -214,8 +242,8 @@ def run(args: argparse.Namespace) -> int:
     state_path = args.out / "pretrain_state.pt"
     if state_path.exists() and not args.resume:
         raise ValueError(f"{state_path} exists: pass --resume to continue, or choose a new --out")
-    train_views = load_views(args.data, "train")
-    val_views = load_views(args.data, "val")
+    train_views = load_views(args.data, "train", args.views)
+    val_views = load_views(args.data, "val", args.views)
     if len(train_views) < args.batch_size:
         raise ValueError(f"{args.data} has {len(train_views)} training objects, fewer than --batch-size")
     size = args.image_size
@@ -282,10 +310,11 @@ def run(args: argparse.Namespace) -> int:
     from grounding.dataset import load_rgb
 
     height, width = load_rgb(train_views[0].scene_dir / "rgb.png").shape[:2]
-    positions = [coarse_position(v.bbox, width, height) for v in train_views]
-    members_of: dict[Path, list[int]] = {}
+    # Position words name the table as seen from behind the robot; only the top view's image axes are the table's.
+    positions = [coarse_position(v.bbox, width, height) if v.view == "top" else None for v in train_views]
+    members_of: dict[tuple[Path, str], list[int]] = {}
     for i, view in enumerate(train_views):
-        members_of.setdefault(view.scene_dir, []).append(i)
+        members_of.setdefault(view.frame, []).append(i)
     scenes = [np.array(members) for members in members_of.values()]
     largest = max(len(members) for members in scenes)
     if args.batch_by == "scene" and largest > args.batch_size:
@@ -371,6 +400,7 @@ def run(args: argparse.Namespace) -> int:
         "lock_image": args.lock_image,
         "batch_by": args.batch_by,
         "captions": args.captions,
+        "views": args.views,
         "steps": step,
         "batch_size": args.batch_size,
         "train_objects": len(train_views),
@@ -420,7 +450,7 @@ def same_category_accuracy(model, tokenizer, image_features, views: list[ObjectV
 
     groups: dict[tuple[Path, str], list[int]] = {}
     for i, view in enumerate(views):
-        groups.setdefault((view.scene_dir, view.attributes["category"]), []).append(i)
+        groups.setdefault((*view.frame, view.attributes["category"]), []).append(i)
     correct = total = 0
     with torch.no_grad():
         for members in groups.values():

@@ -29,6 +29,7 @@ from grounding.dataset import available_splits
 from grounding.evaluate import evaluate_grounder, write_report
 from grounding.features import FeatureCache, build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSConfig, HiFiCSGrounder
+from grounding.image_prior import load_image_prior_weights
 
 STATE_FILE = "train_state.pt"
 MODEL_FILE = "hifics.safetensors"
@@ -178,11 +179,13 @@ def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
         raise ValueError(f"cannot initialise from {path}: its image tower's weights differ from this model's")
     target = model.decoder.state_dict()
     taken = {k: v for k, v in source.decoder.state_dict().items() if k in target and v.shape == target[k].shape}
-    # A decoder whose text condition gained a sentence embedding: its FiLM maps keep the source's columns
-    # and start at zero on the new ones, so training starts from the source model's masks exactly.
+    # A decoder whose text condition gained a sentence embedding, or whose activations gained an image prior's
+    # channels: its FiLM maps (or block projections) keep the source's columns and start at zero on the new
+    # ones, so training starts from the source model's masks exactly.
     for key, value in source.decoder.state_dict().items():
         wider = target.get(key)
-        if key.startswith("films.") and key.endswith(".weight") and wider is not None and key not in taken:
+        widened = key.startswith(("films.", "reduces.")) and key.endswith(".weight")
+        if widened and wider is not None and key not in taken:
             if wider.shape[0] == value.shape[0] and wider.shape[1] > value.shape[1]:
                 taken[key] = torch.cat([value, value.new_zeros(value.shape[0], wider.shape[1] - value.shape[1])], 1)
     model.decoder.load_state_dict(taken, strict=False)
@@ -272,6 +275,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(grounding.sentence_encoder: all-minilm-l6-v2)",
     )
     parser.add_argument(
+        "--image-prior",
+        default=None,
+        help="append this frozen ImageNet CNN's features to every extracted block "
+        "(grounding.image_prior: mobilenet-v2-imagenet); needs --image-prior-weights",
+    )
+    parser.add_argument(
+        "--image-prior-weights",
+        type=Path,
+        default=None,
+        help="the --image-prior's torchvision ImageNet weights file (e.g. mobilenet_v2-b0353104.pth)",
+    )
+    parser.add_argument(
         "--init-decoder",
         type=Path,
         default=None,
@@ -337,6 +352,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--resume: no {STATE_FILE} in {out}")
     if not args.resume and state_path.exists():
         raise ValueError(f"{out} already holds a training run; pass --resume to continue it or choose another --out")
+    if (args.image_prior is None) != (args.image_prior_weights is None):
+        raise ValueError("--image-prior and --image-prior-weights go together: the prior's weights file is needed")
     model_cfg = json.loads(args.model_config.read_text()) if args.model_config else None
     settings = TrainSettings(
         steps=args.steps,
@@ -366,7 +383,10 @@ def run(args: argparse.Namespace) -> int:
         text_tokens=args.text_tokens,
         attention_dropout=args.attention_dropout,
         sentence_encoder=args.sentence_encoder,
+        image_prior=args.image_prior,
     )
+    if model.image_prior is not None:
+        load_image_prior_weights(model.image_prior, args.image_prior_weights)
     if args.init_decoder is not None and not args.resume:
         fresh = init_decoder_from(model, args.init_decoder)
         print(f"decoder initialised from {args.init_decoder}; newly initialised: {', '.join(fresh) or 'none'}")

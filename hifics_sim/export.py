@@ -54,6 +54,8 @@ from pathlib import Path
 
 import numpy as np
 
+from grounding.dataset import view_suffix
+
 SPLIT_SEED_BASE = {"train": 1_000_000, "val": 2_000_000, "test": 3_000_000}
 # Data split -> object split of its scenes; the novel test splits reuse the test seeds (their scenes
 # differ: sample_scene draws each object split from its own stream).
@@ -77,11 +79,6 @@ def split_sizes(scenes: int) -> dict[str, int]:
 
 
 VIEW_COUNTS = (1, 5)
-
-
-def view_suffix(view: str) -> str:
-    """File-name suffix of a view's files: none for the top view (the files of a one-view export)."""
-    return "" if view == "top" else f"_{view}"
 
 
 def render_views(world, views: int, arm_q: dict | None = None) -> list:

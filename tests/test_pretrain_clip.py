@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from grounding.pretrain_clip import ObjectView, load_views, query_caption, scene_batch
+from grounding.pretrain_clip import ObjectView, isolate, load_views, query_caption, scene_batch
 from hifics_sim.cli import main as cli_main
 
 
@@ -80,3 +80,23 @@ def test_pretrain_then_tune_the_text_tower_on_a_locked_image_tower(level3_data, 
     assert (tuned / "locked_image_features.pt").is_file()
     assert cli_main([*lit, "--steps", "6", "--resume"]) == 0
     assert json.loads((tuned / "pretrain_report.json").read_text())["steps"] == 6
+
+
+def test_every_exported_view_of_an_object_is_a_training_image(tmp_path):
+    data = tmp_path / "data"
+    argv = ["export-dataset", "--out", str(data), "--levels", "3", "--scenes", "3", "--views", "5"]
+    assert cli_main([*argv, "--image-size", "160", "120"]) == 0
+    top, every = load_views(data, "train"), load_views(data, "train", "all")
+    assert {v.view for v in top} == {"top"} and {v.view for v in every} == {"top", "front", "back", "left", "right"}
+    assert [v for v in every if v.view == "top"] == top
+    assert len(every) > 3 * len(top)  # most objects stay in sight from the oblique views
+    images = {v.view: isolate(v, 32) for v in every if v.index == every[0].index and v.scene_dir == every[0].scene_dir}
+    assert len(images) > 1 and not np.array_equal(images["top"], next(i for k, i in images.items() if k != "top"))
+    with pytest.raises(ValueError, match="views must be one of"):
+        load_views(data, "train", "five")
+
+    out = tmp_path / "clip"
+    run = ["pretrain-clip", "--data", str(data), "--out", str(out), "--views", "all", "--batch-size", "8"]
+    assert cli_main([*run, "--image-size", "64", "--threads", "1", "--steps", "2", "--warmup", "1"]) == 0
+    report = json.loads((out / "pretrain_report.json").read_text())
+    assert report["views"] == "all" and report["train_objects"] == len(every)
