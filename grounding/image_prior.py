@@ -15,7 +15,9 @@ the network's torchvision weights file (``load_image_prior_weights``).
 
 from __future__ import annotations
 
+import copy
 import hashlib
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,6 +82,7 @@ class ImagePrior(nn.Module):
         imagenet_mean, imagenet_std = torch.tensor(IMAGENET_MEAN), torch.tensor(IMAGENET_STD)
         self.register_buffer("scale", (clip_std_t / imagenet_std).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("shift", ((clip_mean_t - imagenet_mean) / imagenet_std).view(1, 3, 1, 1), persistent=False)
+        object.__setattr__(self, "_inference", (None, None))  # not a submodule: no state of its own
 
     @property
     def width(self) -> int:
@@ -91,7 +94,8 @@ class ImagePrior(nn.Module):
     @torch.no_grad()
     def forward(self, images: torch.Tensor, grid: tuple[int, int]) -> torch.Tensor:
         """(B, 1 + grid_h * grid_w, width): the map's mean first (the class token's place), then its cells."""
-        feature_map = self.features(images * self.scale + self.shift)
+        inputs = (images * self.scale + self.shift).contiguous(memory_format=torch.channels_last)
+        feature_map = self._inference_features()(inputs).contiguous()
         if tuple(feature_map.shape[2:]) != tuple(grid):
             raise ValueError(
                 f"image prior {self.name!r} gives a {tuple(feature_map.shape[2:])} map on this input; the ViT's "
@@ -99,6 +103,34 @@ class ImagePrior(nn.Module):
             )
         cells = feature_map.flatten(2).transpose(1, 2)
         return torch.cat([cells.mean(dim=1, keepdim=True), cells], dim=1)
+
+    def _inference_features(self) -> nn.Module:
+        """``features`` with each batch norm folded into its convolution, channels-last: the same map, 2x faster.
+
+        Rebuilt whenever a weight changed (a loaded state dict bumps the tensors' versions).
+        """
+        tensors = [*self.features.parameters(), *self.features.buffers()]
+        key = tuple((id(t), t._version) for t in tensors)
+        cached_key, module = self._inference
+        if cached_key != key:
+            module = fold_batch_norms(copy.deepcopy(self.features)).to(memory_format=torch.channels_last)
+            object.__setattr__(self, "_inference", (key, module))
+        return module
+
+
+def fold_batch_norms(module: nn.Module) -> nn.Module:
+    """``module`` (in eval mode, changed in place) with each Conv2d that a BatchNorm2d follows merged with it."""
+    from torch.nn.utils.fusion import fuse_conv_bn_eval
+
+    for parent in module.modules():
+        if not isinstance(parent, nn.Sequential):
+            continue
+        children = list(parent._modules.items())
+        for (conv_name, conv), (norm_name, norm) in itertools.pairwise(children):
+            if isinstance(conv, nn.Conv2d) and isinstance(norm, nn.BatchNorm2d):
+                parent._modules[conv_name] = fuse_conv_bn_eval(conv.eval(), norm.eval())
+                parent._modules[norm_name] = nn.Identity()
+    return module
 
 
 def load_image_prior_weights(prior: ImagePrior, path: str | Path) -> None:

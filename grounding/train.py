@@ -45,11 +45,16 @@ class TrainSettings:
     seed: int = 0
     save_every: int = 200
     dice_weight: float = 0.0
+    # The share of training samples whose CLIP image channels are zeroed, so that the decoder learns to find
+    # the object from an image prior's channels alone (they carry across instances; the CLIP's do not).
+    clip_image_dropout: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "save_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.clip_image_dropout < 1.0:
+            raise ValueError(f"clip_image_dropout must be in [0, 1), got {self.clip_image_dropout}")
         if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0 or self.dice_weight < 0:
             raise ValueError(
                 "need warmup >= 0, lr > 0, weight_decay >= 0, dice_weight >= 0; got "
@@ -102,6 +107,11 @@ def train_decoder(
     that ``steps`` may grow), reproducing the uninterrupted run exactly on the same machine.
     """
     state_path = Path(state_path)
+    if settings.clip_image_dropout and model.image_prior is None:
+        raise ValueError(
+            "clip_image_dropout needs a model with an image prior: without one it zeroes every image feature"
+        )
+    clip_width = int(model.clip.visual.transformer.width)
     fingerprint = model.backbone_fingerprint()
     optimizer = torch.optim.AdamW(model.decoder.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     rng = np.random.default_rng(settings.seed)
@@ -126,7 +136,12 @@ def train_decoder(
             batch = cache.batch(
                 indices, model.device, with_inputs=model.config.image_guided, with_text_states=model.config.text_tokens
             )
-            logits = model.decode(batch.activations, batch.texts, batch.inputs, batch.text_states)
+            activations = batch.activations
+            if settings.clip_image_dropout:  # drawn only then: runs without it keep their batch order
+                dropped = torch.from_numpy(rng.random(len(indices)) < settings.clip_image_dropout)
+                activations = activations.clone()
+                activations[dropped, :, :, :clip_width] = 0
+            logits = model.decode(activations, batch.texts, batch.inputs, batch.text_states)
             loss = segmentation_loss(logits, batch.targets, settings.dice_weight)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
@@ -287,6 +302,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the --image-prior's torchvision ImageNet weights file (e.g. mobilenet_v2-b0353104.pth)",
     )
     parser.add_argument(
+        "--clip-image-dropout",
+        type=float,
+        default=TrainSettings.clip_image_dropout,
+        help="share of training samples whose CLIP image channels are zeroed, so the decoder learns to ground "
+        "from the --image-prior's alone (default: %(default)s)",
+    )
+    parser.add_argument(
         "--init-decoder",
         type=Path,
         default=None,
@@ -364,6 +386,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         save_every=args.save_every,
         dice_weight=args.dice_weight,
+        clip_image_dropout=args.clip_image_dropout,
     )
     model = HiFiCS.from_open_clip(
         args.arch,

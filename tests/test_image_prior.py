@@ -33,9 +33,9 @@ def _images(model: HiFiCS, seed: int, count: int = 1) -> torch.Tensor:
     return model.preprocess([rng.integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8) for _ in range(count)])
 
 
-def _randomise(prior: image_prior.ImagePrior) -> None:
+def _randomise(prior: image_prior.ImagePrior, seed: int = 3) -> None:
     # Batch-norm statistics away from their (0, 1) defaults, so a prior that was not restored shows.
-    generator = torch.Generator().manual_seed(3)
+    generator = torch.Generator().manual_seed(seed)
     for name, tensor in prior.features.state_dict().items():
         if tensor.is_floating_point():
             tensor.copy_(torch.rand(tensor.shape, generator=generator) + (0.5 if name.endswith("running_var") else 0))
@@ -55,6 +55,17 @@ def test_prior_features_join_every_block_on_the_vit_grid():
     assert not any(p.requires_grad for p in model.image_prior.parameters())
     model.train()
     assert not model.image_prior.training  # batch norm keeps its ImageNet statistics while the decoder trains
+
+
+def test_inference_folds_batch_norm_into_the_convolutions_and_follows_new_weights():
+    prior = _model(image_prior=PRIOR).image_prior
+    images = torch.randn(2, 3, 64, 64)
+    for seed in (3, 4):  # the second set of weights replaces the first in place, as a loaded state dict does
+        _randomise(prior, seed)
+        with torch.no_grad():
+            expected = prior.features(images * prior.scale + prior.shift).flatten(2).transpose(1, 2)
+        torch.testing.assert_close(prior(images, (4, 4))[:, 1:], expected, rtol=1e-4, atol=1e-4)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in image_prior.fold_batch_norms(prior.features).modules())
 
 
 def test_prior_needs_a_vit_whose_patch_is_its_stride():
@@ -140,3 +151,20 @@ def test_train_grounder_takes_the_prior_and_its_weights_together(data_dir, tmp_p
     network = torchvision.models.mobilenet_v2(weights=None)
     network.load_state_dict(torch.load(path, weights_only=True))
     assert torch.equal(loaded.image_prior.features[0][0].weight, network.features[0][0].weight)
+
+
+def test_clip_image_dropout_trains_on_the_prior_alone_for_some_samples(data_dir, tmp_path):  # noqa: F811
+    with pytest.raises(ValueError, match=r"clip_image_dropout must be in \[0, 1\)"):
+        train.TrainSettings(clip_image_dropout=1.0)
+    settings = train.TrainSettings(steps=3, batch_size=4, lr=3e-3, warmup=1, save_every=3, clip_image_dropout=0.5)
+    plain = _model()
+    cache = build_feature_cache(plain, data_dir, "train", tmp_path / "plain", progress=False)
+    with pytest.raises(ValueError, match="needs a model with an image prior"):
+        train.train_decoder(plain, cache, settings, tmp_path / "a.pt", progress=False)
+    losses = {}
+    for dropout in (0.0, 0.5):
+        model = _model(image_prior=PRIOR)
+        cache = build_feature_cache(model, data_dir, "train", tmp_path / "prior", progress=False)
+        run = dataclasses.replace(settings, clip_image_dropout=dropout)
+        losses[dropout] = train.train_decoder(model, cache, run, tmp_path / f"{dropout}.pt", progress=False)
+    assert losses[0.0] != losses[0.5]  # some of the 12 samples trained without their CLIP channels
