@@ -97,8 +97,8 @@ def test_hifics_layout_reads_the_way_their_loader_does(tmp_path, monkeypatch):
 
 def test_five_view_export_is_the_envs_five_views(tmp_path):
     """--views 5: each scene from the env's five views, pixel for pixel; every record names its view."""
-    from hifics_sim.env import HiFiCSGraspEnv
     from grounding.dataset import view_suffix
+    from hifics_sim.env import HiFiCSGraspEnv
     from hifics_sim.views import VIEW_NAMES
 
     data = tmp_path / "data"
