@@ -19,6 +19,7 @@ category: their names have no centroid). Feature sources:
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from collections.abc import Callable
@@ -68,14 +69,19 @@ def prior_embedder(name: str, weights: Path) -> Callable[[list[ObjectView]], tor
     load_image_prior_weights(prior, weights)
     grid = (INPUT_SIZE // prior.spec.stride,) * 2
 
+    @functools.lru_cache(maxsize=1)  # views come scene by scene: the objects of one scene share its map
+    @torch.no_grad()
+    def scene_map(scene_dir: Path) -> torch.Tensor:
+        rgb = torch.from_numpy(load_rgb(scene_dir / "rgb.png")).permute(2, 0, 1)[None].float() / 255
+        rgb = F.interpolate(rgb, size=(INPUT_SIZE, INPUT_SIZE), mode="bilinear", antialias=True)
+        cells = prior((rgb - torch.tensor(mean).view(1, 3, 1, 1)) / torch.tensor(std).view(1, 3, 1, 1), grid)
+        return cells[0, 1:].T.reshape(-1, *grid)
+
     @torch.no_grad()
     def embed(views: list[ObjectView]) -> torch.Tensor:
         out = []
         for view in views:
-            rgb = torch.from_numpy(load_rgb(view.scene_dir / "rgb.png")).permute(2, 0, 1)[None].float() / 255
-            rgb = F.interpolate(rgb, size=(INPUT_SIZE, INPUT_SIZE), mode="bilinear", antialias=True)
-            cells = prior((rgb - torch.tensor(mean).view(1, 3, 1, 1)) / torch.tensor(std).view(1, 3, 1, 1), grid)
-            feature_map = cells[0, 1:].T.reshape(-1, *grid)
+            feature_map = scene_map(view.scene_dir)
             mask = torch.from_numpy(load_mask(view.scene_dir / f"mask_{view.index}.png").astype(np.float32))
             weight = F.interpolate(mask[None, None], size=grid, mode="area")[0, 0]
             out.append((feature_map * weight).sum((1, 2)) / weight.sum().clamp_min(1e-6))
