@@ -14,7 +14,8 @@ same query, and SA is the env's: the mean over views of each view's SA. "Grounde
 query" is then the share of (episode, view) pairs whose first mask was correct, and IoUs are
 averaged over views and rounds. ``--objects`` picks the target's object split (the env's
 ``objects=``: seen scenes hold seen objects only; a novel split's target sits among distractors
-of every split); figures are also broken down per view.
+of every split); figures are also broken down per view. ``minimal_query_outcomes`` says what the minimal
+query's masks did: correct, partial (on the target, IoU too low), elsewhere (not one target pixel) or empty.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import argparse
 import json
 import statistics
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -31,12 +33,26 @@ from tqdm import tqdm
 from assets import SPLITS
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
+from grounding.metrics import mask_iou
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv, segmentation_accuracy
 from hifics_sim.export import SPLIT_SEED_BASE
 from hifics_sim.views import VIEW_NAMES
 
 # Past the exported test scenes (1000 per level at most), so these scenes were never exported.
 HELD_OUT_SEED_BASE = SPLIT_SEED_BASE["test"] + 500_000
+
+
+OUTCOMES = ("correct", "partial", "elsewhere", "empty")
+
+
+def minimal_query_outcome(mask: np.ndarray, target: np.ndarray, iou_threshold: float) -> str:
+    """What the minimal query's mask did: correct (IoU >= ``iou_threshold``, the env's rule), partial (touches
+    the target, IoU below it), elsewhere (not one target pixel) or empty (no pixel at all: the model found nothing)."""
+    if not mask.any():
+        return "empty"
+    if mask_iou(mask, target) >= iou_threshold:
+        return "correct"
+    return "partial" if (mask.astype(bool) & target.astype(bool)).any() else "elsewhere"
 
 
 def main() -> None:
@@ -56,6 +72,7 @@ def main() -> None:
     env = HiFiCSGraspEnv(level=args.level, views=args.views, objects=args.objects)
     views = VIEW_NAMES[: args.views]
     sa, minimal, ious, predict_times, episodes = [], [], [], [], []
+    outcomes: Counter[str] = Counter()
     view_sa = {name: [] for name in views}
     view_minimal = {name: [] for name in views}
     start_time = time.perf_counter()
@@ -63,6 +80,8 @@ def main() -> None:
         for k in bar:
             seed = HELD_OUT_SEED_BASE + 1000 * args.level + k
             obs, info = env.reset(seed=seed)
+            target_masks = info["target_mask"] if args.views > 1 else info["target_mask"][None]
+            first_round = True
             while obs["phase"] == 0:
                 rgbs = obs["rgb"] if args.views > 1 else obs["rgb"][None]
                 depths = obs["depth"] if args.views > 1 else obs["depth"][None]
@@ -75,6 +94,11 @@ def main() -> None:
                     mask = grounder.predict(rgbs[v], obs["query"], depth=depths[v], camera=camera)
                     predict_times.append(time.perf_counter() - start)
                     masks.append(np.asarray(mask, np.uint8))
+                if first_round:
+                    outcomes.update(
+                        minimal_query_outcome(m, t, env.iou_threshold) for m, t in zip(masks, target_masks, strict=True)
+                    )
+                    first_round = False
                 action_mask = np.stack(masks) if args.views > 1 else masks[0]
                 obs, _, _, _, info = env.step({"mask": action_mask, "grasp": NO_GRASP.copy()})
             rounds = info["correct_round"] if args.views > 1 else [info["correct_round"]]
@@ -106,6 +130,7 @@ def main() -> None:
         "episodes": args.episodes,
         "sa": float(np.mean(sa)),
         "grounded_by_minimal_query": float(np.mean(minimal)),
+        "minimal_query_outcomes": {name: outcomes[name] / outcomes.total() for name in OUTCOMES},
         "miou_all_rounds": float(np.mean(ious)),
         "median_predict_ms_on_cpu": 1000 * statistics.median(predict_times),
         "wall_s": time.perf_counter() - start_time,

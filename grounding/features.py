@@ -179,12 +179,9 @@ def build_feature_cache(
     image_row = {p: i for i, p in enumerate(image_paths)}
     text_row = {t: i for i, t in enumerate(texts)}
     mask_row = {p: i for i, p in enumerate(mask_paths)}
-    image_of_mask: dict[str, str] = {}
+    images_of_mask: dict[str, set[str]] = {}  # a recoloured copy of an image shares the original's masks
     for record in records:
-        if image_of_mask.setdefault(record.mask_path, record.rgb_path) != record.rgb_path:
-            raise ValueError(
-                f"{record.mask_path} is the mask of two images: {image_of_mask[record.mask_path]}, {record.rgb_path}"
-            )
+        images_of_mask.setdefault(record.mask_path, set()).add(record.rgb_path)
     image_shapes: dict[str, tuple[int, int]] = {}
 
     size = model.config.input_size
@@ -212,8 +209,9 @@ def build_feature_cache(
         chunk = mask_paths[start : start + batch_size]
         chunk_masks = [load_mask(data_dir / p) for p in chunk]
         for path, mask in zip(chunk, chunk_masks, strict=True):
-            if mask.shape != image_shapes[image_of_mask[path]]:
-                raise ValueError(f"{path}: mask shape {mask.shape} differs from its image's")
+            for image in sorted(images_of_mask[path]):
+                if mask.shape != image_shapes[image]:
+                    raise ValueError(f"{path}: mask shape {mask.shape} differs from that of its image {image}")
         masks[start : start + len(chunk)] = _resize_masks(chunk_masks, size)
         bar.update(len(chunk))
     bar.close()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ import torch
 from grounding import dataset, evaluate, load_grounder, train
 from grounding.features import build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSGrounder
+from grounding.recolour import recolour_split
 from grounding.train import TrainSettings, train_decoder
 
 ARCH = "hifics-test-tiny"
@@ -359,6 +361,20 @@ def test_inference_gives_the_fused_attention_paths_logits_and_leaves_its_switch_
     assert logits.is_contiguous()
     torch.testing.assert_close(logits, fused, rtol=0, atol=1e-4)
     assert not torch.equal(logits[0], logits[1])
+
+
+def test_cache_shares_a_mask_between_an_image_and_its_recoloured_copy(data_dir, tmp_path):
+    copy = tmp_path / "export"
+    shutil.copytree(data_dir, copy)
+    images, added = recolour_split(copy, "train", "train_recoloured", seed=1)
+    records = dataset.read_split(copy, "train_recoloured")
+    assert images > 0 and added > 0
+    cache = build_feature_cache(_tiny_model(), copy, "train_recoloured", tmp_path / "cache", progress=False)
+    assert len(cache) == len(records) and cache.masks.shape[0] == len({r.mask_path for r in records})
+    assert cache.images.shape[0] == len({r.rgb_path for r in records})
+    original = next(i for i, r in enumerate(records) if r.mask_path == records[-1].mask_path)
+    batch = cache.batch(np.array([original, len(records) - 1]))
+    assert torch.equal(batch.targets[0], batch.targets[1]) and not torch.equal(batch.inputs[0], batch.inputs[1])
 
 
 def test_cache_keeps_each_mask_once(data_dir, tmp_path):
