@@ -48,10 +48,10 @@ OUTCOMES = ("correct", "partial", "elsewhere", "empty")
 def minimal_query_outcome(mask: np.ndarray, target: np.ndarray, iou_threshold: float) -> str:
     """What the minimal query's mask did: correct (IoU >= ``iou_threshold``, the env's rule), partial (touches
     the target, IoU below it), elsewhere (not one target pixel) or empty (no pixel at all: the model found nothing)."""
+    if mask_iou(mask, target) >= iou_threshold:  # first: an empty mask is correct where the target is hidden
+        return "correct"
     if not mask.any():
         return "empty"
-    if mask_iou(mask, target) >= iou_threshold:
-        return "correct"
     return "partial" if (mask.astype(bool) & target.astype(bool)).any() else "elsewhere"
 
 
