@@ -185,3 +185,23 @@ decoder_on_v5 decoder_v5_prior --lr 3e-4 --warmup 20 --seed 7 --attention-dropou
 decoder_on_v5 decoder_v5_prior_only --lr 3e-4 --warmup 20 --seed 8 --attention-dropout 0 --film every --steps 600 \
   --image-prior mobilenet-v2-imagenet --image-prior-weights "$PRIOR_WEIGHTS" --cache "$RUNS/cache/train_v5_prior" \
   --clip-image-dropout 0.5 --init-decoder "$RUNS/decoder_v5_prior/hifics.safetensors"
+
+# 18. Recoloured copies (hifics-sim recolour-dataset): most seen names come in one colour, and the novel-instance
+#     split is mostly the same names in new colours. A third of the training split's (image, object) pairs get a
+#     copy with that object moved to another colour word's rendered appearance and its queries rewritten to
+#     match (3,487 images, 11,341 records added to the 46,214). Step 13a's decoder trained 600 more steps on
+#     the two together (a warm restart, lr 3e-4, seed 8).
+hifics-sim recolour-dataset --data "$VIEWS_DATA" --split train --out-split train_recoloured --share 0.35
+decoder_on_v5 decoder_v5_recoloured --lr 3e-4 --warmup 20 --seed 8 --attention-dropout 0 --film every --steps 600 \
+  --train-split train_recoloured --cache "$RUNS/cache/train_v5_recoloured" \
+  --init-decoder "$RUNS/decoder_v5c/hifics.safetensors"
+#     Its control: the same 600 steps on the training split alone (the model card compares the two).
+decoder_on_v5 decoder_v5_control --lr 3e-4 --warmup 20 --seed 8 --attention-dropout 0 --film every --steps 600 \
+  --init-decoder "$RUNS/decoder_v5c/hifics.safetensors"
+
+# 19. Every (image, object) pair recoloured (9,965 images, 32,493 records): step 18's decoder 400 more steps
+#     (lr 2e-4, seed 9).
+hifics-sim recolour-dataset --data "$VIEWS_DATA" --split train --out-split train_recoloured_all
+decoder_on_v5 decoder_v5_recoloured_all --lr 2e-4 --warmup 20 --seed 9 --attention-dropout 0 --film every \
+  --steps 400 --train-split train_recoloured_all --cache "$RUNS/cache/train_v5_recoloured_all" \
+  --init-decoder "$RUNS/decoder_v5_recoloured/hifics.safetensors"
