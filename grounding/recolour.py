@@ -116,6 +116,8 @@ def recolour_split(
     """
     if not 0.0 < share <= 1.0:
         raise ValueError(f"share must be in (0, 1], got {share}")
+    if out_split == split:
+        raise ValueError(f"out_split must differ from split ({split!r}): the split itself is kept as it is")
     data = Path(data)
     records = read_split(data, split)
     appearance = colour_appearance(data, records, min_pixels)
@@ -168,8 +170,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.out_split == args.split:
-        raise SystemExit(f"--out-split must differ from --split ({args.split!r}): the original records are kept")
     images, added = recolour_split(args.data, args.split, args.out_split, args.seed, args.share)
     print(f"{args.data / args.out_split}.json: {added} recoloured records on {images} new images, plus {args.split}'s")
     return 0

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from grounding.dataset import GroundingRecord, read_split, save_mask, save_rgb, write_split
+from grounding.dataset import GroundingRecord, load_mask, load_rgb, read_split, save_mask, save_rgb, write_split
 from grounding.recolour import recolour_object, recolour_split, to_lab
 
 COLOURS = {"red": (200, 30, 30), "yellow": (230, 210, 40), "blue": (30, 60, 200)}
@@ -81,8 +81,6 @@ def test_recolour_split_rewrites_the_targets_queries_only_where_they_still_hold(
         assert new != old and new in COLOURS and coloured.text == f"the {new} {name}"
         assert plain.rgb_path == coloured.rgb_path and plain.rgb_path.startswith("recoloured/train_recoloured/")
     # the recoloured image differs from the original on the target's pixels only
-    from grounding.dataset import load_mask, load_rgb
-
     for mask_path, group in by_mask.items():
         before, after = load_rgb(tmp_path / "s/rgb.png"), load_rgb(tmp_path / group[0].rgb_path)
         mask = load_mask(tmp_path / mask_path).astype(bool)
@@ -120,3 +118,5 @@ def test_recolour_split_share_picks_a_subset_of_the_same_draws(tmp_path):
     assert 0 <= images < 4 and half < every  # the same colours, on fewer objects
     with pytest.raises(ValueError, match="share must be in"):
         recolour_split(tmp_path, "train", "none", share=0.0)
+    with pytest.raises(ValueError, match="out_split must differ"):
+        recolour_split(tmp_path, "train", "train")
