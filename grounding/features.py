@@ -24,7 +24,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +62,7 @@ class FeatureCache:
     mask_of: np.ndarray  # (N_records,) index into masks
     text_states: np.ndarray | None = None  # (N_texts, L, W) float16 token states, when cached
     text_valid: np.ndarray | None = None  # (N_texts, L) bool, True at real tokens
+    text_strings: tuple[str, ...] | None = None  # the text of each texts row; set by build_feature_cache
 
     def __len__(self) -> int:
         return len(self.image_of)
@@ -169,8 +170,8 @@ def build_feature_cache(
         cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
         if model.config.text_tokens and cached.text_states is None:
             _add_text_states(model, texts, cache_dir)
-            return load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
-        return cached
+            cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
+        return replace(cached, text_strings=tuple(texts))
     if cache_dir.exists():
         shutil.rmtree(cache_dir)
     cache_dir.mkdir(parents=True)
@@ -242,7 +243,8 @@ def build_feature_cache(
         _add_text_states(model, texts, cache_dir)
     (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
     del images, inputs, masks
-    return load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
+    cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
+    return replace(cached, text_strings=tuple(texts))
 
 
 def _text_features(model: HiFiCS, texts: list[str]) -> np.ndarray:

@@ -332,7 +332,19 @@ class HiFiCS(nn.Module):
     def encode_text(self, texts: Sequence[str]) -> torch.Tensor:
         """Text embeddings (B, embed_dim), unnormalised as in the public code; with a sentence encoder,
         (B, embed_dim + its dim): the CLIP embedding, then the sentence encoder's."""
+        return self.text_embedding(texts)
+
+    def text_embedding(self, texts: Sequence[str]) -> torch.Tensor:
+        """``encode_text`` with autograd on: what a run that tunes the text tower (``text_parameters``) reads."""
         return self._with_sentence_embedding(texts, self.clip.encode_text(self._tokens(texts)).float())
+
+    def text_parameters(self) -> list[nn.Parameter]:
+        """The CLIP text tower's weights: every backbone parameter outside the image tower and the logit scale."""
+        return [
+            p
+            for name, p in self.clip.named_parameters()
+            if not name.startswith(("visual.", "logit_scale", "logit_bias"))
+        ]
 
     def _with_sentence_embedding(self, texts: Sequence[str], embedding: torch.Tensor) -> torch.Tensor:
         if self.sentence_encoder is None:

@@ -2,7 +2,8 @@
 
 As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
 decay. Optionally (``--dice-weight``) a per-sample soft Dice term is added, so that a small target
-weighs as much as a large one. CPU-friendly: the frozen backbone's activations are cached once per
+weighs as much as a large one, and (``--text-lr``) the CLIP text tower is tuned by the same loss, its
+embeddings then computed each step instead of read from the cache. CPU-friendly: the frozen backbone's activations are cached once per
 image and the text embeddings once per unique text (``grounding.features``), and the decoder trains
 on the cache.
 
@@ -48,6 +49,10 @@ class TrainSettings:
     # The share of training samples whose CLIP image channels are zeroed, so that the decoder learns to find
     # the object from an image prior's channels alone (they carry across instances; the CLIP's do not).
     clip_image_dropout: float = 0.0
+    # Peak learning rate of the CLIP text tower, tuned end to end by the decoder's loss (0: frozen, the paper's
+    # setting). The decoder reads the text through the tower's pooled embedding only, and a tower tuned on
+    # captions of single objects barely separates "smaller" from "larger" or "left" from "right" in it.
+    text_lr: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "save_every"):
@@ -55,6 +60,8 @@ class TrainSettings:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not 0.0 <= self.clip_image_dropout < 1.0:
             raise ValueError(f"clip_image_dropout must be in [0, 1), got {self.clip_image_dropout}")
+        if self.text_lr < 0:
+            raise ValueError(f"text_lr must be >= 0, got {self.text_lr}")
         if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0 or self.dice_weight < 0:
             raise ValueError(
                 "need warmup >= 0, lr > 0, weight_decay >= 0, dice_weight >= 0; got "
@@ -113,7 +120,16 @@ def train_decoder(
         )
     clip_width = int(model.clip.visual.transformer.width)
     fingerprint = model.backbone_fingerprint()
-    optimizer = torch.optim.AdamW(model.decoder.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    groups = [{"params": list(model.decoder.parameters()), "peak_lr": settings.lr}]
+    text_parameters = model.text_parameters() if settings.text_lr else []
+    if text_parameters:
+        if model.config.text_tokens or cache.text_strings is None:
+            raise ValueError("text_lr needs a cache built by build_feature_cache and a decoder without text_tokens")
+        for parameter in text_parameters:
+            parameter.requires_grad_(True)
+        # No decay on the text tower: it would shrink every token embedding the seen queries never use.
+        groups.append({"params": text_parameters, "peak_lr": settings.text_lr, "weight_decay": 0.0})
+    optimizer = torch.optim.AdamW(groups, lr=settings.lr, weight_decay=settings.weight_decay)
     rng = np.random.default_rng(settings.seed)
     step, losses = 0, []
     with torch.random.fork_rng(devices=[]):
@@ -122,6 +138,9 @@ def train_decoder(
             state = torch.load(state_path, map_location="cpu", weights_only=True)
             _check_resumable(state, model, fingerprint, settings)
             model.decoder.load_state_dict(state["decoder"])
+            if text_parameters:
+                for parameter, saved in zip(text_parameters, state["text_tower"], strict=True):
+                    parameter.data.copy_(saved)
             optimizer.load_state_dict(state["optimizer"])
             rng.bit_generator.state = state["numpy_rng"]
             torch.set_rng_state(state["torch_rng"])
@@ -131,7 +150,7 @@ def train_decoder(
         while step < settings.steps:
             lr = learning_rate(step, settings)
             for group in optimizer.param_groups:
-                group["lr"] = lr
+                group["lr"] = lr * group["peak_lr"] / settings.lr
             indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
             batch = cache.batch(
                 indices, model.device, with_inputs=model.config.image_guided, with_text_states=model.config.text_tokens
@@ -141,7 +160,10 @@ def train_decoder(
                 dropped = torch.from_numpy(rng.random(len(indices)) < settings.clip_image_dropout)
                 activations = activations.clone()
                 activations[dropped, :, :, :clip_width] = 0
-            logits = model.decode(activations, batch.texts, batch.inputs, batch.text_states)
+            texts = batch.texts
+            if text_parameters:
+                texts = model.text_embedding([cache.text_strings[i] for i in cache.text_of[indices]])
+            logits = model.decode(activations, texts, batch.inputs, batch.text_states)
             loss = segmentation_loss(logits, batch.targets, settings.dice_weight)
             if not torch.isfinite(loss):
                 raise FloatingPointError(f"the loss became {loss.item()} at step {step}; lower --lr")
@@ -156,6 +178,7 @@ def train_decoder(
                 state = {
                     "step": step,
                     "decoder": model.decoder.state_dict(),
+                    "text_tower": [p.detach().clone() for p in text_parameters],
                     "optimizer": optimizer.state_dict(),
                     "numpy_rng": rng.bit_generator.state,
                     "torch_rng": torch.get_rng_state(),
@@ -166,6 +189,8 @@ def train_decoder(
                 }
                 _save_state(state_path, state)
         bar.close()
+    for parameter in text_parameters:
+        parameter.requires_grad_(False)
     model.eval()
     return losses
 
@@ -309,6 +334,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "from the --image-prior's alone (default: %(default)s)",
     )
     parser.add_argument(
+        "--text-lr",
+        type=float,
+        default=TrainSettings.text_lr,
+        help="peak learning rate of the CLIP text tower, tuned end to end by the segmentation loss (default: "
+        "%(default)s, frozen as in the paper); its embeddings are then computed each step, not read from the cache",
+    )
+    parser.add_argument(
         "--init-decoder",
         type=Path,
         default=None,
@@ -387,6 +419,7 @@ def run(args: argparse.Namespace) -> int:
         save_every=args.save_every,
         dice_weight=args.dice_weight,
         clip_image_dropout=args.clip_image_dropout,
+        text_lr=args.text_lr,
     )
     model = HiFiCS.from_open_clip(
         args.arch,

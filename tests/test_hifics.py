@@ -148,6 +148,9 @@ class _InterruptedCache:
     def __len__(self):
         return len(self.cache)
 
+    def __getattr__(self, name):  # text_strings, text_of: what a run that tunes the text tower reads
+        return getattr(self.cache, name)
+
     def batch(self, indices, device="cpu", with_inputs=True, with_text_states=False):
         self.calls -= 1
         if self.calls == 0:
@@ -185,6 +188,40 @@ def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
         train_decoder(
             _tiny_model(), cache, TrainSettings(steps=40, lr=1e-4), tmp_path / "split.pt", resume=True, progress=False
         )
+
+
+def test_tuning_the_text_tower_changes_it_alone_resumes_exactly_and_is_saved(data_dir, tmp_path):
+    model = _tiny_model()
+    image_before = model.image_fingerprint()
+    text_before = {k: v.clone() for k, v in model.clip.state_dict().items() if not k.startswith("visual.")}
+    cache = build_feature_cache(model, data_dir, "train", tmp_path / "cache", progress=False)
+    settings = TrainSettings(steps=12, batch_size=4, lr=3e-3, warmup=2, save_every=4, text_lr=1e-3)
+    losses = train_decoder(model, cache, settings, tmp_path / "straight.pt", progress=False)
+    assert model.image_fingerprint() == image_before
+    changed = [k for k, v in model.clip.state_dict().items() if k in text_before and not torch.equal(v, text_before[k])]
+    assert "text_projection" in changed and "token_embedding.weight" in changed
+    assert not any(p.requires_grad for p in model.clip.parameters())  # frozen again once trained
+
+    with pytest.raises(KeyboardInterrupt):  # the last checkpoint is step 8's
+        train_decoder(_tiny_model(), _InterruptedCache(cache, 10), settings, tmp_path / "split.pt", progress=False)
+    resumed = _tiny_model()
+    assert train_decoder(resumed, cache, settings, tmp_path / "split.pt", resume=True, progress=False) == losses
+    for key, value in model.clip.state_dict().items():
+        torch.testing.assert_close(resumed.clip.state_dict()[key], value, rtol=0, atol=0)
+
+    loaded = HiFiCS.load(model.save(tmp_path / "tuned.safetensors", include_backbone=True))
+    texts = ["the red disc on the left", "the red disc on the right"]
+    torch.testing.assert_close(loaded.encode_text(texts), model.encode_text(texts), rtol=0, atol=0)
+    # The cache's embeddings are of the tower as it was: its text features are recomputed, its images kept.
+    assert build_feature_cache(loaded, data_dir, "train", tmp_path / "cache", progress=False).texts.tobytes() != (
+        cache.texts.tobytes()
+    )
+
+    bare = dataclasses.replace(cache, text_strings=None)
+    with pytest.raises(ValueError, match="text_lr needs a cache built by build_feature_cache"):
+        train_decoder(_tiny_model(), bare, settings, tmp_path / "bare.pt", progress=False)
+    with pytest.raises(ValueError, match="text_lr must be >= 0"):
+        TrainSettings(text_lr=-1.0)
 
 
 def test_train_and_eval_cli_then_predict(data_dir, tmp_path):
