@@ -26,11 +26,12 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from grounding.dataset import available_splits
+from grounding.dataset import available_splits, read_split
 from grounding.evaluate import evaluate_grounder, write_report
 from grounding.features import FeatureCache, build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSConfig, HiFiCSGrounder
 from grounding.image_prior import load_image_prior_weights
+from grounding.relation_pairs import RelationTwins, relation_twins
 
 STATE_FILE = "train_state.pt"
 MODEL_FILE = "hifics.safetensors"
@@ -53,6 +54,9 @@ class TrainSettings:
     # setting). The decoder reads the text through the tower's pooled embedding only, and a tower tuned on
     # captions of single objects barely separates "smaller" from "larger" or "left" from "right" in it.
     text_lr: float = 0.0
+    # Relation twins per batch (grounding.relation_pairs): K queries with a size or position word, each beside
+    # its twin, the same words with that one swapped, on the same image; the rest of the batch is drawn as usual.
+    relation_pairs: int = 0
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "save_every"):
@@ -62,6 +66,10 @@ class TrainSettings:
             raise ValueError(f"clip_image_dropout must be in [0, 1), got {self.clip_image_dropout}")
         if self.text_lr < 0:
             raise ValueError(f"text_lr must be >= 0, got {self.text_lr}")
+        if not 0 <= 2 * self.relation_pairs <= self.batch_size:
+            raise ValueError(
+                f"relation_pairs must be in [0, batch_size / 2] (each pair is two samples), got {self.relation_pairs}"
+            )
         if self.warmup < 0 or self.lr <= 0 or self.weight_decay < 0 or self.dice_weight < 0:
             raise ValueError(
                 "need warmup >= 0, lr > 0, weight_decay >= 0, dice_weight >= 0; got "
@@ -107,8 +115,11 @@ def train_decoder(
     state_path: str | Path,
     resume: bool = False,
     progress: bool = True,
+    twins: RelationTwins | None = None,
 ) -> list[float]:
     """Train ``model.decoder`` on ``cache`` up to ``settings.steps``; returns the loss of every step so far.
+
+    ``twins`` (``relation_twins`` of the cache's records, in order) is needed by ``settings.relation_pairs``.
 
     With ``resume`` the run continues from ``state_path`` (same model, backbone and settings, except
     that ``steps`` may grow), reproducing the uninterrupted run exactly on the same machine.
@@ -118,6 +129,13 @@ def train_decoder(
         raise ValueError(
             "clip_image_dropout needs a model with an image prior: without one it zeroes every image feature"
         )
+    pairs = settings.relation_pairs
+    if pairs and (twins is None or len(twins.record) != len(cache) or len(twins.twinned) < pairs):
+        raise ValueError(
+            f"relation_pairs {pairs} needs the relation twins of the cache's {len(cache)} records, with at least "
+            f"{pairs} records that have a twin"
+        )
+    twinned = twins.twinned if pairs else None
     clip_width = int(model.clip.visual.transformer.width)
     fingerprint = model.backbone_fingerprint()
     groups = [{"params": list(model.decoder.parameters()), "peak_lr": settings.lr}]
@@ -151,7 +169,12 @@ def train_decoder(
             lr = learning_rate(step, settings)
             for group in optimizer.param_groups:
                 group["lr"] = lr * group["peak_lr"] / settings.lr
-            indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
+            if pairs:
+                first = rng.choice(twinned, size=pairs, replace=False)
+                rest = rng.choice(len(cache), size=min(settings.batch_size, len(cache)) - 2 * pairs, replace=False)
+                indices = np.concatenate([first, twins.record[first], rest])
+            else:
+                indices = rng.choice(len(cache), size=min(settings.batch_size, len(cache)), replace=False)
             batch = cache.batch(
                 indices, model.device, with_inputs=model.config.image_guided, with_text_states=model.config.text_tokens
             )
@@ -161,8 +184,16 @@ def train_decoder(
                 activations = activations.clone()
                 activations[dropped, :, :, :clip_width] = 0
             texts = batch.texts
+            strings = None
+            if text_parameters or pairs:
+                strings = [cache.text_strings[i] for i in cache.text_of[indices]] if text_parameters else None
             if text_parameters:
-                texts = model.text_embedding([cache.text_strings[i] for i in cache.text_of[indices]])
+                if pairs:  # the twins' slots hold a record of the twin's object: their text is the swapped query
+                    strings[pairs : 2 * pairs] = [twins.text[i] for i in first]
+                texts = model.text_embedding(strings)
+            elif pairs:
+                texts = texts.clone()
+                texts[pairs : 2 * pairs] = model.encode_text([twins.text[i] for i in first]).to(texts.dtype)
             logits = model.decode(activations, texts, batch.inputs, batch.text_states)
             loss = segmentation_loss(logits, batch.targets, settings.dice_weight)
             if not torch.isfinite(loss):
@@ -341,6 +372,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "%(default)s, frozen as in the paper); its embeddings are then computed each step, not read from the cache",
     )
     parser.add_argument(
+        "--relation-pairs",
+        type=int,
+        default=TrainSettings.relation_pairs,
+        help="K: every batch holds K queries with a size or position word, each beside its twin, the same query "
+        "with that word swapped, on the same image (grounding.relation_pairs); default %(default)s",
+    )
+    parser.add_argument(
         "--init-decoder",
         type=Path,
         default=None,
@@ -420,6 +458,7 @@ def run(args: argparse.Namespace) -> int:
         dice_weight=args.dice_weight,
         clip_image_dropout=args.clip_image_dropout,
         text_lr=args.text_lr,
+        relation_pairs=args.relation_pairs,
     )
     model = HiFiCS.from_open_clip(
         args.arch,
@@ -454,7 +493,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     cache_dir = args.cache or out / "cache" / args.train_split
     cache = build_feature_cache(model, args.data, args.train_split, cache_dir, args.batch_size_eval, progress)
-    losses = train_decoder(model, cache, settings, state_path, resume=args.resume, progress=progress)
+    twins = relation_twins(read_split(args.data, args.train_split)) if settings.relation_pairs else None
+    if twins is not None:
+        print(f"relation twins: {len(twins.twinned):,} of {len(cache):,} training queries have one")
+    losses = train_decoder(model, cache, settings, state_path, resume=args.resume, progress=progress, twins=twins)
     (out / "losses.json").write_text(json.dumps(losses))
     model_path = model.save(
         out / MODEL_FILE, include_backbone=args.include_backbone or args.pretrained is None, half=args.half
