@@ -15,7 +15,9 @@ query" is then the share of (episode, view) pairs whose first mask was correct, 
 averaged over views and rounds. ``--objects`` picks the target's object split (the env's
 ``objects=``: seen scenes hold seen objects only; a novel split's target sits among distractors
 of every split); figures are also broken down per view. ``minimal_query_outcomes`` says what the minimal
-query's masks did: correct, partial (on the target, IoU too low), elsewhere (not one target pixel) or empty.
+query's masks did: correct, partial (on the target, IoU too low), elsewhere (not one target pixel) or empty;
+``minimal_query_by_relative_word`` gives its share correct when it has a size word, a position word (and no
+size word) or neither: the relative words are where the minimal query fails.
 """
 
 from __future__ import annotations
@@ -43,6 +45,11 @@ HELD_OUT_SEED_BASE = SPLIT_SEED_BASE["test"] + 500_000
 
 
 OUTCOMES = ("correct", "partial", "elsewhere", "empty")
+
+
+def relative_word_kind(attributes: dict[str, str]) -> str:
+    """Which relative word a query has: "size" (with or without a position word), "position", or "neither"."""
+    return "size" if "size" in attributes else "position" if "position" in attributes else "neither"
 
 
 def minimal_query_outcome(mask: np.ndarray, target: np.ndarray, iou_threshold: float) -> str:
@@ -73,6 +80,7 @@ def main() -> None:
     views = VIEW_NAMES[: args.views]
     sa, minimal, ious, predict_times, episodes = [], [], [], [], []
     outcomes: Counter[str] = Counter()
+    by_relative_word: dict[str, list[bool]] = {}
     view_sa = {name: [] for name in views}
     view_minimal = {name: [] for name in views}
     start_time = time.perf_counter()
@@ -107,6 +115,9 @@ def main() -> None:
                 view_sa[name].append(segmentation_accuracy(r))
                 view_minimal[name].append(r == 0)
             minimal.extend(r == 0 for r in rounds)
+            by_relative_word.setdefault(relative_word_kind(info["queries"][0]["attributes"]), []).extend(
+                r == 0 for r in rounds
+            )
             ious.extend(np.ravel(info["iou"]).tolist())
             episodes.append(
                 {
@@ -131,6 +142,11 @@ def main() -> None:
         "sa": float(np.mean(sa)),
         "grounded_by_minimal_query": float(np.mean(minimal)),
         "minimal_query_outcomes": {name: outcomes[name] / outcomes.total() for name in OUTCOMES},
+        "minimal_query_by_relative_word": {
+            kind: {"pairs": len(by_relative_word[kind]), "correct": round(float(np.mean(by_relative_word[kind])), 3)}
+            for kind in ("size", "position", "neither")
+            if kind in by_relative_word
+        },
         "miou_all_rounds": float(np.mean(ious)),
         "median_predict_ms_on_cpu": 1000 * statistics.median(predict_times),
         "wall_s": time.perf_counter() - start_time,

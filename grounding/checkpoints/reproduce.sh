@@ -205,3 +205,18 @@ hifics-sim recolour-dataset --data "$VIEWS_DATA" --split train --out-split train
 decoder_on_v5 decoder_v5_recoloured_all --lr 2e-4 --warmup 20 --seed 9 --attention-dropout 0 --film every \
   --steps 400 --train-split train_recoloured_all --cache "$RUNS/cache/train_v5_recoloured_all" \
   --init-decoder "$RUNS/decoder_v5_recoloured/hifics.safetensors"
+
+# 20. The text tower tuned end to end by the decoder's loss (--text-lr): step 13a's decoder and tower, the same
+#     600 steps as step 18's control with the tower's weights trainable at a peak lr of 1e-5 (a first try at
+#     1e-4 was stopped at step 300: its loss stayed above the control's on the same batches).
+decoder_on_v5 decoder_v5_text1e5 --lr 3e-4 --warmup 20 --seed 8 --attention-dropout 0 --film every --steps 600 \
+  --text-lr 1e-5 --init-decoder "$RUNS/decoder_v5c/hifics.safetensors"
+
+# 21. Relation twins (--relation-pairs 4): every batch of 16 holds 4 queries with a size or position word, each
+#     beside its twin, the same query with that word swapped, on the same image (4,752 training queries have
+#     one); the other 8 samples are drawn as usual. Step 13a's decoder, 600 steps as step 18's control, then
+#     900 more (seed 9).
+decoder_on_v5 decoder_v5_pairs --lr 3e-4 --warmup 20 --seed 8 --attention-dropout 0 --film every --steps 600 \
+  --relation-pairs 4 --init-decoder "$RUNS/decoder_v5c/hifics.safetensors"
+decoder_on_v5 decoder_v5_pairs2 --lr 3e-4 --warmup 20 --seed 9 --attention-dropout 0 --film every --steps 900 \
+  --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs/hifics.safetensors"
