@@ -8,6 +8,7 @@ per ``predict`` call.
     python benchmarks/grounder_sa.py --grounder hifics-sim --level 3 --episodes 100
     python benchmarks/grounder_sa.py --arg checkpoint=run/hifics.safetensors --arg threshold=0.3
     python benchmarks/grounder_sa.py --views 5 --objects novel-instance --episodes 100
+    python benchmarks/grounder_sa.py --views 5 --episodes 100 --first-episode 500   # scenes not yet compared on
 
 With ``--views 5`` the grounder is asked once per view (top, front, back, left, right) with the
 same query, and SA is the env's: the mean over views of each view's SA. "Grounded by the minimal
@@ -42,6 +43,7 @@ from hifics_sim.views import VIEW_NAMES
 
 # Past the exported test scenes (1000 per level at most), so these scenes were never exported.
 HELD_OUT_SEED_BASE = SPLIT_SEED_BASE["test"] + 500_000
+SEEDS_PER_LEVEL = 1000  # level L's seeds are HELD_OUT_SEED_BASE + 1000 L + k, k < 1000
 
 
 OUTCOMES = ("correct", "partial", "elsewhere", "empty")
@@ -67,6 +69,13 @@ def main() -> None:
     parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
+    parser.add_argument(
+        "--first-episode",
+        type=int,
+        default=0,
+        help="index of the first held-out seed (default 0): scenes no earlier comparison has looked at start past "
+        "the episodes those comparisons used",
+    )
     parser.add_argument("--views", type=int, default=1, choices=(1, 5), help="wrist-camera views per scene (default 1)")
     parser.add_argument("--objects", default="seen", choices=SPLITS, help="object split of the target (default seen)")
     add_grounder_args_option(parser)
@@ -84,7 +93,9 @@ def main() -> None:
     view_sa = {name: [] for name in views}
     view_minimal = {name: [] for name in views}
     start_time = time.perf_counter()
-    with tqdm(range(args.episodes), unit="episode") as bar:
+    if args.episodes < 1 or args.first_episode < 0 or args.first_episode + args.episodes > SEEDS_PER_LEVEL:
+        parser.error(f"need --episodes >= 1, --first-episode >= 0 and their sum <= {SEEDS_PER_LEVEL}")
+    with tqdm(range(args.first_episode, args.first_episode + args.episodes), unit="episode") as bar:
         for k in bar:
             seed = HELD_OUT_SEED_BASE + 1000 * args.level + k
             obs, info = env.reset(seed=seed)
@@ -139,6 +150,7 @@ def main() -> None:
         "views": args.views,
         "objects": args.objects,
         "episodes": args.episodes,
+        "first_episode": args.first_episode,
         "sa": float(np.mean(sa)),
         "grounded_by_minimal_query": float(np.mean(minimal)),
         "minimal_query_outcomes": {name: outcomes[name] / outcomes.total() for name in OUTCOMES},
