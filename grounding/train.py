@@ -2,10 +2,11 @@
 
 As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
 decay. Optionally (``--dice-weight``) a per-sample soft Dice term is added, so that a small target
-weighs as much as a large one, and (``--text-lr``) the CLIP text tower is tuned by the same loss, its
-embeddings then computed each step instead of read from the cache. CPU-friendly: the frozen backbone's activations are cached once per
-image and the text embeddings once per unique text (``grounding.features``), and the decoder trains
-on the cache.
+weighs as much as a large one; (``--text-lr``) the CLIP text tower is tuned by the same loss, its
+embeddings then computed each step instead of read from the cache; (``--relation-pairs``) each batch holds
+size and position queries beside their swapped twins (``grounding.relation_pairs``). CPU-friendly: the
+frozen backbone's activations are cached once per image and the text embeddings once per unique text
+(``grounding.features``), and the decoder trains on the cache.
 
 Writes to ``--out``: ``train_state.pt`` (decoder, optimiser, RNG states, losses; every
 ``--save-every`` steps, for ``--resume``), ``hifics.safetensors`` (the model, see ``HiFiCS.save``),
@@ -184,10 +185,8 @@ def train_decoder(
                 activations = activations.clone()
                 activations[dropped, :, :, :clip_width] = 0
             texts = batch.texts
-            strings = None
-            if text_parameters or pairs:
-                strings = [cache.text_strings[i] for i in cache.text_of[indices]] if text_parameters else None
             if text_parameters:
+                strings = [cache.text_strings[i] for i in cache.text_of[indices]]
                 if pairs:  # the twins' slots hold a record of the twin's object: their text is the swapped query
                     strings[pairs : 2 * pairs] = [twins.text[i] for i in first]
                 texts = model.text_embedding(strings)
