@@ -15,8 +15,9 @@ def test_smaller_and_larger_mark_different_look_alikes(seed):
     # (a smaller apple, a smaller apple, a larger white plug, on the 101-object textured catalog).
     # With the first CLIP's text tower both words embedded alike and marked the same object.
     # Measured on seeds 3503000-3503059, the 32 whose minimal query has a size word: this check passes on
-    # 7 with the shipped model (3503001, 003, 011, 019, 044, 045, 058), on 3 with step 12's (these), on 7
-    # with stage 5's (3503003, 011, 019, 030, 044, 053, 058) (grounding/checkpoints/README.md).
+    # 10 with the shipped model, step 21 (3503001, 003, 011, 016, 019, 028, 044, 045, 050, 058), on 7 with
+    # step 13a's (3503001, 003, 011, 019, 044, 045, 058), on 3 with step 12's (these), on 7 with stage 5's
+    # (3503003, 011, 019, 030, 044, 053, 058) (benchmarks/size_words.py; grounding/checkpoints/README.md).
     env = HiFiCSGraspEnv(level=3)
     try:
         obs, info = env.reset(seed=seed)

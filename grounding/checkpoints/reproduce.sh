@@ -146,7 +146,7 @@ longer=(--lr 3e-4 --warmup 20 --seed 5 --attention-dropout 0 --init-decoder "$RU
         --film every --steps 1500)
 decoder_on_v5 decoder_v5c_minilm "${longer[@]}" --sentence-encoder all-minilm-l6-v2
 decoder_on_v5 decoder_v5c "${longer[@]}"
-cp "$RUNS/decoder_v5c/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # the shipped model
+cp "$RUNS/decoder_v5c/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # shipped until step 21 replaces it
 
 # 14. The FiLM ablation on the five-view data: a decoder from random init, 600 steps, FiLM before every
 #     block (HiFi-CS) or before the first only; everything else equal.
@@ -220,3 +220,4 @@ decoder_on_v5 decoder_v5_pairs --lr 3e-4 --warmup 20 --seed 8 --attention-dropou
   --relation-pairs 4 --init-decoder "$RUNS/decoder_v5c/hifics.safetensors"
 decoder_on_v5 decoder_v5_pairs2 --lr 3e-4 --warmup 20 --seed 9 --attention-dropout 0 --film every --steps 900 \
   --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs/hifics.safetensors"
+cp "$RUNS/decoder_v5_pairs2/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # the shipped model
