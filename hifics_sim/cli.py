@@ -213,7 +213,7 @@ MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = (
      "grounding.pretrain_clip"),
     ("recolour-dataset", "add recoloured copies of an exported split's objects, queries rewritten to match",
      "grounding.recolour"),
-    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)", "grounding.train"),
+    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)", "grounding.train_cli"),
     ("eval-grounder", "evaluate any registered grounder on an exported split (mIoU, P@X, IoU by A)",
      "grounding.evaluate"),
 )

@@ -7,7 +7,7 @@ import numpy as np
 from PIL import Image
 
 from assets import SPLITS, get_asset
-from grounding import dataset, load_grounder, train
+from grounding import dataset, load_grounder, train, train_cli
 from hifics_sim.cli import main as cli_main
 from hifics_sim.export import SPLIT_SEED_BASE, split_sizes
 
@@ -55,7 +55,7 @@ def test_export_four_scenes_then_train_and_predict(tmp_path):
     train_argv += ["--extract-layers", "0,1,2", "--reduce-dim", "16", "--input-size", "64", "--heads", "2"]
     train_argv += ["--ff-dim", "32", "--steps", "30", "--batch-size", "8", "--lr", "3e-3", "--warmup", "3"]
     train_argv += ["--no-progress", "--eval-splits", "test"]
-    assert train.main(train_argv) == 0
+    assert train_cli.main(train_argv) == 0
     losses = json.loads((out / "losses.json").read_text())
     assert np.mean(losses[-5:]) < np.mean(losses[:5])
     grounder = load_grounder("hifics", checkpoint=str(out / train.MODEL_FILE))

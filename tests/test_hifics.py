@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from grounding import dataset, evaluate, load_grounder, train
+from grounding import dataset, evaluate, load_grounder, train, train_cli
 from grounding.features import build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSGrounder
 from grounding.recolour import recolour_split
@@ -243,16 +243,16 @@ def test_train_and_eval_cli_then_predict(data_dir, tmp_path):
         "10",
         "--no-progress",
     ]
-    assert train.main(argv) == 0
+    assert train_cli.main(argv) == 0
     losses = json.loads((out / "losses.json").read_text())
     assert len(losses) == 30 and np.mean(losses[-5:]) < np.mean(losses[:5])
     for split in ("val", "test"):
         scores = json.loads((out / f"eval_{split}.json").read_text())["scores"]
         assert 0.0 <= scores["miou"] <= 1.0 and set(scores["precision"]) == {"50", "60", "70", "80", "90"}
     with pytest.raises(ValueError, match="already holds a training run"):
-        train.main(argv)
+        train_cli.main(argv)
     longer = [("35" if a == "30" else a) for a in argv]  # --steps 30 -> 35
-    assert train.main(longer + ["--resume"]) == 0
+    assert train_cli.main(longer + ["--resume"]) == 0
     assert len(json.loads((out / "losses.json").read_text())) == 35
 
     grounder = load_grounder("hifics", checkpoint=str(out / train.MODEL_FILE))

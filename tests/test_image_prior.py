@@ -11,7 +11,7 @@ import pytest
 import torch
 import torchvision
 
-from grounding import image_prior, train
+from grounding import image_prior, train, train_cli
 from grounding.features import build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSConfig
 
@@ -145,8 +145,8 @@ def test_train_grounder_takes_the_prior_and_its_weights_together(data_dir, tmp_p
     argv += ["--input-size", "64", "--heads", "2", "--ff-dim", "64", "--reduce-dim", "16", "--steps", "2"]
     argv += ["--batch-size", "2", "--eval-splits", "", "--no-progress", "--image-prior", PRIOR]
     with pytest.raises(ValueError, match="--image-prior and --image-prior-weights go together"):
-        train.main([*argv, "--out", str(tmp_path / "a")])
-    assert train.main([*argv, "--image-prior-weights", str(path), "--out", str(tmp_path / "b")]) == 0
+        train_cli.main([*argv, "--out", str(tmp_path / "a")])
+    assert train_cli.main([*argv, "--image-prior-weights", str(path), "--out", str(tmp_path / "b")]) == 0
     loaded = HiFiCS.load(tmp_path / "b" / train.MODEL_FILE)
     network = torchvision.models.mobilenet_v2(weights=None)
     network.load_state_dict(torch.load(path, weights_only=True))
