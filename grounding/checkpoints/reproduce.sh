@@ -221,3 +221,14 @@ decoder_on_v5 decoder_v5_pairs --lr 3e-4 --warmup 20 --seed 8 --attention-dropou
 decoder_on_v5 decoder_v5_pairs2 --lr 3e-4 --warmup 20 --seed 9 --attention-dropout 0 --film every --steps 900 \
   --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs/hifics.safetensors"
 cp "$RUNS/decoder_v5_pairs2/hifics.safetensors" "$HERE/hifics-sim.safetensors"  # the shipped model
+
+# 22. Relation twins and step 18's recoloured copies together: step 21's decoder, 600 more steps on the training
+#     split with its recoloured copies (57,555 records; the same 4,752 have a twin, as a copy recolours one object
+#     of its image and holds only that object's queries), 4 twin pairs per batch (seed 10). Not shipped: better
+#     than step 21 on one fresh set of scenes, not on the others, and below it in the README's default run.
+decoder_on_v5 decoder_v5_pairs_rc --lr 3e-4 --warmup 20 --seed 10 --attention-dropout 0 --film every --steps 600 \
+  --relation-pairs 4 --train-split train_recoloured --cache "$RUNS/cache/train_v5_recoloured" \
+  --init-decoder "$RUNS/decoder_v5_pairs2/hifics.safetensors"
+#     Its control: the same 600 steps, twins on the training split alone.
+decoder_on_v5 decoder_v5_pairs3 --lr 3e-4 --warmup 20 --seed 10 --attention-dropout 0 --film every --steps 600 \
+  --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs2/hifics.safetensors"
