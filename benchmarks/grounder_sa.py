@@ -83,6 +83,8 @@ def main() -> None:
         "--out", type=Path, default=None, help="write the figures, and each episode's queries and IoUs, as JSON"
     )
     args = parser.parse_args()
+    if args.episodes < 1 or args.first_episode < 0 or args.first_episode + args.episodes > SEEDS_PER_LEVEL:
+        parser.error(f"need --episodes >= 1, --first-episode >= 0 and their sum <= {SEEDS_PER_LEVEL}")
 
     grounder = load_grounder(args.grounder, **dict(args.grounder_args))
     env = HiFiCSGraspEnv(level=args.level, views=args.views, objects=args.objects)
@@ -93,11 +95,9 @@ def main() -> None:
     view_sa = {name: [] for name in views}
     view_minimal = {name: [] for name in views}
     start_time = time.perf_counter()
-    if args.episodes < 1 or args.first_episode < 0 or args.first_episode + args.episodes > SEEDS_PER_LEVEL:
-        parser.error(f"need --episodes >= 1, --first-episode >= 0 and their sum <= {SEEDS_PER_LEVEL}")
     with tqdm(range(args.first_episode, args.first_episode + args.episodes), unit="episode") as bar:
         for k in bar:
-            seed = HELD_OUT_SEED_BASE + 1000 * args.level + k
+            seed = HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * args.level + k
             obs, info = env.reset(seed=seed)
             target_masks = info["target_mask"] if args.views > 1 else info["target_mask"][None]
             first_round = True

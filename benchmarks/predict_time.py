@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from grounder_sa import HELD_OUT_SEED_BASE
+from grounder_sa import HELD_OUT_SEED_BASE, SEEDS_PER_LEVEL
 from tqdm import tqdm
 
 from grounding import load_grounder
@@ -38,7 +38,7 @@ def held_out_images(count: int) -> list[tuple[np.ndarray, str]]:
     try:
         images = []
         for k in range(count):
-            obs, _ = env.reset(seed=HELD_OUT_SEED_BASE + 1000 * LEVEL + k)
+            obs, _ = env.reset(seed=HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * LEVEL + k)
             images.append((obs["rgb"], obs["query"]))
         return images
     finally:

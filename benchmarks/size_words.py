@@ -21,7 +21,7 @@ import json
 import re
 import time
 
-from grounder_sa import HELD_OUT_SEED_BASE  # the script beside this one
+from grounder_sa import HELD_OUT_SEED_BASE, SEEDS_PER_LEVEL  # the script beside this one
 from tqdm import tqdm
 
 from grounding import load_grounder
@@ -30,7 +30,7 @@ from grounding.metrics import mask_iou
 from hifics_sim.env import HiFiCSGraspEnv
 
 OPPOSITE = {"smaller": "larger", "larger": "smaller"}
-HELD_OUT_FIRST_SEED = HELD_OUT_SEED_BASE + 1000 * 3  # grounder_sa.py's level-3 seeds: 3,503,000 on
+HELD_OUT_FIRST_SEED = HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * 3  # grounder_sa.py's level-3 seeds: 3,503,000 on
 
 
 def main() -> None:
