@@ -227,11 +227,15 @@ def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
     returns the names of the decoder tensors left at their initial values. The checkpoint must have been
     trained on the same image tower (weights equal up to float16 rounding, extracted blocks, input size) and
     decoder width. Its text tower may differ: a decoder moved onto a text tower tuned on that image tower
-    (``pretrain-clip --lock-image``) keeps everything it learned about the image.
+    (``pretrain-clip --lock-image``) keeps everything it learned about the image. Its blocks' MLPs may be
+    narrower (``ff_dim``): the model's extra hidden units start with their random input weights and zero
+    output weights, so the widened decoder starts from the source's masks exactly.
     """
     source = HiFiCS.load(path)
-    same = ("arch", "open_clip_config", "extract_layers", "input_size", "reduce_dim", "n_heads", "ff_dim")
+    same = ("arch", "open_clip_config", "extract_layers", "input_size", "reduce_dim", "n_heads")
     differ = [k for k in same if getattr(source.config, k) != getattr(model.config, k)]
+    if source.config.ff_dim > model.config.ff_dim:
+        differ.append("ff_dim (wider than this model's)")
     if differ:
         raise ValueError(f"cannot initialise from {path}: its {', '.join(differ)} differ from this model's")
     # A checkpoint saved with --half holds the backbone rounded to float16: equal up to that rounding.
@@ -253,8 +257,20 @@ def init_decoder_from(model: HiFiCS, path: str | Path) -> list[str]:
         if widened and wider is not None and key not in taken:
             if wider.shape[0] == value.shape[0] and wider.shape[1] > value.shape[1]:
                 taken[key] = torch.cat([value, value.new_zeros(value.shape[0], wider.shape[1] - value.shape[1])], 1)
+        if key.startswith("blocks.") and wider is not None and key not in taken:
+            taken[key] = _widen_mlp(key, value, wider)
     model.decoder.load_state_dict(taken, strict=False)
     return sorted(set(target) - set(taken))
+
+
+def _widen_mlp(key: str, narrow: torch.Tensor, wide: torch.Tensor) -> torch.Tensor:
+    """A block MLP tensor of the source's ``ff_dim`` placed inside the model's wider one (see init_decoder_from)."""
+    hidden = narrow.shape[0]
+    if key.endswith(("linear1.weight", "linear1.bias")) and wide.shape[1:] == narrow.shape[1:]:
+        return torch.cat([narrow.to(wide.dtype), wide[hidden:]], 0)
+    if key.endswith("linear2.weight") and wide.shape[0] == narrow.shape[0]:
+        return torch.cat([narrow.to(wide.dtype), wide.new_zeros(wide.shape[0], wide.shape[1] - narrow.shape[1])], 1)
+    raise ValueError(f"cannot widen decoder tensor {key} from {tuple(narrow.shape)} to {tuple(wide.shape)}")
 
 
 def _check_resumable(state: dict, model: HiFiCS, fingerprint: str, settings: TrainSettings) -> None:

@@ -464,6 +464,27 @@ def test_init_decoder_copies_the_tensors_both_decoders_share(tmp_path):
         train.init_decoder_from(other_backbone, path)
 
 
+def test_init_decoder_widens_the_block_mlps_and_starts_from_the_narrow_decoders_masks(tmp_path):
+    narrow = _tiny_model(seed=4)
+    with torch.no_grad():
+        for parameter in narrow.decoder.parameters():
+            parameter.add_(0.05 * torch.randn_like(parameter))  # trained-looking, not the shared seed's init
+    path = narrow.save(tmp_path / "narrow.safetensors", include_backbone=True)
+    wide = HiFiCS.from_open_clip(ARCH, None, LAYERS, 16, model_cfg=TINY_CFG, seed=4, **{**DECODER, "ff_dim": 160})
+    assert train.init_decoder_from(wide, path) == []
+    narrow.eval(), wide.eval()
+    images = wide.preprocess([np.full((*IMAGE_SHAPE, 3), 90, np.uint8)] * 2)
+    texts = ["the red square", "the blue square on the left"]
+    with torch.no_grad():
+        torch.testing.assert_close(wide(images, texts), narrow(images, texts), rtol=1e-5, atol=1e-5)
+    block = wide.decoder.blocks[0]
+    assert block.linear1.weight.shape == (160, wide.config.reduce_dim)
+    assert block.linear1.weight[64:].abs().sum() > 0  # the new hidden units are alive, their outputs at zero
+    assert block.linear2.weight[:, 64:].abs().sum() == 0
+    with pytest.raises(ValueError, match="ff_dim"):
+        train.init_decoder_from(_tiny_model(seed=4), wide.save(tmp_path / "wide.safetensors", include_backbone=True))
+
+
 def test_dice_term_makes_a_small_target_count_as_much_as_a_large_one():
     size = 64
     small, large = torch.zeros(1, 1, size, size), torch.zeros(1, 1, size, size)
