@@ -17,8 +17,8 @@ averaged over views and rounds. ``--objects`` picks the target's object split (t
 ``objects=``: seen scenes hold seen objects only; a novel split's target sits among distractors
 of every split); figures are also broken down per view. ``minimal_query_outcomes`` says what the minimal
 query's masks did: correct, partial (on the target, IoU too low), elsewhere (not one target pixel) or empty;
-``minimal_query_by_relative_word`` gives its share correct when it has a size word, a position word (and no
-size word) or neither: the relative words are where the minimal query fails.
+``minimal_query_by_relative_word`` gives its share correct when it has a size word (also "smaller" and "larger"
+apart), a position word (and no size word) or neither: the relative words are where the minimal query fails.
 """
 
 from __future__ import annotations
@@ -49,9 +49,12 @@ SEEDS_PER_LEVEL = 1000  # level L's seeds are HELD_OUT_SEED_BASE + 1000 L + k, k
 OUTCOMES = ("correct", "partial", "elsewhere", "empty")
 
 
-def relative_word_kind(attributes: dict[str, str]) -> str:
-    """Which relative word a query has: "size" (with or without a position word), "position", or "neither"."""
-    return "size" if "size" in attributes else "position" if "position" in attributes else "neither"
+def relative_word_kinds(attributes: dict[str, str]) -> list[str]:
+    """Which relative word a query has: "size" (with or without a position word) and its value ("size: smaller"
+    or "size: larger", so that a bias toward one shows), "position", or "neither"."""
+    if "size" in attributes:
+        return ["size", f"size: {attributes['size']}"]
+    return ["position" if "position" in attributes else "neither"]
 
 
 def minimal_query_outcome(mask: np.ndarray, target: np.ndarray, iou_threshold: float) -> str:
@@ -126,9 +129,8 @@ def main() -> None:
                 view_sa[name].append(segmentation_accuracy(r))
                 view_minimal[name].append(r == 0)
             minimal.extend(r == 0 for r in rounds)
-            by_relative_word.setdefault(relative_word_kind(info["queries"][0]["attributes"]), []).extend(
-                r == 0 for r in rounds
-            )
+            for kind in relative_word_kinds(info["queries"][0]["attributes"]):
+                by_relative_word.setdefault(kind, []).extend(r == 0 for r in rounds)
             ious.extend(np.ravel(info["iou"]).tolist())
             episodes.append(
                 {
@@ -156,7 +158,7 @@ def main() -> None:
         "minimal_query_outcomes": {name: outcomes[name] / outcomes.total() for name in OUTCOMES},
         "minimal_query_by_relative_word": {
             kind: {"pairs": len(by_relative_word[kind]), "correct": round(float(np.mean(by_relative_word[kind])), 3)}
-            for kind in ("size", "position", "neither")
+            for kind in ("size", "size: smaller", "size: larger", "position", "neither")
             if kind in by_relative_word
         },
         "miou_all_rounds": float(np.mean(ious)),
