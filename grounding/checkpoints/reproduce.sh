@@ -232,3 +232,10 @@ decoder_on_v5 decoder_v5_pairs_rc --lr 3e-4 --warmup 20 --seed 10 --attention-dr
 #     Its control: the same 600 steps, twins on the training split alone.
 decoder_on_v5 decoder_v5_pairs3 --lr 3e-4 --warmup 20 --seed 10 --attention-dropout 0 --film every --steps 600 \
   --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs2/hifics.safetensors"
+
+# 23. A wider decoder: step 21's, its blocks' MLPs widened 256 -> 1,024 hidden units (--ff-dim 1024; the new units
+#     start with zero output weights, so at step 0 its masks are step 21's), then 1,200 steps with twins (seed 11).
+#     Not shipped: seen SA +2.0 to +3.4 over step 21 on three sets of held-out scenes, novel-class SA -3.25 and
+#     -3.8 on two of them (p 0.010, 0.0002).
+decoder_on_v5 decoder_v5_wide --ff-dim 1024 --lr 3e-4 --warmup 20 --seed 11 --attention-dropout 0 --film every \
+  --steps 1200 --relation-pairs 4 --init-decoder "$RUNS/decoder_v5_pairs2/hifics.safetensors"
