@@ -121,7 +121,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--init-decoder",
         type=Path,
         default=None,
-        help="HiFiCS checkpoint on the same backbone whose decoder tensors of equal name and shape start this run",
+        help="HiFiCS checkpoint on the same backbone whose decoder tensors of equal name and shape start this run; "
+        "a narrower --ff-dim is widened (the new MLP units start with zero output weights)",
     )
     parser.add_argument(
         "--steps", type=int, default=TrainSettings.steps, help="optimiser steps in total (default: %(default)s)"
