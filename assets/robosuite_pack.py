@@ -19,6 +19,7 @@ import zipfile
 from pathlib import Path
 
 from assets.cache import cache_root, download_wheel, sha256_of
+from assets.folders import check_replaceable, replace_folder, staging_folder
 from assets.packs import PACK_FILE
 
 WHEEL_REQUIREMENT = "robosuite==1.5.2"
@@ -64,9 +65,10 @@ def default_pack_dir() -> Path:
 
 def fetch_robosuite_pack(out: Path | None = None) -> Path:
     """Write the robosuite pack into ``out`` (default: the user's cache) and return the folder."""
-    out = Path(out) if out is not None else default_pack_dir()
+    out = Path(out).expanduser() if out is not None else default_pack_dir()
     if (out / PACK_FILE).is_file():
         return out
+    check_replaceable(out, "the robosuite pack")  # before the download, not after it
     with tempfile.TemporaryDirectory(prefix="hifics-robosuite-") as tmp:
         local = os.environ.get(WHEEL_ENV_VAR)
         if local:
@@ -77,26 +79,31 @@ def fetch_robosuite_pack(out: Path | None = None) -> Path:
         actual = sha256_of(wheel)
         if actual != WHEEL_SHA256:
             raise OSError(f"{wheel} has sha256 {actual}, expected {WHEEL_SHA256} ({WHEEL_NAME}); refusing to use it")
-        staging = Path(tmp) / "pack"
-        (staging / "meshes").mkdir(parents=True)
-        (staging / "textures").mkdir()
-        objects = []
-        with zipfile.ZipFile(wheel) as archive:
-            (staging / "LICENSE").write_bytes(archive.read(LICENSE))
-            for object_id, (mesh, texture, fields) in PACK_OBJECTS.items():
-                (staging / "meshes" / mesh).write_bytes(archive.read(OBJECTS + mesh))
-                (staging / "textures" / texture).write_bytes(archive.read(TEXTURES + texture))
-                objects.append({"id": object_id, "mesh": f"meshes/{mesh}", "texture": f"textures/{texture}", **fields})
-        pack = {
-            "name": "robosuite",
-            "license": "MIT (robosuite 1.5.2; see LICENSE)",
-            "attribution": "Object meshes and textures from robosuite (Stanford Vision and Learning Lab, "
-            "UT Robot Perception and Learning Lab), https://github.com/ARISE-Initiative/robosuite",
-            "objects": objects,
-        }
-        (staging / PACK_FILE).write_text(json.dumps(pack, indent=1) + "\n")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        if out.exists():
-            shutil.rmtree(out)  # no pack.json: an earlier attempt that did not finish
-        shutil.move(str(staging), out)
+        staging = staging_folder(out)
+        try:
+            _write_pack(wheel, staging)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+        replace_folder(staging, out, "the robosuite pack")
     return out
+
+
+def _write_pack(wheel: Path, staging: Path) -> None:
+    (staging / "meshes").mkdir()
+    (staging / "textures").mkdir()
+    objects = []
+    with zipfile.ZipFile(wheel) as archive:
+        (staging / "LICENSE").write_bytes(archive.read(LICENSE))
+        for object_id, (mesh, texture, fields) in PACK_OBJECTS.items():
+            (staging / "meshes" / mesh).write_bytes(archive.read(OBJECTS + mesh))
+            (staging / "textures" / texture).write_bytes(archive.read(TEXTURES + texture))
+            objects.append({"id": object_id, "mesh": f"meshes/{mesh}", "texture": f"textures/{texture}", **fields})
+    pack = {
+        "name": "robosuite",
+        "license": "MIT (robosuite 1.5.2; see LICENSE)",
+        "attribution": "Object meshes and textures from robosuite (Stanford Vision and Learning Lab, "
+        "UT Robot Perception and Learning Lab), https://github.com/ARISE-Initiative/robosuite",
+        "objects": objects,
+    }
+    (staging / PACK_FILE).write_text(json.dumps(pack, indent=1) + "\n")

@@ -32,6 +32,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from assets.folders import check_replaceable, replace_folder, staging_folder
 from grounding.dataset import load_mask, load_rgb, read_split
 from grounding.hifics import HiFiCS
 
@@ -172,9 +173,41 @@ def build_feature_cache(
             _add_text_states(model, texts, cache_dir)
             cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
         return replace(cached, text_strings=tuple(texts))
-    if cache_dir.exists():
-        shutil.rmtree(cache_dir)
-    cache_dir.mkdir(parents=True)
+    # A cache for other towers or another split is rebuilt beside it and swapped in whole; a folder
+    # that is not a cache (the user's files) is refused, never deleted.
+    check_replaceable(cache_dir, "the feature cache", legacy_marker="meta.json")
+    final_dir, cache_dir = cache_dir, staging_folder(cache_dir)
+    try:
+        _fill_feature_cache(model, data_dir, split, records, texts, cache_dir, batch_size, progress)
+        meta = {
+            "format": CACHE_FORMAT,
+            "image_fingerprint": image_fingerprint,
+            "text_fingerprint": text_fingerprint,
+            "split_digest": split_digest,
+            "arch": model.config.arch,
+            "extract_layers": list(model.config.extract_layers),
+            "input_size": model.config.input_size,
+            "n_records": len(records),
+            "n_images": len({r.rgb_path for r in records}),
+            "n_texts": len(texts),
+            "n_masks": len({r.mask_path for r in records}),
+        }
+        if model.config.text_tokens:
+            _add_text_states(model, texts, cache_dir)
+        (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
+    except BaseException:
+        shutil.rmtree(cache_dir, ignore_errors=True)
+        raise
+    replace_folder(cache_dir, final_dir, "the feature cache", legacy_marker="meta.json")
+    cached = load_feature_cache(final_dir, image_fingerprint, text_fingerprint, split_digest)
+    return replace(cached, text_strings=tuple(texts))
+
+
+def _fill_feature_cache(
+    model: HiFiCS, data_dir: Path, split: str, records: list, texts: list[str], cache_dir: Path, batch_size: int,
+    progress: bool,
+) -> None:
+    """Write the arrays and the index of ``records`` into the empty ``cache_dir`` (all but meta.json)."""
     image_paths = list(dict.fromkeys(r.rgb_path for r in records))
     mask_paths = list(dict.fromkeys(r.mask_path for r in records))
     image_row = {p: i for i, p in enumerate(image_paths)}
@@ -226,25 +259,7 @@ def build_feature_cache(
         text_of=np.array([text_row[r.text] for r in records], dtype=np.int64),
         mask_of=np.array([mask_row[r.mask_path] for r in records], dtype=np.int64),
     )
-    meta = {
-        "format": CACHE_FORMAT,
-        "image_fingerprint": image_fingerprint,
-        "text_fingerprint": text_fingerprint,
-        "split_digest": split_digest,
-        "arch": model.config.arch,
-        "extract_layers": list(model.config.extract_layers),
-        "input_size": size,
-        "n_records": len(records),
-        "n_images": len(image_paths),
-        "n_texts": len(texts),
-        "n_masks": len(mask_paths),
-    }
-    if model.config.text_tokens:
-        _add_text_states(model, texts, cache_dir)
-    (cache_dir / "meta.json").write_text(json.dumps(meta, indent=1))
     del images, inputs, masks
-    cached = load_feature_cache(cache_dir, image_fingerprint, text_fingerprint, split_digest)
-    return replace(cached, text_strings=tuple(texts))
 
 
 def _text_features(model: HiFiCS, texts: list[str]) -> np.ndarray:

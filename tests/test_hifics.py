@@ -158,6 +158,22 @@ class _InterruptedCache:
         return self.cache.batch(indices, device, with_inputs, with_text_states)
 
 
+def test_feature_cache_never_deletes_a_users_folder_and_replaces_a_stale_cache_whole(data_dir, tmp_path):
+    users = tmp_path / "thesis"
+    (users / "chapter1.tex").parent.mkdir()
+    (users / "chapter1.tex").write_text("years of work")
+    with pytest.raises(OSError, match="not empty and was not made by hifics-sim"):
+        build_feature_cache(_tiny_model(), data_dir, "train", users, progress=False)
+    assert sorted(p.name for p in users.iterdir()) == ["chapter1.tex"]
+    cache_dir = tmp_path / "cache"
+    build_feature_cache(_tiny_model(seed=0), data_dir, "train", cache_dir, progress=False)
+    (cache_dir / "stale-extra.npy").write_text("left by the old cache")
+    # Another seed is another image tower: the cache is rebuilt and swapped in, nothing stale kept.
+    rebuilt = build_feature_cache(_tiny_model(seed=1), data_dir, "train", cache_dir, progress=False)
+    assert len(rebuilt) == 8 and not (cache_dir / "stale-extra.npy").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging folder left
+
+
 def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
     model = _tiny_model()
     backbone_before = {k: v.clone() for k, v in model.clip.state_dict().items()}
