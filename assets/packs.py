@@ -5,6 +5,9 @@ A pack is a folder::
     DIR/pack.json
     DIR/<meshes and textures the pack names, by relative path>
 
+Every path must stay inside ``DIR`` once resolved: no absolute paths, no ``..`` out of it, no
+symlink (to a file or a folder) that leads out of it.
+
 ``pack.json``::
 
     {"name": "my-lab", "license": "CC-BY-4.0", "attribution": "scans by ...",
@@ -13,8 +16,9 @@ A pack is a folder::
                   "nouns": ["mug", "cup"], "split": "novel-class",
                   "mass_kg": 0.25, "friction": 0.8, "size_cm": 9.5}]}
 
-Per object: ``mesh`` (OBJ, STL, PLY or GLB; +z up, metres; an OBJ's or GLB's texture coordinates
-are kept), optional ``texture`` (a PNG for those coordinates), ``name``, ``category`` (one of
+Per object: ``mesh`` (OBJ, STL, PLY or GLB of at most ``MAX_MESH_FACES`` faces; +z up, metres; an
+OBJ's or GLB's texture coordinates are kept), optional ``texture`` (a PNG or JPEG image for those
+coordinates; a JPEG is stored as a PNG, as MuJoCo reads), ``name``, ``category`` (one of
 ``CATEGORIES``), ``color``, ``shape``, ``nouns`` (``nouns[0] == name``), ``split``
 (``SPLITS``), ``mass_kg`` or ``density_kg_m3``, optional ``friction`` (default 0.8), and
 optional ``scale`` (a factor) or ``size_cm`` (the largest extent after scaling), optional
@@ -25,6 +29,8 @@ Preparation runs once per object and is cached under ``$XDG_CACHE_HOME/hifics_si
 catalog's frame (resting face at z = 0, centred), split into convex hulls by coacd, weighed (mass
 from the mesh volume when a density is given), and dropped on a plane in MuJoCo to check that it
 rests where it is put. Several processes preparing the same pack take turns (``cache_lock``).
+``prepared.json`` records the sha256 of each file prepared; an entry whose files do not match it
+(a disk error, an interrupted copy, a hand edit) is prepared again.
 """
 
 from __future__ import annotations
@@ -43,13 +49,18 @@ from typing import Any
 
 import numpy as np
 import trimesh
+from PIL import Image
 
-from assets.cache import cache_lock, cache_root
+from assets.cache import cache_lock, cache_root, sha256_of
 from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart
 
 PACK_FILE = "pack.json"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb")
-PREPARATION_VERSION = 1  # bump when preparation changes what it writes
+PREPARATION_VERSION = 2  # bump when preparation changes what it writes (2: file hashes in prepared.json)
+# Scans and CAD exports can reach millions of faces, which every env build then loads and renders
+# (2 M faces: 20 s and 2.2 GB per build); the catalog's meshes have at most ~3,000.
+MAX_MESH_FACES = 200_000
+TEXTURE_FORMATS = ("PNG", "JPEG")
 MAX_GRASP_WIDTH_CM = 7.6  # the narrowest horizontal extent must fit the 8 cm opening with room for the fingers
 MAX_EXTENT_CM = 30.0
 MIN_EXTENT_CM = 1.0
@@ -153,6 +164,25 @@ def _check_record(folder: Path, pack: str, record: object, number: int) -> dict[
     def fail(field: str, message: str) -> PackError:
         return PackError(f"{where}: field {field!r}: {message}")
 
+    def inside_pack(field: str) -> Path:
+        given = record[field]
+        if not isinstance(given, str) or not given.strip():
+            raise fail(field, f"must be a path relative to the pack folder, got {given!r}")
+        if Path(given).is_absolute():
+            raise fail(field, f"{given!r} is an absolute path; paths must be relative and stay inside the pack folder")
+        try:
+            # resolve() follows symlinks, so a linked file or folder that leads out is caught as '..' is
+            resolved = (folder / given).resolve()
+        except (OSError, RuntimeError) as error:  # a symlink loop
+            raise fail(field, f"{given!r} cannot be resolved: {error}") from error
+        if not resolved.is_relative_to(folder):
+            raise fail(
+                field,
+                f"{given!r} leads to {resolved}, outside the pack folder {folder}; paths must stay inside the "
+                "pack folder (copy the file in rather than linking to it)",
+            )
+        return resolved
+
     for key in ("id", "name", "color", "shape"):
         if not isinstance(record[key], str) or not record[key].strip():
             raise fail(key, f"must be a non-empty string, got {record[key]!r}")
@@ -167,13 +197,18 @@ def _check_record(folder: Path, pack: str, record: object, number: int) -> dict[
         raise fail("nouns", f"must be a non-empty list of strings, got {nouns!r}")
     if nouns[0] != record["name"]:
         raise fail("nouns", f"must start with the name {record['name']!r}, got {nouns[0]!r}")
-    mesh = folder / str(record["mesh"])
-    if mesh.suffix.lower() not in MESH_SUFFIXES:
+    mesh = inside_pack("mesh")
+    if Path(record["mesh"]).suffix.lower() not in MESH_SUFFIXES:
         raise fail("mesh", f"{record['mesh']!r} must be one of {MESH_SUFFIXES}")
     if not mesh.is_file():
         raise fail("mesh", f"{mesh} does not exist")
-    if record.get("texture") is not None and not (folder / str(record["texture"])).is_file():
-        raise fail("texture", f"{folder / str(record['texture'])} does not exist")
+    if record.get("texture") is not None:
+        texture = inside_pack("texture")
+        if not texture.is_file():
+            raise fail("texture", f"{texture} does not exist")
+        problem = _texture_problem(texture)
+        if problem:
+            raise fail("texture", f"{record['texture']!r} {problem}; give a PNG or JPEG image")
     if ("mass_kg" in record) == ("density_kg_m3" in record):
         raise fail("mass_kg", "give exactly one of 'mass_kg' and 'density_kg_m3'")
     for key, low, high in (("mass_kg", 0.005, 3.0), ("density_kg_m3", 10.0, 5000.0), ("friction", 0.1, 2.0)):
@@ -195,25 +230,55 @@ def _is_number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _texture_problem(texture: Path) -> str | None:
+    """What keeps ``texture`` from being a PNG or JPEG image, or None.
+
+    Checked here because MuJoCo's own error names the staging folder the drop test compiles from,
+    which is gone by the time the error is read.
+    """
+    try:
+        with Image.open(texture) as image:
+            if image.format not in TEXTURE_FORMATS:
+                return f"is a {image.format} image"
+            image.verify()  # chunk checksums: catches a truncated or damaged PNG without decoding it
+    except (OSError, SyntaxError) as error:  # Pillow's UnidentifiedImageError is an OSError
+        return f"could not be read as an image ({error})"
+    return None
+
+
 # ---------------------------------------------------------------- preparation
 
 
 def _prepare(folder: Path, pack: str, record: dict[str, Any]) -> ObjectAsset:
     mesh_path = folder / record["mesh"]
     texture = folder / record["texture"] if record.get("texture") else None
+    textured = texture is not None
     recipe = {key: record.get(key) for key in ("scale", "size_cm", "mass_kg", "density_kg_m3", "friction")}
     digest = hashlib.sha256(json.dumps([PREPARATION_VERSION, recipe], sort_keys=True).encode())
     digest.update(mesh_path.read_bytes())
     if texture is not None:
         digest.update(texture.read_bytes())
     prepared = cache_root() / "packs" / f"{pack}-{record['id']}-{digest.hexdigest()[:16]}"
-    summary_file = prepared / "prepared.json"
-    if not summary_file.is_file():
+    summary = _intact_summary(prepared, textured)
+    if summary is None:
         with cache_lock(prepared):
-            if not summary_file.is_file():  # another process may have prepared it meanwhile
-                _prepare_into(prepared, folder, record, mesh_path, texture)
-    summary = json.loads(summary_file.read_text())
-    return _object_asset(prepared, f"{pack}_{record['id']}", record, summary, textured=texture is not None)
+            summary = _intact_summary(prepared, textured)  # another process may have prepared it meanwhile
+            if summary is None:
+                summary = _prepare_into(prepared, folder, record, mesh_path, texture)
+    return _object_asset(prepared, f"{pack}_{record['id']}", record, summary, textured=textured)
+
+
+def _intact_summary(prepared: Path, textured: bool) -> dict | None:
+    """The ``prepared.json`` of the cache entry ``prepared`` if every file it lists has the sha256 it
+    records; None for an entry that is missing, incomplete or damaged, so that it is prepared again."""
+    try:
+        summary = json.loads((prepared / "prepared.json").read_text())
+        names = ["visual_0.obj", *(["texture.png"] if textured else [])]
+        names += [f"collision_{k}.obj" for k in range(summary["hulls"])]
+        intact = summary["files"] == {name: sha256_of(prepared / name) for name in names}
+        return summary if intact and len(summary["size_cm"]) == 3 and _is_number(summary["mass_kg"]) else None
+    except (OSError, ValueError, KeyError, TypeError):  # missing files, bad JSON, fields missing or mistyped
+        return None
 
 
 def _object_asset(folder: Path, variant: str, record: dict[str, Any], summary: dict, textured: bool) -> ObjectAsset:
@@ -251,12 +316,15 @@ def _category_nouns(category: str) -> tuple[str, ...]:
     return next(asset.category_nouns for asset in catalog() if asset.category == category)
 
 
-def _prepare_into(prepared: Path, folder: Path, record: dict[str, Any], mesh_path: Path, texture: Path | None) -> None:
+def _prepare_into(
+    prepared: Path, folder: Path, record: dict[str, Any], mesh_path: Path, texture: Path | None
+) -> dict[str, Any]:
+    """Prepare the object into the cache entry ``prepared``, replacing what is there; its summary."""
     from assets.generator.solids import MAX_HULLS, decompose
     from assets.generator.uv import CM, write_obj
 
     where = f"{folder / PACK_FILE}: object {record['id']!r}: field 'mesh'"
-    visual = trimesh.load(mesh_path, force="mesh", process=False)
+    visual = _read_mesh(mesh_path, where)
     # Geometry alone: vertices split only along texture seams are one, so a closed surface reads as one.
     solid = trimesh.Trimesh(visual.vertices, visual.faces, process=True)
     if not solid.is_watertight or not solid.is_volume:
@@ -290,11 +358,16 @@ def _prepare_into(prepared: Path, folder: Path, record: dict[str, Any], mesh_pat
         corners = None if uv is None or texture is None else np.asarray(uv)[np.asarray(visual.faces)]
         write_obj(staging / "visual_0.obj", visual.copy().apply_transform(to_cm), corners)
         if texture is not None:
-            shutil.copyfile(texture, staging / "texture.png")
+            _write_png(texture, staging / "texture.png", f"{folder / PACK_FILE}: object {record['id']!r}")
         hulls = decompose(solid.copy().apply_transform(to_cm), MAX_HULLS)
         for k, hull in enumerate(hulls):
             write_obj(staging / f"collision_{k}.obj", hull)
-        summary = {"size_cm": [round(float(v), 2) for v in size_cm], "mass_kg": round(mass, 4), "hulls": len(hulls)}
+        summary = {
+            "size_cm": [round(float(v), 2) for v in size_cm],
+            "mass_kg": round(mass, 4),
+            "hulls": len(hulls),
+            "files": {path.name: sha256_of(path) for path in sorted(staging.iterdir())},
+        }
         (staging / "prepared.json").write_text(json.dumps(summary))
         tilt = _drop_tilt_deg(_object_asset(staging, "drop", record, summary, textured=texture is not None))
         if tilt > MAX_REST_TILT_DEG:
@@ -303,10 +376,42 @@ def _prepare_into(prepared: Path, folder: Path, record: dict[str, Any], mesh_pat
                 "it should rest on points down (-z)"
             )
         if prepared.exists():
-            shutil.rmtree(prepared)  # an incomplete earlier attempt (no prepared.json)
+            shutil.rmtree(prepared)  # an incomplete or damaged earlier entry (see _intact_summary)
         staging.rename(prepared)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+    return summary
+
+
+def _read_mesh(mesh_path: Path, where: str) -> trimesh.Trimesh:
+    """The mesh in ``mesh_path``; a PackError, before any costly step, for one unreadable or too large."""
+    unreadable = f"{where}: {mesh_path.name} could not be read as a {mesh_path.suffix.lower()} mesh"
+    try:
+        mesh = trimesh.load(mesh_path, force="mesh", process=False)
+    except Exception as error:  # each of trimesh's parsers fails in its own way (ValueError, IndexError, ...)
+        raise PackError(f"{unreadable}: {type(error).__name__}: {error}") from error
+    # An empty or garbage STL or OBJ parses as a mesh with no faces rather than failing.
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise PackError(f"{unreadable}: it holds no faces (is the file empty, truncated or of another format?)")
+    if len(mesh.faces) > MAX_MESH_FACES:
+        raise PackError(
+            f"{where}: {mesh_path.name} has {len(mesh.faces)} faces, more than the limit of {MAX_MESH_FACES} "
+            "(every env build loads and renders them); decimate it, e.g. with Blender's Decimate modifier or "
+            "trimesh's simplify_quadric_decimation"
+        )
+    return mesh
+
+
+def _write_png(texture: Path, target: Path, where: str) -> None:
+    """``texture`` (checked a PNG or JPEG) as the PNG ``target``: MuJoCo decodes a ``.png`` file as a PNG."""
+    with Image.open(texture) as image:
+        if image.format == "PNG":
+            shutil.copyfile(texture, target)
+            return
+        try:
+            image.convert("RGB").save(target, format="PNG")
+        except OSError as error:  # a truncated JPEG, which verify() does not check
+            raise PackError(f"{where}: field 'texture': {texture.name} could not be decoded ({error})") from error
 
 
 def _parent(prepared: Path) -> Path:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from PIL import Image
 
 from assets.packs import PackError, load_pack, pack_paths, scene_objects
 
@@ -205,3 +206,109 @@ def test_the_robosuite_pack_fetches_prepares_and_is_grasped(tmp_path: Path, cach
         assert grasped and max(grasped.values()) == 100.0, grasped
     finally:
         env.close()
+
+
+def outside_box(path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trimesh.creation.box((0.05, 0.04, 0.10)).export(path)
+    return path
+
+
+CLIMBS_OUT = [("mesh", "../outside.stl"), ("mesh", "meshes/../../outside.stl"), ("texture", "../outside.png")]
+
+
+@pytest.mark.parametrize(("field", "given"), CLIMBS_OUT)
+def test_a_path_that_climbs_out_of_the_pack_is_refused(tmp_path: Path, cache: Path, field: str, given: str) -> None:
+    outside_box(tmp_path / "outside.stl")
+    Image.new("RGB", (8, 8)).save(tmp_path / "outside.png")
+    folder = write_pack(tmp_path / "pack", [{**BRICK, field: given}])
+    (folder / "meshes").mkdir()  # so that the path, followed, reaches the file
+    with pytest.raises(PackError, match=rf"object 'brick': field '{field}': .* outside the pack folder.*must stay"):
+        load_pack(folder)
+
+
+def test_an_absolute_mesh_path_is_refused(tmp_path: Path, cache: Path) -> None:
+    outside = outside_box(tmp_path / "outside.stl")
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "mesh": str(outside)}])
+    with pytest.raises(PackError, match=r"object 'brick': field 'mesh': .* is an absolute path; paths must be"):
+        load_pack(folder)
+
+
+def test_a_symlinked_mesh_that_leads_out_of_the_pack_is_refused(tmp_path: Path, cache: Path) -> None:
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "mesh": "linked.stl"}])
+    (folder / "linked.stl").symlink_to(outside_box(tmp_path / "outside.stl"))
+    with pytest.raises(PackError, match=r"object 'brick': field 'mesh': 'linked.stl' leads to .*outside.stl, outside"):
+        load_pack(folder)
+
+
+def test_a_symlinked_folder_that_leads_out_of_the_pack_is_refused(tmp_path: Path, cache: Path) -> None:
+    outside_box(tmp_path / "elsewhere" / "brick.stl")
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "mesh": "meshes/brick.stl"}])
+    (folder / "meshes").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    with pytest.raises(PackError, match=r"field 'mesh': 'meshes/brick.stl' leads to .*elsewhere.*, outside the pack"):
+        load_pack(folder)
+
+
+@pytest.mark.parametrize(
+    ("write", "match"),
+    [
+        (lambda path: path.write_text("not an image\n"), r"'skin.png' could not be read as an image"),
+        (lambda path: Image.new("RGB", (8, 8)).save(path, format="GIF"), r"'skin.png' is a GIF image"),
+    ],
+)
+def test_a_texture_that_is_not_a_png_or_jpeg_is_refused(tmp_path: Path, cache: Path, write, match) -> None:
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "texture": "skin.png"}])
+    write(folder / "skin.png")
+    with pytest.raises(PackError, match=rf"object 'brick': field 'texture': {match}.*; give a PNG or JPEG image"):
+        load_pack(folder)
+
+
+def test_a_jpeg_texture_is_prepared_as_a_png(tmp_path: Path, cache: Path) -> None:
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "texture": "skin.jpg"}])
+    Image.new("RGB", (16, 16), (200, 40, 40)).save(folder / "skin.jpg", format="JPEG")
+    (brick,) = load_pack(folder).objects
+    with Image.open(brick.visual_parts[0].texture) as prepared:
+        assert prepared.format == "PNG" and prepared.size == (16, 16)
+        assert np.allclose(np.asarray(prepared)[8, 8], (200, 40, 40), atol=8)
+
+
+def test_a_mesh_over_the_face_limit_is_refused(tmp_path: Path, cache: Path, monkeypatch) -> None:
+    monkeypatch.setattr("assets.packs.MAX_MESH_FACES", 10)  # the brick has 12
+    folder = write_pack(tmp_path / "pack", [BRICK])
+    with pytest.raises(PackError, match=r"field 'mesh': brick.stl has 12 faces, more than the limit of 10.*decimate"):
+        load_pack(folder)
+
+
+@pytest.mark.parametrize(
+    ("mesh", "content"),
+    [
+        ("brick.stl", b""),
+        ("brick.stl", b"solid? no\x00\xff\x13 garbage\n" * 20),
+        ("brick.obj", b"not an obj\n"),
+        ("brick.ply", b"not a ply\n"),
+        ("brick.glb", b""),
+    ],
+)
+def test_an_empty_or_garbage_mesh_says_it_could_not_be_read(tmp_path: Path, cache: Path, mesh, content) -> None:
+    folder = write_pack(tmp_path / "pack", [{**BRICK, "mesh": mesh}])
+    (folder / mesh).write_bytes(content)
+    suffix = Path(mesh).suffix
+    with pytest.raises(PackError, match=rf"object 'brick': field 'mesh': {mesh} could not be read as a \{suffix} mesh"):
+        load_pack(folder)
+
+
+@pytest.mark.parametrize(
+    ("name", "damage"),
+    [
+        ("collision_0.obj", lambda data: data[: len(data) // 2]),  # an interrupted copy
+        ("visual_0.obj", lambda data: b"\x00\xff garbage" * 10),
+        ("prepared.json", lambda data: data[:-5]),
+    ],
+)
+def test_a_damaged_cache_entry_is_prepared_again(tmp_path: Path, cache: Path, name: str, damage) -> None:
+    pack = load_pack(write_pack(tmp_path / "pack", [BRICK]))
+    (entry,) = [p for p in (cache / "hifics_sim" / "packs").iterdir() if p.is_dir()]
+    intact = {p.name: p.read_bytes() for p in entry.iterdir()}
+    (entry / name).write_bytes(damage(intact[name]))
+    assert load_pack(tmp_path / "pack") == pack
+    assert {p.name: p.read_bytes() for p in entry.iterdir()} == intact
