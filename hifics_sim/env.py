@@ -27,6 +27,7 @@ from scenes import LEVELS, Scene, sample_scene
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 # The grasp action that says "no grasp": the env scores it as a failure with reason ``no_grasp``.
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+RESET_OPTIONS = ("level", "target_category", "objects", "conditions")  # the keys reset(options=...) reads
 
 
 @dataclass(eq=False)
@@ -111,6 +112,9 @@ class HiFiCSGraspEnv(gym.Env):
     the true camera pose is ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the
     target's ground-truth mask — PRIVILEGED information for the oracle grounder and for scoring
     scripts; an agent that claims to ground from the image must not read it.
+
+    ``close()`` frees the renderers and the world: ``reset``, ``step`` and ``render`` then raise
+    RuntimeError (make a new env); ``close()`` itself may be called again.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -171,14 +175,18 @@ class HiFiCSGraspEnv(gym.Env):
 
     # -- episode ------------------------------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
+        self._check_open("reset")
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(
+                f"reset options must be a dict (or None), got {type(options).__name__}; "
+                f"accepted keys: {', '.join(map(repr, RESET_OPTIONS))}"
+            )
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"level", "target_category", "objects", "conditions"}
+        unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(
-                f"unknown reset options {sorted(unknown)}; known: 'level', 'target_category', 'objects', 'conditions'"
-            )
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: {', '.join(map(repr, RESET_OPTIONS))}")
         level = options.get("level", self.level)
         if level not in LEVELS:
             raise ValueError(f"options['level'] must be one of {LEVELS}, got {level!r}")
@@ -221,6 +229,7 @@ class HiFiCSGraspEnv(gym.Env):
         return self._observation(), self._info()
 
     def step(self, action: dict[str, Any]):
+        self._check_open("step")
         if self.scene is None:
             raise RuntimeError("call reset() before step()")
         if self._terminated:
@@ -349,12 +358,18 @@ class HiFiCSGraspEnv(gym.Env):
     # -- rendering / cleanup ------------------------------------------------------------------
 
     def render(self) -> np.ndarray | None:
+        self._check_open("render")
         if self.render_mode != "rgb_array":
             return None
         if self._overview is None:
             self._overview = CameraRenderer(self.world.model, 640, 480)
         self._overview.set_geom_objects(self.world.scene_index_of_geoms())
         return self._overview.render(self.world.data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
+
+    def _check_open(self, method: str) -> None:
+        # close() drops the world; without this check the next call dies on an AttributeError of None.
+        if self.world is None:
+            raise RuntimeError(f"{method}() on a closed HiFiCSGraspEnv: close() freed its world; make a new env")
 
     def close(self) -> None:
         if self._overview is not None:

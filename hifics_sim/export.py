@@ -41,6 +41,20 @@ views than asked for is rendered again.
 
 ``--scenes`` takes one count for every level, or one per level of ``--levels`` (more level-3 scenes:
 ``--levels 1 2 3 --scenes 100 100 300``).
+
+Pinned options: a rerun adds to the scenes already there, so whatever changes a scene's files must
+be the same for every run into one folder, or the export mixes images of two kinds. The first
+export writes them to ``export.json``; a rerun that differs in any is refused, naming each, as
+``hifics-bench --resume`` refuses another config. Pinned: ``image_size`` (every image's size), the
+object catalog's content hash and each object pack's name and content hash, in order (they decide
+which objects a seed's scene draws, so the same folder name would hold another scene), and
+``format``, this module's version of a scene's files. Not pinned: ``views`` (a scene with fewer
+views than asked for is rendered again whole, so its views always match), ``levels`` and
+``scenes`` (they add scene folders, each a pure function of its level, seed and the pinned
+options) and ``layout`` (it only picks the index files). A folder exported before ``export.json``
+existed is resumed when its top-view images all have the size asked for (its catalog and packs
+cannot be told from its files and are taken to be the current ones); a non-empty folder that holds
+neither ``export.json`` nor ``scenes/`` is someone else's and is refused.
 """
 
 from __future__ import annotations
@@ -69,6 +83,12 @@ OBJECT_SPLITS = {
 SPLIT_FRACTIONS = {"train": 0.8, "val": 0.1, "test": 0.1}
 LAYOUTS = ("native", "hifics")
 HIFICS_INDEX = "datasets/final_dataset/{split}/roborefit_{split}.json"  # the path HiFi-CS's training config names
+EXPORT_FILE = "export.json"
+EXPORT_FORMAT = 1  # bump when a change here changes what a scene folder holds: old folders then refuse to resume
+
+
+class ExportError(ValueError):
+    """An output folder the export would spoil (another export's options, someone else's files), said in words."""
 
 
 def split_sizes(scenes: int) -> dict[str, int]:
@@ -215,6 +235,68 @@ def _write_index(records: list, out: Path, split: str, layout: str) -> Path:
     return path
 
 
+def pinned_options(image_size: tuple[int, int], packs: Sequence) -> dict:
+    """What ``export.json`` pins: the options that change a scene's files (see the module docstring)."""
+    from assets.catalog import catalog_version
+
+    return {
+        "format": EXPORT_FORMAT,
+        "image_size": [int(image_size[0]), int(image_size[1])],
+        "catalog": catalog_version(),
+        "object_packs": [{"name": pack.name, "hash": pack.content_hash} for pack in packs],
+    }
+
+
+def _legacy_options(out: Path) -> dict:
+    """What the files of a folder exported before ``export.json`` tell of its pinned options: its image size."""
+    from PIL import Image
+
+    sizes = set()
+    for path in (out / "scenes").glob("*/rgb.png"):
+        with Image.open(path) as image:  # reads the header only
+            sizes.add(image.size)
+    if len(sizes) > 1:
+        found = ", ".join(f"{w}x{h}" for w, h in sorted(sizes))
+        raise ExportError(f"output folder {str(out)!r} already mixes image sizes ({found}); choose a new --out folder")
+    return {"image_size": list(sizes.pop())} if sizes else {}
+
+
+def check_output(out: Path, pinned: dict) -> None:
+    """Refuse ``out`` unless it is empty or an export with the same ``pinned`` options; pin them there if new."""
+    path = out / EXPORT_FILE
+    if path.is_file():
+        try:
+            previous = json.loads(path.read_text())
+        except json.JSONDecodeError as error:
+            raise ExportError(
+                f"{path} is not valid JSON ({error}); the file is damaged: choose a new --out folder"
+            ) from error
+        if not isinstance(previous, dict):
+            raise ExportError(f"{path} must hold a JSON object of pinned options; choose a new --out folder")
+    elif (out / "scenes").is_dir():
+        previous = _legacy_options(out)
+    elif any(out.iterdir()):
+        raise ExportError(
+            f"output folder {str(out)!r} is not empty and holds no export (no {EXPORT_FILE}, no scenes/); "
+            "choose a new or empty --out folder"
+        )
+    else:
+        previous = {}
+    # A key the folder cannot tell (one from before export.json tells only its image size) is taken to match.
+    differences = [
+        f"{key}: {previous[key]!r} -> {value!r}" for key, value in pinned.items() if previous.get(key, value) != value
+    ]
+    if differences:
+        raise ExportError(
+            f"output folder {str(out)!r} was exported with other options ({'; '.join(differences)}): rerun with "
+            "the same options or choose a new --out folder"
+        )
+    if not path.is_file():
+        temporary = path.with_suffix(".json.tmp")
+        temporary.write_text(json.dumps(pinned, indent=1) + "\n")
+        os.replace(temporary, path)
+
+
 def export_dataset(
     out: Path,
     levels: list[int],
@@ -229,7 +311,8 @@ def export_dataset(
     ``scenes``: one count for every level, or one per level of ``levels``. ``views``: 1 (top view) or 5
     (the env's five views; every record names its view). ``object_packs``: asset-pack folders whose
     objects join the catalog's (None: ``$HIFICS_OBJECT_PACKS``); their splits apply, so a pack's novel
-    objects stay out of train and val."""
+    objects stay out of train and val. ExportError if ``out`` holds an export with other pinned options
+    (``image_size``, catalog, packs) or files that are not an export's."""
     from tqdm import tqdm
 
     from assets.packs import scene_objects
@@ -247,9 +330,11 @@ def export_dataset(
         raise ValueError(f"scenes must be one count or one per level ({len(levels)}), got {list(per_level)}")
     if min(per_level) < 3:
         raise ValueError(f"scenes must be >= 3 per level (one each for train, val and test), got {per_level}")
+    assets, packs = scene_objects(object_packs)
     out.mkdir(parents=True, exist_ok=True)
     if not os.access(out, os.W_OK):
         raise OSError(f"output folder {out} is not writable")
+    check_output(out, pinned_options(image_size, packs))
     seed_base = {split: SPLIT_SEED_BASE[split.partition("_")[0]] for split in OBJECT_SPLITS}
     jobs = []
     for split in OBJECT_SPLITS:
@@ -271,7 +356,7 @@ def export_dataset(
                 if world is None:
                     width, height = image_size
                     config = SceneConfig(camera=CameraConfig(width=width, height=height))
-                    world = TabletopWorld(config, object_assets=scene_objects(object_packs)[0])
+                    world = TabletopWorld(config, object_assets=assets)
                 if views > 1 and arm_q is None:
                     # IK on the robot-only model, as the env does (the full one carries every parked object).
                     robot = world.robot_model
@@ -290,7 +375,12 @@ def export_dataset(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from hifics_sim.cli import add_object_pack_option
 
-    parser.add_argument("--out", required=True, type=Path, help="output folder (created; reruns resume)")
+    parser.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="output folder (created; a rerun with the same --image-size and object packs resumes it)",
+    )
     parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
     parser.add_argument(
         "--scenes",

@@ -287,8 +287,28 @@ def test_bad_reset_options(env):
         env.reset(seed=0, options={"target_category": "vegetable"})
     with pytest.raises(ValueError, match=r"options\['objects'\] must be one of"):
         env.reset(seed=0, options={"objects": "unseen"})
+    with pytest.raises(ValueError, match=r"unknown reset options \['levels'\]; known: 'level', 'target_category'"):
+        env.reset(seed=0, options={"levels": 1})
     obs, info = env.reset(seed=0, options={"level": 1, "target_category": "spray bottle"})
     assert info["level"] == 1 and info["target_category"] == "spray bottle"
+
+
+@pytest.mark.parametrize("options", ["x", ["level", 1], 0])
+def test_reset_options_that_are_not_a_dict_raise_type_error(env, options):
+    known = "'level', 'target_category', 'objects', 'conditions'"
+    message = rf"must be a dict \(or None\), got {type(options).__name__}; accepted keys: {known}"
+    with pytest.raises(TypeError, match=message):
+        env.reset(seed=0, options=options)
+
+
+def test_a_closed_env_says_so():
+    environment = HiFiCSGraspEnv(level=1, image_size=SMALL, render_mode="rgb_array")
+    obs, info = environment.reset(seed=0)
+    environment.close()
+    environment.close()  # closing twice is harmless
+    for call in (environment.reset, environment.render, lambda: environment.step(ground_action(info["target_mask"]))):
+        with pytest.raises(RuntimeError, match=r"\(\) on a closed HiFiCSGraspEnv: .*make a new env"):
+            call()
 
 
 def test_object_split_of_the_target():

@@ -2,14 +2,16 @@
 
 import json
 import os
+import re
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from assets import SPLITS, get_asset
 from grounding import dataset, load_grounder, train, train_cli
 from hifics_sim.cli import main as cli_main
-from hifics_sim.export import SPLIT_SEED_BASE, split_sizes
+from hifics_sim.export import EXPORT_FILE, SPLIT_SEED_BASE, ExportError, export_dataset, split_sizes
 
 TINY_CFG = {
     "embed_dim": 32,
@@ -156,3 +158,43 @@ def test_scenes_per_level(tmp_path):
     assert {r.view for r in dataset.read_split(data, "train")} == {"top", "front", "back", "left", "right"}
     scene = json.loads((data / f"scenes/L1_S{SPLIT_SEED_BASE['train']}/scene.json").read_text())
     assert set(scene["views"]) == {"front", "back", "left", "right"}
+
+
+def test_a_rerun_that_changes_pixels_is_refused(tmp_path, capsys):
+    """export.json pins what changes a scene's files; a rerun that differs is refused, naming each option."""
+    data = tmp_path / "data"
+    argv = ["export-dataset", "--out", str(data), "--levels", "1", "--scenes", "3"]
+    assert cli_main([*argv, "--image-size", "64", "48"]) == 0
+    pinned = json.loads((data / EXPORT_FILE).read_text())
+    assert pinned["image_size"] == [64, 48] and pinned["object_packs"] == []
+    stamps = {p: p.stat().st_mtime_ns for p in data.glob("scenes/*/scene.json")}
+    capsys.readouterr()
+    assert cli_main([*argv, "--image-size", "96", "72"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "Traceback" not in error  # one line, as the CLI prints a ValueError
+    assert "image_size: [64, 48] -> [96, 72]" in error and "same options or choose a new --out folder" in error
+    # the same options resume (the layout is not pinned), rendering nothing
+    assert cli_main([*argv, "--image-size", "64", "48", "--layout", "hifics"]) == 0
+    assert {p: p.stat().st_mtime_ns for p in data.glob("scenes/*/scene.json")} == stamps
+    assert json.loads((data / EXPORT_FILE).read_text()) == pinned
+
+    (data / EXPORT_FILE).write_text(json.dumps({**pinned, "object_packs": [{"name": "mine", "hash": "0123456789ab"}]}))
+    with pytest.raises(ExportError, match=re.escape("object_packs: [{'name': 'mine', 'hash': '0123456789ab'}] -> []")):
+        export_dataset(data, [1], 3, (64, 48))
+    # A folder exported before export.json: its images tell its size.
+    (data / EXPORT_FILE).unlink()
+    with pytest.raises(ExportError, match=re.escape("image_size: [64, 48] -> [96, 72]")):
+        export_dataset(data, [1], 3, (96, 72))
+    assert not (data / EXPORT_FILE).exists()
+    export_dataset(data, [1], 3, (64, 48))
+    assert json.loads((data / EXPORT_FILE).read_text()) == pinned
+
+
+def test_a_folder_that_holds_no_export_is_refused(tmp_path):
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    (folder / "holiday.jpg").write_bytes(b"not ours")
+    message = f"output folder '{folder}' is not empty and holds no export"
+    with pytest.raises(ExportError, match=re.escape(message) + ".*choose a new or empty --out folder"):
+        export_dataset(folder, [1], 3, (64, 48))
+    assert list(folder.iterdir()) == [folder / "holiday.jpg"]
