@@ -344,6 +344,10 @@ def test_a_crashed_or_hung_worker_fails_its_episode_and_the_run_goes_on(tmp_path
     assert summary["test_bench:FlakyGrounder"]["errors_by_type"] == {"timeout": 1, "worker_died": 1}
     log = (tmp_path / "run" / "errors.log").read_text()
     assert "level 1 fruit #0" in log and "worker process died (exit code 3)" in log and "timed out after 8 s" in log
+    # A timeout and a dead worker are no scores of the grounder's: --resume runs those two episodes again.
+    resumed = run_benchmark(config, tmp_path / "run", Execution(workers=1, timeout_s=8), resume=True, progress=False)
+    assert resumed["test_bench:FlakyGrounder"]["overall"]["errors"] == 0
+    assert resumed["test_bench:FlakyGrounder"]["overall"]["episodes"] == 3
 
 
 def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, capfd):
@@ -352,9 +356,10 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
     args = ["--grounder", raising, nan_mask, "--objects", "seen", "--levels", "1", "--categories", "fruit"]
     args += ["--episodes-per-cell", "2"]
     args += ["--image-size", "160", "120", "--workers", "2", "--no-progress", "--out", str(out)]
-    assert main(args) == 0
+    assert main(args) == 1  # every episode of a grounder failed: the run fails, its reports are written
     console = capfd.readouterr()
     assert "Traceback" not in console.out + console.err
+    assert console.err.splitlines()[-1].startswith(f"hifics-bench: FAILED: {raising} failed all 2 of its episodes;")
     failed = [line for line in console.err.splitlines() if line.startswith("hifics-bench: episode failed: ")]
     assert len(failed) == 4
     seeds = [episode_seed(0, 1, "fruit", index) for index in range(2)]
@@ -384,7 +389,7 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
     # --resume appends to errors.log: drop the last record, and only that episode runs again
     lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
     (out / "results.jsonl").write_text("".join(lines[:-1]))
-    assert main([*args, "--resume"]) == 0
+    assert main([*args, "--resume"]) == 1
     assert capfd.readouterr().err.count("hifics-bench: episode failed: ") == 1
     resumed_log = (out / "errors.log").read_text()
     assert resumed_log.startswith(log) and resumed_log.count("Traceback (most recent call last)") == 5

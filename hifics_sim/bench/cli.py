@@ -1,11 +1,18 @@
 """``hifics-bench``: the paper's protocol in simulation -> results.jsonl, summary.json, table.md, plots/.
 
 With no arguments it runs every level and category with the default grounders into ./results.
+``--resume`` alone continues the run in ``--out`` with the options its config.json pinned.
+
+Exit codes: 0 the run finished and every grounder scored at least one episode; 1 it finished, but a
+grounder failed every episode or was stopped (``--max-errors``); 2 the request is wrong (nothing
+ran); 3 the run's files could not be written (a full disk, a read-only folder: what was written is
+kept, ``--resume`` continues).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from collections.abc import Sequence
@@ -23,16 +30,21 @@ from hifics_sim.bench.plan import (
     SA_HALF_WIDTH_TARGET,
     SUITES,
     BenchConfig,
+    conditions_of,
 )
 from hifics_sim.bench.runner import (
     BACKENDS,
+    CONFIG_FILE,
+    DEFAULT_MAX_ERRORS,
     BenchError,
     Execution,
+    OutputWriteError,
     resolve_grasp_planners,
     resolve_grounders,
     run_benchmark,
 )
 from hifics_sim.bench.summary import grounder_sections
+from hifics_sim.bench.worker import STOPPED_ERROR
 from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
 
@@ -152,7 +164,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="parallel workers (default: min(2, CPUs) locally; the cluster's CPUs with Ray)",
     )
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out: run only missing episodes")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out with the options its config.json pinned (options given again must match): "
+        "run the missing episodes, and again those that timed out, lost their worker or were stopped",
+    )
+    parser.add_argument(
+        "--keep-failed",
+        action="store_true",
+        help="with --resume: keep the episodes that timed out, lost their worker or were stopped, do not rerun them",
+    )
+    parser.add_argument(
+        "--max-errors",
+        type=_non_negative_int,
+        default=DEFAULT_MAX_ERRORS,
+        metavar="N",
+        help="stop a grounder after N episodes in a row failed; its other episodes are recorded as 'stopped' "
+        f"(0: never stop; default {DEFAULT_MAX_ERRORS})",
+    )
     parser.add_argument(
         "--views",
         type=int,
@@ -178,7 +208,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_float,
         default=300.0,
         metavar="SECONDS",
-        help="per-episode limit; an episode past it is recorded as failed (default 300)",
+        help="per-episode limit; an episode past it is recorded as failed; also the limit on loading each "
+        "grounder before the run (default 300)",
     )
     parser.add_argument(
         "--image-size",
@@ -201,20 +232,92 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        grounders = resolve_grounders(args.grounders)
+        if args.keep_failed and not args.resume:
+            raise BenchError("--keep-failed goes with --resume")
+        if args.resume and (args.out / CONFIG_FILE).is_file():
+            parser.set_defaults(**_defaults_from_run(args.out / CONFIG_FILE))
+            args = parser.parse_args(argv)
+        grounders = resolve_grounders(args.grounders, timeout_s=args.timeout)
         if not grounders:
             raise BenchError(
                 f"none of the default grounders ({', '.join(DEFAULT_GROUNDERS)}) loads; name one with --grounder"
             )
         config = config_from_args(args, grounders, resolve_grasp_planners(args.grasp_planners))
-        execution = Execution(workers=args.workers, backend=args.backend, timeout_s=args.timeout, video=args.video)
-        summary = run_benchmark(config, args.out, execution, resume=args.resume, progress=not args.no_progress)
+        execution = Execution(
+            workers=args.workers,
+            backend=args.backend,
+            timeout_s=args.timeout,
+            video=args.video,
+            max_errors=args.max_errors,
+        )
+        summary = run_benchmark(
+            config, args.out, execution, resume=args.resume, progress=not args.no_progress, keep_failed=args.keep_failed
+        )
     except ValueError as error:  # BenchError, or a config value argparse could not check
         parser.exit(2, f"hifics-bench: error: {error}\n")
+    except OutputWriteError as error:
+        parser.exit(3, f"hifics-bench: error: {error}\n")
     for line in console_summary(summary):
         print(line)
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
+    for name, section in grounder_sections(summary).items():
+        if section.get("deterministic") is False:
+            print(
+                f"hifics-bench: warning: {name} gave different masks for the same input (its first episode's first "
+                "round, predicted twice): its scores may not reproduce",
+                file=sys.stderr,
+            )
+    failed = failed_agents(summary)
+    if failed:
+        print(
+            "hifics-bench: FAILED: "
+            + "; ".join(f"{name} {why}" for name, why in failed.items())
+            + f" (see {os.path.join(args.out, 'errors.log')}); exit code 1",
+            file=sys.stderr,
+        )
+        return 1
     return 0
+
+
+def failed_agents(summary: dict) -> dict[str, str]:
+    """The grounders (agents) of a finished run that make it fail, each with why."""
+    failed = {}
+    for name, section in grounder_sections(summary).items():
+        overall, by_type = section["overall"], section["errors_by_type"]
+        if STOPPED_ERROR in by_type:
+            failed[name] = f"was stopped after errors in a row ({by_type[STOPPED_ERROR]} episodes not run)"
+        elif overall["episodes"] and overall["errors"] == overall["episodes"]:
+            failed[name] = f"failed all {overall['episodes']} of its episodes"
+    return failed
+
+
+def _defaults_from_run(config_path: Path) -> dict:
+    """The command-line defaults that reproduce the run whose config.json is ``config_path``."""
+    try:
+        config = BenchConfig.from_json(json.loads(config_path.read_text()))
+    except (ValueError, TypeError) as error:
+        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
+    suite = next((name for name, labels in SUITES.items() if labels == config.conditions), None)
+    if suite is None and len(config.conditions) != 1:
+        raise BenchError(f"{config_path}: condition sets {list(config.conditions)} are neither one set nor a suite")
+    return {
+        "protocol": config.protocol,
+        "grounders": list(config.grounders),
+        "grasp_planners": list(config.grasp_planners),
+        "objects": list(config.objects),
+        "levels": list(config.levels),
+        "categories": list(config.categories),
+        "episodes_per_cell": config.episodes_per_cell,
+        "seed": config.seed,
+        "views": config.views,
+        "image_size": list(config.image_size),
+        "suite": suite,
+        # None for a suite or nominal: --conditions and --suite exclude each other
+        "conditions": None
+        if suite is not None
+        else [f"{k}={v}" for k, v in conditions_of(config.conditions[0]).items()] or None,
+        "object_packs": [folder for folder, _ in config.object_packs],
+    }
 
 
 def config_from_args(

@@ -9,6 +9,7 @@ past it; that episode is recorded as failed (``error`` set, ``error_type`` "time
 
 from __future__ import annotations
 
+import functools
 import multiprocessing
 import os
 import queue
@@ -20,6 +21,7 @@ from typing import Any, Protocol
 
 from hifics_sim.bench.plan import Episode
 from hifics_sim.bench.worker import (
+    STOPPED_ERROR,
     TIMEOUT_ERROR,
     WORKER_DIED_ERROR,
     EpisodeServer,
@@ -48,7 +50,7 @@ class Event:
 
 
 class Worker(Protocol):
-    def submit(self, episode: Episode, video: bool) -> None: ...
+    def submit(self, episode: Episode, video: bool, check_determinism: bool) -> None: ...
 
     def poll(self) -> Event | None: ...
 
@@ -65,23 +67,32 @@ def supervise(
     timeout_s: float,
     on_result: Callable[[dict[str, Any], bytes | None, str], None],
     video_keys: frozenset = frozenset(),
+    check_keys: frozenset = frozenset(),
+    skip_reason: Callable[[Episode], str | None] = lambda episode: None,
 ) -> None:
     """Run every episode once, calling ``on_result(record, clip, details)`` in the caller's process as each finishes.
 
     ``details`` is the full traceback of an episode that raised; "" otherwise, and for a timeout or
-    a dead worker, whose record's message says all there is.
+    a dead worker, whose record's message says all there is. The episodes in ``check_keys`` check
+    their grounder's determinism. An episode for which ``skip_reason`` (asked as its turn comes)
+    gives a message is not run: it is recorded as failed with that message (``STOPPED_ERROR``).
     """
     pending = deque(episodes)
     handles: list[Worker] = [start_worker() for _ in range(min(workers, len(pending)))]
     busy: dict[int, tuple[Episode, float, bool]] = {}  # slot -> (episode, deadline, started)
     try:
         while pending or busy:
-            for slot, handle in enumerate(handles):
-                if slot not in busy and pending:
-                    episode = pending.popleft()
-                    handle.submit(episode, episode.key in video_keys)
-                    busy[slot] = (episode, time.monotonic() + SETUP_TIMEOUT_S, False)
             progressed = False
+            for slot, handle in enumerate(handles):
+                while slot not in busy and pending:
+                    episode = pending.popleft()
+                    reason = skip_reason(episode)
+                    if reason is not None:
+                        on_result(error_record(episode, views, reason, STOPPED_ERROR), None, "")
+                        progressed = True
+                        continue
+                    handle.submit(episode, episode.key in video_keys, episode.key in check_keys)
+                    busy[slot] = (episode, time.monotonic() + SETUP_TIMEOUT_S, False)
             for slot, (episode, deadline, started) in list(busy.items()):
                 event = handles[slot].poll()
                 if event is not None and event.kind == "started":
@@ -129,8 +140,9 @@ def _serve(
                 return  # the supervisor was killed (e.g. kill -9): do not linger as an orphan
             if task is None:
                 return
-            episode, video = task
-            record, clip, details = server.run(episode, video, started=lambda: events.put(("started",)))
+            episode, video, check = task
+            started = functools.partial(events.put, ("started",))
+            record, clip, details = server.run(episode, video, started, check_determinism=check)
             events.put(("done", record, clip, details))
     finally:
         server.close()
@@ -156,8 +168,8 @@ class LocalWorker:
             for name in extra:
                 del os.environ[name]
 
-    def submit(self, episode: Episode, video: bool) -> None:
-        self._tasks.put((episode, video))
+    def submit(self, episode: Episode, video: bool, check_determinism: bool = False) -> None:
+        self._tasks.put((episode, video, check_determinism))
 
     def poll(self) -> Event | None:
         try:
@@ -211,10 +223,10 @@ class RayWorker:
         )
         self._prepare = self._run = None
 
-    def submit(self, episode: Episode, video: bool) -> None:
+    def submit(self, episode: Episode, video: bool, check_determinism: bool = False) -> None:
         # Actor calls run in order: ``prepare`` finishing marks the end of setup.
         self._prepare = self._actor.prepare.remote(episode.grounder)
-        self._run = self._actor.run.remote(episode, video)
+        self._run = self._actor.run.remote(episode, video, check_determinism=check_determinism)
 
     def poll(self) -> Event | None:
         ray = self._ray

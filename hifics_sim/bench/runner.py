@@ -2,17 +2,25 @@
 
 DIR/config.json pins the run's config; DIR/results.jsonl gets one line per finished episode,
 written by this process only (append, flush, fsync), so a run killed at any moment loses at most
-the episodes in flight and ``resume=True`` runs exactly those that are missing. summary.json,
-table.md and plots/ are recomputed from results.jsonl alone. A failed episode also gets one line on
-the console and its full traceback in DIR/errors.log (appended, flushed as it comes).
+the episodes in flight and ``resume=True`` runs exactly those that are missing, and again those
+that failed for a reason that is no score of the grounder's (``RERUN_ON_RESUME``: a timeout, a dead
+worker, a stopped grounder) unless ``keep_failed``. summary.json, table.md and plots/ are
+recomputed from results.jsonl alone. A failed episode also gets one line on the console and its
+full traceback in DIR/errors.log (appended, flushed as it comes). A run holds DIR/.lock for its
+whole length, so a second run on the same folder is refused. A write that fails (a full disk, a
+read-only folder) ends the run with ``OutputWriteError``; what was written stays, for ``resume``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import json
 import os
 import re
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,6 +32,7 @@ from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
     BenchConfig,
+    agent_label,
     config_differences,
     plan_episodes,
     record_key,
@@ -32,14 +41,45 @@ from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.summary import build_summary, collect_meta
 from hifics_sim.bench.tables import table_markdown
+from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR, printable
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
-ERRORS_FILE = "errors.log"
+ERRORS_FILE, LOCK_FILE = "errors.log", ".lock"
+# Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again.
+RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR)
+DEFAULT_MAX_ERRORS = 10
+# What each results.jsonl line must hold, and of which type, for the reports to be computed from it.
+_RECORD_FIELDS: dict[str, tuple[type, ...]] = {
+    "grounder": (str,),
+    "split": (str,),
+    "level": (int,),
+    "category": (str,),
+    "index": (int,),
+    "seed": (int,),
+    "sa": (int, float),
+    "ga": (int, float),
+    "error": (str, type(None)),
+    "failure": (str, type(None)),
+    "iou": (list,),
+    "queries": (list,),
+    "timings": (dict,),
+}
 
 
 class BenchError(ValueError):
     """A problem with the user's request (grounder, output folder, resume), said in words."""
+
+
+class OutputWriteError(RuntimeError):
+    """Writing the run's files failed (a full disk, a read-only folder); what was written is kept."""
+
+    def __init__(self, folder: Path, error: OSError) -> None:
+        code = errno.errorcode.get(error.errno, "?") if error.errno is not None else "?"
+        super().__init__(
+            f"cannot write the run's files in {str(folder)!r}: [Errno {error.errno} {code}] {error.strerror or error}; "
+            "what was written is kept: make room or fix the folder, then run again with --resume"
+        )
 
 
 @dataclass(frozen=True)
@@ -48,8 +88,9 @@ class Execution:
 
     workers: int | None = None  # None: min(2, CPUs) locally, the cluster's CPUs with Ray
     backend: str = "local"
-    timeout_s: float = 300.0  # per episode, after the worker's setup
+    timeout_s: float = 300.0  # per episode, after the worker's setup; also for loading each grounder here
     video: int = 0  # clips of the first ``video`` episodes of each grounder
+    max_errors: int = DEFAULT_MAX_ERRORS  # stop a grounder after this many errors in a row; 0: never
 
     def __post_init__(self) -> None:
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
@@ -60,23 +101,34 @@ class Execution:
             raise ValueError(f"timeout_s must be positive, got {self.timeout_s!r}")
         if not isinstance(self.video, int) or self.video < 0:
             raise ValueError(f"video must be a non-negative integer, got {self.video!r}")
+        if not isinstance(self.max_errors, int) or self.max_errors < 0:
+            raise ValueError(f"max_errors must be a non-negative integer, got {self.max_errors!r}")
 
 
-def resolve_grounders(names: Sequence[str] | None) -> tuple[str, ...]:
+def resolve_grounders(names: Sequence[str] | None, timeout_s: float | None = None) -> tuple[str, ...]:
     """The run's grounders, each loaded once here so a bad name or missing weights fail before any episode.
 
-    ``None`` means the defaults: those of ``DEFAULT_GROUNDERS`` that are registered and load.
+    Args:
+        names: registered names or plug-ins 'package.module:ClassName'; ``None`` means the defaults:
+            those of ``DEFAULT_GROUNDERS`` that are registered and load.
+        timeout_s: how long loading one may take (``None``: no limit).
+
+    Returns:
+        The names, in order.
+
+    Raises:
+        BenchError: a name is unknown, or a grounder raised or hung while loading.
     """
-    from grounding import available_grounders, load_grounder
+    from grounding import available_grounders
 
     registered = available_grounders()
     if names is None:
         chosen = []
         for name in (n for n in DEFAULT_GROUNDERS if n in registered):
             try:
-                load_grounder(name)
+                _load_within(name, timeout_s)
             except Exception as error:  # a default without its weights is skipped, not fatal
-                print(f"hifics-bench: skipping default grounder {name!r}: {error}", file=sys.stderr)
+                print(f"hifics-bench: skipping default grounder {name!r}: {printable(str(error))}", file=sys.stderr)
                 continue
             chosen.append(name)
         return tuple(chosen)
@@ -87,10 +139,34 @@ def resolve_grounders(names: Sequence[str] | None) -> tuple[str, ...]:
                 "(or give a plug-in as 'package.module:ClassName')"
             )
         try:
-            load_grounder(name)
+            _load_within(name, timeout_s)
         except Exception as error:
-            raise BenchError(f"grounder {name!r} could not be loaded: {error}") from error
+            raise BenchError(f"grounder {name!r} could not be loaded: {printable(str(error))}") from error
     return tuple(names)
+
+
+def _load_within(name: str, timeout_s: float | None) -> None:
+    """Load grounder ``name`` once; TimeoutError if that takes over ``timeout_s`` (a constructor that hangs
+    cannot be stopped in this process, so it is left behind in a daemon thread)."""
+    from grounding import load_grounder
+
+    failure: list[BaseException] = []
+
+    def load() -> None:
+        try:
+            load_grounder(name)
+        except BaseException as error:
+            failure.append(error)
+
+    thread = threading.Thread(target=load, name=f"load grounder {name}", daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    if thread.is_alive():
+        raise TimeoutError(f"loading it took over {timeout_s:g} s (--timeout); it hangs or is far too slow")
+    if failure and isinstance(failure[0], Exception):
+        raise failure[0]
+    if failure:  # SystemExit, KeyboardInterrupt raised by the plug-in's own code: not the user's Ctrl-C here
+        raise RuntimeError(f"its constructor raised {type(failure[0]).__name__}")
 
 
 def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
@@ -119,26 +195,42 @@ def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
         with path.open("r+b") as handle:
             handle.truncate(len(complete))
     records = []
-    for number, line in enumerate(complete.decode().splitlines(), start=1):
+    for number, line in enumerate(complete.decode("utf-8", "backslashreplace").splitlines(), start=1):
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError as error:
             raise BenchError(f"{path}: line {number} is not valid JSON ({error}); the file is damaged") from error
+        problem = _record_problem(record)
+        if problem is not None:
+            raise BenchError(
+                f"{path}: line {number} is not an episode record: {problem}; "
+                "delete or fix that line (hifics-bench did not write it), then run again"
+            )
+        records.append(record)
     return records
+
+
+def _record_problem(record: Any) -> str | None:
+    """What makes ``record`` unusable as a results.jsonl line, or None."""
+    if not isinstance(record, dict):
+        return f"it is a JSON {type(record).__name__}, not an object"
+    missing = [key for key in _RECORD_FIELDS if key not in record]
+    if missing:
+        return f"it lacks the fields {missing}"
+    for key, kinds in _RECORD_FIELDS.items():
+        value = record[key]
+        if not isinstance(value, kinds) or isinstance(value, bool):
+            expected = " or ".join("null" if kind is type(None) else kind.__name__ for kind in kinds)
+            return f"field {key!r} is {value!r}, not {expected}"
+    return None
 
 
 def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
     """Make ``out`` ready for ``config``; return the records already there (only with ``resume``)."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
+    _make_writable_folder(out)
     config_path = out / CONFIG_FILE
     if not config_path.exists():
-        if any(out.iterdir()):
+        if any(path.name != LOCK_FILE for path in out.iterdir()):
             raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
         config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
         return []
@@ -159,39 +251,130 @@ def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[st
     return read_results(out / RESULTS_FILE)
 
 
-def run_benchmark(
-    config: BenchConfig, out: Path, execution: Execution = Execution(), resume: bool = False, progress: bool = True
-) -> dict[str, Any]:
-    """Run the episodes of ``config`` missing from ``out``, then write summary.json, table.md, plots/."""
-    from tqdm import tqdm
+def _make_writable_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
 
+
+@contextlib.contextmanager
+def run_lock(out: Path):
+    """Hold ``out/.lock`` (``flock``: released by the kernel if this process dies) for a whole run.
+
+    Raises:
+        BenchError: another run holds it.
+    """
+    with (out / LOCK_FILE).open("a+") as handle:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise BenchError(
+                f"another hifics-bench run ({holder}) is writing to {str(out)!r}; wait for it to end, "
+                "or choose another folder"
+            ) from None
+        handle.truncate(0)
+        handle.write(f"pid {os.getpid()}\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+def run_benchmark(
+    config: BenchConfig,
+    out: Path,
+    execution: Execution = Execution(),
+    resume: bool = False,
+    progress: bool = True,
+    keep_failed: bool = False,
+) -> dict[str, Any]:
+    """Run the episodes of ``config`` missing from ``out``, then write summary.json, table.md, plots/.
+
+    Args:
+        config: what to run.
+        out: the run's folder: new or empty, or (with ``resume``) one holding a run of ``config``.
+        execution: how to run it.
+        resume: continue the run in ``out``.
+        progress: show a progress bar.
+        keep_failed: on ``resume``, keep the episodes that timed out, lost their worker or were not run
+            (stopped grounder) instead of running them again.
+
+    Returns:
+        The summary (as summary.json).
+
+    Raises:
+        BenchError: the request is wrong (the folder, the resume, the object packs).
+        OutputWriteError: a file of the run could not be written; what was written is kept.
+    """
     out = Path(out)
     if execution.backend == "ray":
         _require_ray()
-    done = prepare_output(out, config, resume)
+    _check_scene_objects(config)
+    _make_writable_folder(out)
+    with run_lock(out):
+        done = planned_records(prepare_output(out, config, resume), config)
+        if not keep_failed:
+            done = [record for record in done if record.get("error_type") not in RERUN_ON_RESUME]
+        run_info = _run_missing(config, out, execution, done, progress)
+        try:
+            return write_reports(out, config, run_info)
+        except OSError as error:
+            raise OutputWriteError(out, error) from None
+
+
+def _check_scene_objects(config: BenchConfig) -> None:
+    """What every worker will build, checked once here: the packs with the catalog under the split rules."""
+    from assets.packs import PackError, scene_objects
+
+    try:
+        scene_objects([folder for folder, _ in config.object_packs])
+    except PackError as error:
+        raise BenchError(str(error)) from error
+
+
+def _run_missing(
+    config: BenchConfig, out: Path, execution: Execution, done: list[dict[str, Any]], progress: bool
+) -> dict[str, Any]:
+    """Run the episodes of ``config`` that ``done`` lacks, appending their records; the run's execution facts."""
+    from tqdm import tqdm
+
     episodes = plan_episodes(config)
-    planned = {episode.key for episode in episodes}
-    done = [record for record in done if record_key(record) in planned]
     finished = {record_key(record) for record in done}
     todo = [episode for episode in episodes if episode.key not in finished]
-    video_keys = frozenset(
-        episode.key
-        for grounder in config.grounders
-        for planner in config.grasp_planners
-        for episode in [e for e in episodes if (e.grounder, e.planner) == (grounder, planner)][: execution.video]
-    )
+    by_agent = {
+        agent: [e for e in episodes if (e.grounder, e.planner) == agent]
+        for agent in ((g, p) for g in config.grounders for p in config.grasp_planners)
+    }
+    video_keys = frozenset(e.key for part in by_agent.values() for e in part[: execution.video])
+    # Each agent's first episode predicts its first round twice (unless it ran before a resume).
+    check_keys = frozenset(part[0].key for part in by_agent.values()) - finished
     sa_total, ga_total = sum(r["sa"] for r in done), sum(r["ga"] for r in done)
     errors, count = sum(r["error"] is not None for r in done), len(done)
+    streaks: dict[tuple[str, str], int] = {}  # agent -> errors in a row, in the order they finish
+    stopped: dict[tuple[str, str], str] = {}  # agent -> why its remaining episodes are not run
     bar = tqdm(total=len(episodes), initial=len(done), desc="hifics-bench", unit="ep", disable=not progress)
     start = time.perf_counter()
-    with (out / RESULTS_FILE).open("a") as results, (out / ERRORS_FILE).open("a") as error_log:
+    try:
+        results = (out / RESULTS_FILE).open("a")
+        error_log = (out / ERRORS_FILE).open("a", errors="backslashreplace")
+    except OSError as error:
+        raise OutputWriteError(out, error) from None
 
-        def on_result(record: dict[str, Any], clip: bytes | None, details: str) -> None:
-            nonlocal sa_total, ga_total, errors, count
+    def on_result(record: dict[str, Any], clip: bytes | None, details: str) -> None:
+        nonlocal sa_total, ga_total, errors, count
+        agent = (record["grounder"], record.get("planner", DEFAULT_PLANNER))
+        try:
             results.write(json.dumps(record, sort_keys=True) + "\n")
             results.flush()
             os.fsync(results.fileno())
-            if record["error"] is not None:
+            if record["error"] is not None and record["error_type"] != STOPPED_ERROR:
                 # The console gets one line per failure (a traceback each would bury the progress);
                 # the traceback goes to errors.log, flushed now so a crash of this process keeps it.
                 stamp = time.strftime("%Y-%m-%d %H:%M:%S")
@@ -202,22 +385,52 @@ def run_benchmark(
             if clip is not None:
                 (out / "videos").mkdir(exist_ok=True)
                 (out / "videos" / clip_name(record)).write_bytes(clip)
-            sa_total, ga_total = sa_total + record["sa"], ga_total + record["ga"]
-            errors += record["error"] is not None
-            count += 1
-            bar.set_postfix_str(f"SA {sa_total / count:.1f}  GA {ga_total / count:.1f}  errors {errors}", refresh=False)
-            bar.update()
+        except OSError as error:
+            raise OutputWriteError(out, error) from None
+        if record["error_type"] != STOPPED_ERROR:
+            streaks[agent] = streaks.get(agent, 0) + 1 if record["error"] is not None else 0
+        if execution.max_errors and streaks.get(agent, 0) >= execution.max_errors and agent not in stopped:
+            label = agent_label(*agent, config.grasp_planners)
+            stopped[agent] = f"not run: {label} was stopped after {execution.max_errors} errors in a row (--max-errors)"
+            bar.write(
+                f"hifics-bench: stopping {label}: {execution.max_errors} episodes in a row failed; its other "
+                "episodes are recorded as 'stopped' (--max-errors N changes the limit, 0 never stops)",
+                file=sys.stderr,
+            )
+        sa_total, ga_total = sa_total + record["sa"], ga_total + record["ga"]
+        errors += record["error"] is not None
+        count += 1
+        bar.set_postfix_str(f"SA {sa_total / count:.1f}  GA {ga_total / count:.1f}  errors {errors}", refresh=False)
+        bar.update()
 
-        workers = _run(todo, config, execution, video_keys, on_result)
-    bar.close()
-    run_info = {
+    try:
+        skip_reason = lambda episode: stopped.get((episode.grounder, episode.planner))  # noqa: E731
+        workers = _run(todo, config, execution, video_keys, check_keys, on_result, skip_reason)
+    except BaseException:
+        _close(results, error_log, out, quietly=True)
+        raise
+    finally:
+        bar.close()
+    _close(results, error_log, out)
+    return {
         "backend": execution.backend,
         "workers": workers,
         "timeout_s": execution.timeout_s,
+        "max_errors": execution.max_errors,
         "episodes_run": len(todo),
         "wall_s": time.perf_counter() - start,
     }
-    return write_reports(out, config, run_info)
+
+
+def _close(results, error_log, out: Path, quietly: bool = False) -> None:
+    """Close the run's appended files; a failed final flush is an ``OutputWriteError`` unless ``quietly``
+    (another error is already on its way out)."""
+    for handle in (results, error_log):
+        try:
+            handle.close()
+        except OSError as error:
+            if not quietly:
+                raise OutputWriteError(out, error) from None
 
 
 def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> dict[str, Any]:
@@ -232,12 +445,13 @@ def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> 
 
 def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
     """The records of the config's episodes, one each: a hand-edited file may hold others, or repeats
-    (the first one wins)."""
+    (the first one wins, unless it is a failure that ``RERUN_ON_RESUME`` names: a rerun replaces it)."""
     planned = {episode.key for episode in plan_episodes(config)}
     kept: dict[tuple, dict[str, Any]] = {}
     for record in records:
-        if record_key(record) in planned:
-            kept.setdefault(record_key(record), record)
+        key = record_key(record)
+        if key in planned and (key not in kept or kept[key].get("error_type") in RERUN_ON_RESUME):
+            kept[key] = record
     return list(kept.values())
 
 
@@ -264,7 +478,7 @@ def clip_name(record: dict[str, Any]) -> str:
     return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}.gif"
 
 
-def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset, on_result) -> int:
+def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys, on_result, skip_reason) -> int:
     """Execute ``todo`` on the chosen backend; returns the number of workers used."""
     if not todo:
         return 0
@@ -280,6 +494,8 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset,
             execution.timeout_s,
             on_result,
             video_keys,
+            check_keys,
+            skip_reason,
         )
         return workers
     ray = _require_ray()
@@ -299,6 +515,8 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys: frozenset,
             execution.timeout_s,
             on_result,
             video_keys,
+            check_keys,
+            skip_reason,
         )
     finally:
         if started_here:
@@ -316,5 +534,8 @@ def _require_ray():
 
 def _write_atomic(path: Path, text: str) -> None:
     partial = path.with_name(path.name + ".partial")
-    partial.write_text(text)
-    partial.replace(path)
+    try:
+        partial.write_text(text, errors="backslashreplace")
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)

@@ -39,7 +39,7 @@ from hifics_sim.bench.stats import (
     sign_flip_p_value,
     wilson_interval,
 )
-from hifics_sim.bench.worker import TIMEOUT_ERROR, WORKER_DIED_ERROR
+from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 COMPARISONS = "comparisons"  # the one top-level key of a summary besides "meta" that is not a grounder
 MAX_ATTRIBUTE_BIN = 4  # queries with 4 or more attributes share the paper's "A = 4" column
@@ -74,10 +74,13 @@ DEFINITIONS = {
     "level, category, seed and conditions; errored episodes count with their SA = GA = 0): diff = mean of "
     f"a - b (percentage points), ci its {CONFIDENCE:.0%} paired-bootstrap interval (episodes resampled as pairs), "
     "p the two-sided sign-flip permutation p-value of 'no difference'; overall and per object split",
-    "errors": "episodes that crashed or timed out; scored SA = GA = 0, no IoU",
+    "errors": "episodes that crashed, timed out or were not run; scored SA = GA = 0, no IoU",
     "errors_by_type": "the errors by cause: the exception's class name (raised in the episode or loading its "
-    f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance) or '{WORKER_DIED_ERROR}' "
-    "(the worker process or Ray actor died), 'unknown' for records older than error_type; tracebacks are in errors.log",
+    f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance), '{WORKER_DIED_ERROR}' "
+    f"(the worker process or Ray actor died), '{STOPPED_ERROR}' (not run: the grounder was stopped after "
+    "--max-errors errors in a row), 'unknown' for records older than error_type; tracebacks are in errors.log",
+    "deterministic": "per grounder: whether its first episode's first round, predicted twice on the same input, "
+    "gave the same masks (false: its scores may not reproduce); null when that episode did not get that far",
 }
 VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "torch", "open_clip_torch", "ray")
 
@@ -201,6 +204,8 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
             "by_split": {split: summarize_grounder(rows, grounder, split) for split, rows in by_split.items() if rows},
             "sample_size": sample_size(part, cells),
         }
+        checks = [r["deterministic"] for r in part if "deterministic" in r]
+        summary[grounder]["deterministic"] = all(checks) if checks else None
         if len(config.conditions) > 1:
             summary[grounder]["by_conditions"] = conditions_figures(part, grounder, config.conditions)
     names = list(mine)

@@ -16,11 +16,14 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from hifics_sim.bench.plan import Episode, conditions_of
 
 ERROR_FAILURE = "error"
-# ``error_type`` of the failures that are not an exception raised inside the episode.
-TIMEOUT_ERROR, WORKER_DIED_ERROR = "timeout", "worker_died"
+# ``error_type`` of the failures that are not an exception raised inside the episode: past the
+# timeout, a dead worker, and an episode not run because its grounder was stopped (``--max-errors``).
+TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR = "timeout", "worker_died", "stopped"
 # results.jsonl and the console get the message on one line, cut here; errors.log has it whole.
 MESSAGE_LIMIT = 300
 
@@ -43,8 +46,27 @@ def worker_environment(threads: int) -> dict[str, str]:
 
 def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
     """``text`` with its whitespace runs (newlines included) made single spaces, cut to ``limit`` characters."""
-    flat = " ".join(text.split())
+    flat = " ".join(printable(text).split())
     return flat if len(flat) <= limit else flat[: limit - 1] + "…"
+
+
+def printable(text: str) -> str:
+    """``text`` as valid UTF-8: a lone surrogate (a path decoded with ``surrogateescape``) becomes its escape,
+    so no message from a plug-in can make writing a log or report fail."""
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def describe(error: BaseException) -> str:
+    """'ClassName: message' for any exception, even one whose ``__str__`` raises."""
+    try:
+        message = str(error)
+    except Exception as failure:
+        message = f"<str() of the exception raised {type(failure).__name__}>"
+    return printable(f"{type(error).__name__}: {message}")
+
+
+def format_traceback() -> str:
+    return printable(traceback.format_exc())
 
 
 def error_record(episode: Episode, views: int, message: str, error_type: str) -> dict[str, Any]:
@@ -110,16 +132,23 @@ class EpisodeServer:
         try:
             self._load(grounder)
         except Exception as error:
-            message = f"grounder {grounder!r} failed to load: {type(error).__name__}: {error}"
-            self._load_errors[grounder] = (message, type(error).__name__, traceback.format_exc())
+            message = f"grounder {grounder!r} failed to load: {describe(error)}"
+            self._load_errors[grounder] = (message, type(error).__name__, format_traceback())
 
-    def run(self, episode: Episode, video: bool = False, started: Callable[[], None] | None = None):
+    def run(
+        self,
+        episode: Episode,
+        video: bool = False,
+        started: Callable[[], None] | None = None,
+        check_determinism: bool = False,
+    ):
         """(record, clip, details) for ``episode``; ``clip`` is GIF bytes when ``video``, else None.
 
         ``details`` is the full traceback when the episode (or loading its grounder) raised, else "".
 
         ``started`` is called once setup is over and the episode proper begins (the supervisor's
-        per-episode timeout starts there).
+        per-episode timeout starts there). With ``check_determinism`` the first grounding round is
+        predicted twice and the record's ``deterministic`` says whether the masks were equal.
         """
         self.prepare(episode.grounder)
         if episode.grounder in self._load_errors:
@@ -128,10 +157,9 @@ class EpisodeServer:
         if started is not None:
             started()
         try:
-            record, clip = self._episode(episode, video)
+            record, clip = self._episode(episode, video, check_determinism)
         except Exception as error:
-            message = f"{type(error).__name__}: {error}"
-            return error_record(episode, self.views, message, type(error).__name__), None, traceback.format_exc()
+            return error_record(episode, self.views, describe(error), type(error).__name__), None, format_traceback()
         return record, clip, ""
 
     def close(self) -> None:
@@ -151,7 +179,7 @@ class EpisodeServer:
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(self.threads)
 
-    def _episode(self, episode: Episode, video: bool):
+    def _episode(self, episode: Episode, video: bool, check_determinism: bool = False):
         from hifics_sim.agent import RGSAgent
         from hifics_sim.bench.video import EpisodeVideo
 
@@ -166,6 +194,7 @@ class EpisodeServer:
         clip = None
         predict_s = plan_s = 0.0
         recorder = EpisodeVideo(env) if video else None
+        deterministic = None
         with recorder if recorder is not None else contextlib.nullcontext():
             options = {
                 "level": episode.level,
@@ -176,8 +205,13 @@ class EpisodeServer:
             obs, info = env.reset(seed=episode.seed, options=options)
             done = False
             while not done:
+                # The check's extra prediction comes first, so the agent keeps the mask it acts on.
+                checking = check_determinism and deterministic is None and obs["phase"] == 0
+                first = agent.act(obs, info) if checking else None
                 tick = time.perf_counter()
                 action = agent.act(obs, info)
+                if first is not None:
+                    deterministic = bool(np.array_equal(first["mask"], action["mask"]))
                 if obs["phase"] == 0:
                     predict_s += time.perf_counter() - tick
                 else:
@@ -211,4 +245,6 @@ class EpisodeServer:
             "error_type": None,
             "timings": timings,
         }
+        if deterministic is not None:
+            record["deterministic"] = deterministic
         return record, clip

@@ -1,0 +1,225 @@
+"""hifics-bench when things go wrong: odd messages, bad packs, failing grounders, a full disk, a second
+run on the same folder, foreign lines, hanging constructors, non-deterministic grounders, --resume alone."""
+
+from __future__ import annotations
+
+import errno
+import json
+import re
+import shutil
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from hifics_sim.bench import BenchConfig, Execution, run_benchmark
+from hifics_sim.bench.cli import main
+from hifics_sim.bench.runner import BenchError, prepare_output, read_results, run_lock
+
+LONE_SURROGATE = b"/data/\xff.png".decode("utf-8", "surrogateescape")
+ONE_CELL = ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--image-size", "160", "120"]
+ONE_CELL += ["--no-progress", "--workers", "1"]
+
+
+class SurrogateMessageGrounder:
+    """A plug-in whose every call raises with a lone surrogate in its message (a path read with surrogateescape)."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        raise FileNotFoundError(f"cannot open {LONE_SURROGATE}")
+
+
+class AlwaysRaisingGrounder:
+    def predict(self, rgb, query, depth=None, camera=None):
+        raise RuntimeError("broken on purpose")
+
+
+class HangingConstructorGrounder:
+    def __init__(self):
+        time.sleep(60)
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.zeros(rgb.shape[:2], np.uint8)
+
+
+class CoinFlipGrounder:
+    """Answers with fresh random masks: identical input, different output."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return (np.random.default_rng().random(rgb.shape[:2]) > 0.5).astype(np.uint8)
+
+
+def exit_code(argv: list[str]) -> int:
+    try:
+        return main(argv)
+    except SystemExit as exit_info:
+        return exit_info.code
+
+
+def test_a_message_with_a_lone_surrogate_is_logged_and_the_run_goes_on(tmp_path, capfd):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:SurrogateMessageGrounder", "oracle", *ONE_CELL]
+    assert exit_code([*argv, "--episodes-per-cell", "1", "--out", str(out)]) == 1  # one grounder failed all
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "FileNotFoundError: cannot open /data/\\udcff.png" in err
+    assert "cannot open /data/\\udcff.png" in (out / "errors.log").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["oracle"]["overall"]["sa"] == 100.0  # the grounder after it ran
+    assert summary["test_bench_failures:SurrogateMessageGrounder"]["errors_by_type"] == {"FileNotFoundError": 1}
+    # a resume with more episodes logs more of the same without crashing
+    lines = (out / "results.jsonl").read_text().splitlines(keepends=True)
+    (out / "results.jsonl").write_text(lines[0])
+    assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 1
+    assert len(read_results(out / "results.jsonl")) == 2
+
+
+def test_a_pack_that_breaks_the_split_rules_fails_before_any_episode(tmp_path, capsys):
+    from test_packs import BRICK, write_pack
+
+    # "screwdriver" is a seen name: a novel-class object may not carry it.
+    pack = write_pack(tmp_path / "pack", [{**BRICK, "name": "screwdriver", "nouns": ["screwdriver"]}], name="bad")
+    out = tmp_path / "run"
+    argv = ["--grounder", "oracle", *ONE_CELL, "--object-pack", str(pack), "--out", str(out)]
+    assert exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert "with the packs ['bad']" in err and "'screwdriver'" in err
+    assert not (out / "results.jsonl").exists()
+
+
+def test_max_errors_stops_a_grounder_and_resume_reruns_what_was_not_scored(tmp_path, capfd):
+    out = tmp_path / "run"
+    raising = "test_bench_failures:AlwaysRaisingGrounder"
+    argv = ["--grounder", raising, "oracle", *ONE_CELL, "--episodes-per-cell", "4", "--out", str(out)]
+    assert exit_code([*argv, "--max-errors", "2"]) == 1
+    err = capfd.readouterr().err
+    assert f"hifics-bench: stopping {raising}: 2 episodes in a row failed" in err
+    assert err.splitlines()[-1].startswith(f"hifics-bench: FAILED: {raising} was stopped after errors in a row")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary[raising]["errors_by_type"] == {"RuntimeError": 2, "stopped": 2}
+    assert summary["oracle"]["overall"]["errors"] == 0 and summary["oracle"]["overall"]["episodes"] == 4
+
+    # --keep-failed keeps the stopped episodes; a plain --resume runs them (0: never stop)
+    assert exit_code(["--resume", "--keep-failed", "--out", str(out), "--no-progress"]) == 1
+    assert json.loads((out / "summary.json").read_text())[raising]["errors_by_type"] == {
+        "RuntimeError": 2,
+        "stopped": 2,
+    }
+    assert exit_code(["--resume", "--max-errors", "0", "--out", str(out), "--no-progress"]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary[raising]["errors_by_type"] == {"RuntimeError": 4} and summary[raising]["overall"]["episodes"] == 4
+    assert "failed all 4 of its episodes" in capfd.readouterr().err
+
+
+@pytest.fixture()
+def full_disk(tmp_path, monkeypatch):
+    """(folder, make_room): a folder whose file system fills up after a few kB. A real 4 MB tmpfs, nearly
+    full, where this process may mount one (root); else writes there fail by injection, as a full disk's would."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    command = ["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(disk)]
+    if shutil.which("mount") and subprocess.run(command, capture_output=True).returncode == 0:
+        # Leave three 4 kB pages: the lock, config.json and a few records.
+        (disk / "filler").write_bytes(b"\0" * (4096 - 12) * 1024)
+        yield disk, lambda: (disk / "filler").unlink()
+        subprocess.run(["umount", str(disk)], check=False)
+        return
+    import hifics_sim.bench.runner as runner
+
+    state = {"full": True, "syncs": 0}
+    real_fsync = runner.os.fsync
+
+    def fsync(fd):
+        state["syncs"] += 1
+        if state["full"] and state["syncs"] > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real_fsync(fd)
+
+    monkeypatch.setattr(runner.os, "fsync", fsync)
+    yield disk, lambda: state.update(full=False)
+
+
+def test_a_full_disk_ends_the_run_with_one_line_and_resume_completes_it(full_disk, capfd):
+    disk, make_room = full_disk
+    out = disk / "run"
+    argv = ["--grounder", "oracle", *ONE_CELL, "--episodes-per-cell", "8", "--out", str(out)]
+    assert exit_code(argv) == 3
+    err = capfd.readouterr().err
+    assert "Traceback" not in err
+    assert err.splitlines()[-1].startswith(f"hifics-bench: error: cannot write the run's files in {str(out)!r}: ")
+    assert "[Errno 28 ENOSPC]" in err.splitlines()[-1]
+    kept = len(read_results(out / "results.jsonl", repair=False))
+    assert 0 < kept < 8
+    make_room()
+    assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 0
+    assert len(read_results(out / "results.jsonl")) == 8
+
+
+def test_a_second_run_on_the_same_folder_is_refused(tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    with run_lock(out):
+        assert exit_code(["--grounder", "oracle", *ONE_CELL, "--out", str(out)]) == 2
+    assert "another hifics-bench run (pid " in capsys.readouterr().err
+    assert not (out / "config.json").exists()
+
+
+@pytest.mark.parametrize(
+    "line, problem",
+    [
+        ("{}", "it lacks the fields ['grounder'"),
+        ("[1]", "it is a JSON list, not an object"),
+        ("SA", "field 'sa' is 'x', not int or float"),
+    ],
+)
+def test_a_foreign_line_in_results_is_named(tmp_path, line, problem):
+    config = BenchConfig(grounders=("oracle",), image_size=(160, 120))
+    prepare_output(tmp_path, config, resume=False)
+    if line == "SA":
+        good = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
+        good |= {"ga": 0.0, "error": None, "failure": None, "iou": [], "queries": [], "timings": {}}
+        line = json.dumps({**good, "sa": "x"})
+    (tmp_path / "results.jsonl").write_text(line + "\n")
+    with pytest.raises(BenchError, match=re.escape(f"results.jsonl: line 1 is not an episode record: {problem}")):
+        prepare_output(tmp_path, config, resume=True)
+
+
+def test_a_grounder_whose_constructor_hangs_is_refused_after_the_timeout(tmp_path, capsys):
+    start = time.monotonic()
+    argv = ["--grounder", "test_bench_failures:HangingConstructorGrounder", *ONE_CELL, "--timeout", "2"]
+    assert exit_code([*argv, "--out", str(tmp_path / "run")]) == 2
+    assert time.monotonic() - start < 30
+    assert "could not be loaded: loading it took over 2 s (--timeout)" in capsys.readouterr().err
+
+
+def test_a_grounder_that_answers_identical_input_differently_is_flagged(tmp_path, capfd):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:CoinFlipGrounder", "oracle", *ONE_CELL, "--episodes-per-cell", "2"]
+    exit_code([*argv, "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["test_bench_failures:CoinFlipGrounder"]["deterministic"] is False
+    assert summary["oracle"]["deterministic"] is True
+    err = capfd.readouterr().err
+    assert "warning: test_bench_failures:CoinFlipGrounder gave different masks for the same input" in err
+    checked = [r for r in read_results(out / "results.jsonl") if "deterministic" in r]
+    assert sorted((r["grounder"], r["index"]) for r in checked) == [
+        ("oracle", 0),
+        ("test_bench_failures:CoinFlipGrounder", 0),
+    ]
+
+
+def test_resume_alone_continues_with_the_runs_own_options(tmp_path, capsys):
+    out = tmp_path / "run"
+    config = BenchConfig(
+        grounders=("oracle",), objects=("seen",), levels=(1,), categories=("fruit",), episodes_per_cell=2,
+        image_size=(160, 120), conditions=("lighting=dark",),
+    )  # fmt: skip
+    run_benchmark(config, out, Execution(workers=1), progress=False)
+    clean = read_results(out / "results.jsonl")
+    (out / "results.jsonl").write_text(json.dumps(clean[0]) + "\n")
+    assert exit_code(["--resume", "--out", str(out), "--no-progress", "--workers", "1"]) == 0
+    resumed = read_results(out / "results.jsonl")
+    assert [r["seed"] for r in resumed] == [r["seed"] for r in clean] and resumed[1]["conditions"] == "lighting=dark"
+    assert BenchConfig.from_json(json.loads((out / "config.json").read_text())) == config
+    # an option given again must still match the run's
+    assert exit_code(["--resume", "--seed", "3", "--out", str(out), "--no-progress"]) == 2
+    assert "seed: 0 -> 3" in capsys.readouterr().err
