@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from hifics_sim.bench.plan import GA_HALF_WIDTH_TARGET, SA_HALF_WIDTH_TARGET
-from hifics_sim.bench.runner import read_results
+from hifics_sim.bench.results import read_results
 from hifics_sim.bench.stats import episodes_for_half_width
 
 

@@ -162,7 +162,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--train-split", default="train", help="split to train on (default: train)")
     parser.add_argument("--eval-splits", default="val,test", help="comma-separated splits evaluated after training")
-    parser.add_argument("--cache", type=Path, default=None, help="feature cache directory (default: OUT/cache/SPLIT)")
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="feature cache directory: new, empty or a cache; a stale cache is rebuilt beside it and swapped in, a "
+        "folder of other files is refused (default: OUT/cache/SPLIT)",
+    )
     parser.add_argument("--resume", action="store_true", help="continue the run saved in OUT/train_state.pt")
     parser.add_argument("--include-backbone", action="store_true", help="store the backbone in the model file too")
     parser.add_argument("--half", action="store_true", help="store the model file's weights as float16")

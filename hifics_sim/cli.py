@@ -185,7 +185,12 @@ def _add_fetch_pack(sub: argparse._SubParsersAction) -> None:
         "the objects once (convex hulls, mass, a drop test). Use the folder with --object-pack.",
     )
     parser.add_argument("name", choices=("robosuite",), help="which pack")
-    parser.add_argument("--out", default=None, help="pack folder (default: ~/.cache/hifics_sim/robosuite-pack)")
+    parser.add_argument(
+        "--out",
+        default=None,
+        help="pack folder: new, empty or an earlier fetch; a folder with other files is refused, never deleted "
+        "(default: ~/.cache/hifics_sim/robosuite-pack)",
+    )
     parser.set_defaults(func=cmd_fetch_pack)
 
 

@@ -15,7 +15,9 @@ import pytest
 
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.cli import main
-from hifics_sim.bench.runner import BenchError, prepare_output, read_results, run_lock
+from hifics_sim.bench.errors import BenchError
+from hifics_sim.bench.results import read_results, run_lock
+from hifics_sim.bench.runner import prepare_output
 
 LONE_SURROGATE = b"/data/\xff.png".decode("utf-8", "surrogateescape")
 ONE_CELL = ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--image-size", "160", "120"]

@@ -6,8 +6,10 @@ are pure functions of results.jsonl (``build_summary``, ``table_markdown``, ``wr
 """
 
 from hifics_sim.bench.compare import compare_runs
+from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import DEFAULT_GROUNDERS, BenchConfig, Episode, episode_seed, plan_episodes
-from hifics_sim.bench.runner import BenchError, Execution, read_results, resolve_grounders, run_benchmark, write_reports
+from hifics_sim.bench.results import read_results
+from hifics_sim.bench.runner import Execution, resolve_grounders, run_benchmark, write_reports
 from hifics_sim.bench.summary import build_summary
 from hifics_sim.bench.tables import table_markdown
 
@@ -17,6 +19,7 @@ __all__ = [
     "BenchError",
     "Episode",
     "Execution",
+    "OutputWriteError",
     "build_summary",
     "compare_runs",
     "episode_seed",

@@ -21,6 +21,7 @@ from pathlib import Path
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_packs, pack_paths
 from grasping.planners import DEFAULT_PLANNER, available_grasp_planners
+from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     DEFAULT_PROTOCOL,
@@ -36,9 +37,7 @@ from hifics_sim.bench.runner import (
     BACKENDS,
     CONFIG_FILE,
     DEFAULT_MAX_ERRORS,
-    BenchError,
     Execution,
-    OutputWriteError,
     resolve_grasp_planners,
     resolve_grounders,
     run_benchmark,

@@ -13,9 +13,6 @@ read-only folder) ends the run with ``OutputWriteError``; what was written stays
 
 from __future__ import annotations
 
-import contextlib
-import errno
-import fcntl
 import json
 import os
 import re
@@ -28,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from grasping.planners import DEFAULT_PLANNER
+from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
@@ -39,47 +37,15 @@ from hifics_sim.bench.plan import (
 )
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
+from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock
 from hifics_sim.bench.summary import build_summary, collect_meta
 from hifics_sim.bench.tables import table_markdown
-from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR, printable
+from hifics_sim.bench.worker import STOPPED_ERROR, printable
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
-ERRORS_FILE, LOCK_FILE = "errors.log", ".lock"
-# Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again.
-RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR)
+ERRORS_FILE = "errors.log"
 DEFAULT_MAX_ERRORS = 10
-# What each results.jsonl line must hold, and of which type, for the reports to be computed from it.
-_RECORD_FIELDS: dict[str, tuple[type, ...]] = {
-    "grounder": (str,),
-    "split": (str,),
-    "level": (int,),
-    "category": (str,),
-    "index": (int,),
-    "seed": (int,),
-    "sa": (int, float),
-    "ga": (int, float),
-    "error": (str, type(None)),
-    "failure": (str, type(None)),
-    "iou": (list,),
-    "queries": (list,),
-    "timings": (dict,),
-}
-
-
-class BenchError(ValueError):
-    """A problem with the user's request (grounder, output folder, resume), said in words."""
-
-
-class OutputWriteError(RuntimeError):
-    """Writing the run's files failed (a full disk, a read-only folder); what was written is kept."""
-
-    def __init__(self, folder: Path, error: OSError) -> None:
-        code = errno.errorcode.get(error.errno, "?") if error.errno is not None else "?"
-        super().__init__(
-            f"cannot write the run's files in {str(folder)!r}: [Errno {error.errno} {code}] {error.strerror or error}; "
-            "what was written is kept: make room or fix the folder, then run again with --resume"
-        )
 
 
 @dataclass(frozen=True)
@@ -184,47 +150,6 @@ def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(names)
 
 
-def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
-    """The records in results.jsonl; a last line cut short by a kill is dropped (and, with ``repair``,
-    cut from the file, so that appending resumes on a line of its own)."""
-    if not path.exists():
-        return []
-    data = path.read_bytes()
-    complete = data[: data.rfind(b"\n") + 1]
-    if repair and len(complete) != len(data):
-        with path.open("r+b") as handle:
-            handle.truncate(len(complete))
-    records = []
-    for number, line in enumerate(complete.decode("utf-8", "backslashreplace").splitlines(), start=1):
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError as error:
-            raise BenchError(f"{path}: line {number} is not valid JSON ({error}); the file is damaged") from error
-        problem = _record_problem(record)
-        if problem is not None:
-            raise BenchError(
-                f"{path}: line {number} is not an episode record: {problem}; "
-                "delete or fix that line (hifics-bench did not write it), then run again"
-            )
-        records.append(record)
-    return records
-
-
-def _record_problem(record: Any) -> str | None:
-    """What makes ``record`` unusable as a results.jsonl line, or None."""
-    if not isinstance(record, dict):
-        return f"it is a JSON {type(record).__name__}, not an object"
-    missing = [key for key in _RECORD_FIELDS if key not in record]
-    if missing:
-        return f"it lacks the fields {missing}"
-    for key, kinds in _RECORD_FIELDS.items():
-        value = record[key]
-        if not isinstance(value, kinds) or isinstance(value, bool):
-            expected = " or ".join("null" if kind is type(None) else kind.__name__ for kind in kinds)
-            return f"field {key!r} is {value!r}, not {expected}"
-    return None
-
-
 def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
     """Make ``out`` ready for ``config``; return the records already there (only with ``resume``)."""
     _make_writable_folder(out)
@@ -259,32 +184,6 @@ def _make_writable_folder(out: Path) -> None:
         probe.unlink()
     except OSError as error:
         raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
-
-
-@contextlib.contextmanager
-def run_lock(out: Path):
-    """Hold ``out/.lock`` (``flock``: released by the kernel if this process dies) for a whole run.
-
-    Raises:
-        BenchError: another run holds it.
-    """
-    with (out / LOCK_FILE).open("a+") as handle:
-        try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.seek(0)
-            holder = handle.read().strip() or "another process"
-            raise BenchError(
-                f"another hifics-bench run ({holder}) is writing to {str(out)!r}; wait for it to end, "
-                "or choose another folder"
-            ) from None
-        handle.truncate(0)
-        handle.write(f"pid {os.getpid()}\n")
-        handle.flush()
-        try:
-            yield
-        finally:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 def run_benchmark(
@@ -441,18 +340,6 @@ def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> 
     _write_atomic(out / TABLE_FILE, table_markdown(summary))
     write_plots(summary, out / "plots")
     return summary
-
-
-def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:
-    """The records of the config's episodes, one each: a hand-edited file may hold others, or repeats
-    (the first one wins, unless it is a failure that ``RERUN_ON_RESUME`` names: a rerun replaces it)."""
-    planned = {episode.key for episode in plan_episodes(config)}
-    kept: dict[tuple, dict[str, Any]] = {}
-    for record in records:
-        key = record_key(record)
-        if key in planned and (key not in kept or kept[key].get("error_type") in RERUN_ON_RESUME):
-            kept[key] = record
-    return list(kept.values())
 
 
 def episode_label(record: dict[str, Any]) -> str:
