@@ -25,9 +25,20 @@ def test_readme_has_a_main_command():
     assert load_readme_command()("main").startswith("pip install -e .")
 
 
-def test_readme_pictures_exist():
+def test_readme_and_docs_pictures_exist():
+    import re
+
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    pictures = 0
+    for page in pages:
+        for target in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text()):
+            assert (page.parent / target).is_file(), f"{page.relative_to(ROOT)} shows {target}, which does not exist"
+            pictures += 1
+    assert "docs/render.png" in (ROOT / "README.md").read_text() and pictures >= 10
+
+
+def test_readme_is_short_and_starts_with_install_run_and_plug_in():
     text = (ROOT / "README.md").read_text()
-    for name in ("docs/render.png", "docs/assets_seen.png", "docs/assets_novel-instance.png",
-                 "docs/assets_novel-class.png", "docs/scene_level3.png", "docs/grasp_execution.png",
-                 "docs/bench_sa_ga.png", "docs/bench_grounders_sa_ga.png"):
-        assert name in text and (ROOT / name).is_file()
+    assert len(text.splitlines()) <= 250
+    headings = [line for line in text.splitlines() if line.startswith("## ")]
+    assert headings[:3] == ["## Install", "## Run", "## Plug in your grounder"]
