@@ -11,7 +11,6 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-import trimesh
 
 from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart
 
@@ -149,6 +148,8 @@ def get_asset(variant: str) -> ObjectAsset:
 @functools.cache
 def _collision_masses(asset: ObjectAsset) -> tuple[float, ...]:
     """Split the asset's mass over its hulls by volume, so the body is uniformly dense."""
+    import trimesh  # here, not at the top: ``import assets`` (and every package above it) stays light
+
     volumes = [trimesh.load(path, force="mesh").volume for path in asset.collision_meshes]
     total = sum(volumes)
     return tuple(asset.mass_kg * volume / total for volume in volumes)

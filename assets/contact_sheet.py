@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import cv2
+import mujoco
+import numpy as np
 
-import cv2  # noqa: E402
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from assets.catalog import add_object_body  # noqa: E402
-from assets.object_asset import SPLITS, ObjectAsset  # noqa: E402
-from assets.packs import scene_objects  # noqa: E402
+from assets import _gl  # noqa: F401  (the GL backend; the package's __init__ selected it before this module ran)
+from assets.catalog import add_object_body
+from assets.object_asset import SPLITS, ObjectAsset
+from assets.packs import scene_objects
 
 SPACING = 1.0  # metres between objects, so that no neighbour enters a tile
 CHECKER_CM = 2.0  # floor squares, a scale reference in every tile

@@ -53,6 +53,7 @@ from PIL import Image
 
 from assets.cache import cache_lock, cache_root, sha256_of
 from assets.object_asset import CATEGORIES, SPLITS, ObjectAsset, VisualPart
+from assets.panda import PANDA_MAX_OPENING_M
 
 PACK_FILE = "pack.json"
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".glb")
@@ -61,10 +62,11 @@ PREPARATION_VERSION = 2  # bump when preparation changes what it writes (2: file
 # (2 M faces: 20 s and 2.2 GB per build); the catalog's meshes have at most ~3,000.
 MAX_MESH_FACES = 200_000
 TEXTURE_FORMATS = ("PNG", "JPEG")
-MAX_GRASP_WIDTH_CM = 7.6  # the narrowest horizontal extent must fit the 8 cm opening with room for the fingers
+# The narrowest horizontal extent must fit the Panda's opening with 4 mm to spare (7.6 cm).
+MAX_GRASP_WIDTH_CM = PANDA_MAX_OPENING_M * 100.0 - 0.4
 MAX_EXTENT_CM = 30.0
 MIN_EXTENT_CM = 1.0
-MAX_REST_TILT_DEG = 20.0  # as scene settling rejects
+MAX_REST_TILT_DEG = 20.0  # an object tipped further after settling is rejected (here and in scene settling)
 DEFAULT_FRICTION = 0.8
 _NAME = re.compile(r"^[A-Za-z0-9_-]+$")
 _REQUIRED = ("id", "mesh", "name", "category", "color", "shape", "nouns", "split")
@@ -98,7 +100,17 @@ class AssetPack:
 
 
 def load_pack(path: str | Path) -> AssetPack:
-    """Validate the pack in folder ``path`` and prepare its objects (once; then from the cache)."""
+    """Validate the pack in folder ``path`` and prepare its objects (once; then from the cache).
+
+    Args:
+        path: a folder holding ``pack.json`` and the files it names.
+
+    Returns:
+        The pack: its objects ready for scenes, its licence, attribution and content hash.
+
+    Raises:
+        PackError: a field, a path or a mesh is not usable; the message names the object and the field.
+    """
     folder = Path(path).expanduser().resolve()
     index = folder / PACK_FILE
     if not index.is_file():
@@ -348,7 +360,7 @@ def _prepare_into(
     if min(size_cm[0], size_cm[1]) > MAX_GRASP_WIDTH_CM:
         raise PackError(
             f"{where}: {min(size_cm[0], size_cm[1]):.1f} cm across at its narrowest, wider than the "
-            f"{MAX_GRASP_WIDTH_CM} cm the Panda's 8 cm opening can close on (oversized)"
+            f"{MAX_GRASP_WIDTH_CM} cm the Panda's {PANDA_MAX_OPENING_M * 100:g} cm opening can close on (oversized)"
         )
     volume_m3 = float(solid.volume) * scale**3
     mass = float(record["mass_kg"]) if "mass_kg" in record else float(record["density_kg_m3"]) * volume_m3

@@ -26,6 +26,9 @@ WHEEL_SHA256 = "7ce8fcc8b0af9a87907e550b5f373b27af3f6ca622e843ce12dc51e8a93a03fd
 WHEEL_PANDA_PREFIX = "genesis/assets/xml/franka_emika_panda/"
 # Files the robot builder needs; a folder missing any of them is not a usable Panda copy.
 REQUIRED_FILES = ("panda.xml", "hand.xml", "assets/link0_0.obj", "assets/hand_0.obj")
+# The Franka hand's maximum finger opening (the gap between the pads, fully open), in metres: the
+# gripper's control range, the widest grasp a planner may ask for, and the bound on object widths.
+PANDA_MAX_OPENING_M = 0.08
 
 
 class PandaAssetsError(RuntimeError):

@@ -1,7 +1,9 @@
-"""Grasp synthesis from a mask and one RGB-D view: point clouds, the antipodal sampler, grasp poses.
+"""Grasp synthesis from a mask and one RGB-D view: point clouds, grasp planners, grasp poses.
 
-The executor and IK (``GraspExecutor``, ``TcpIK``, ...) need mujoco and mink; they load on first
-access, so the numpy-only planning parts import without a physics engine.
+A grasp planner is a ``GraspPlanner`` (``sample(observation, rng) -> list[GraspPose]``), passed as
+``planner=``; the built-in one is the antipodal sampler, ``AntipodalGraspSampler``. ``GraspSampler``
+is a deprecated alias of ``GraspPlanner``. The executor and IK (``GraspExecutor``, ``TcpIK``, ...)
+need mink and a physics model; they load on first access.
 """
 
 from grasping.pointcloud import backproject, mask_to_points, scene_points, validate_rgbd
@@ -12,7 +14,7 @@ from grasping.sampler import (
     AntipodalGraspSampler,
     GraspObservation,
     GraspPlan,
-    GraspSampler,
+    GraspPlanner,
     compute_grasp_plan,
     observe,
     plan_grasp,
@@ -32,8 +34,8 @@ __all__ = [
     "AntipodalGraspSampler",
     "GraspObservation",
     "GraspPlan",
+    "GraspPlanner",
     "GraspPose",
-    "GraspSampler",
     "backproject",
     "compute_grasp_plan",
     "draw_grasp",
@@ -60,5 +62,10 @@ def __getattr__(name: str):
         import importlib
 
         return getattr(importlib.import_module(_LAZY[name]), name)
+    if name == "GraspSampler":  # the former name of GraspPlanner, kept for one release
+        import warnings
+
+        warnings.warn("grasping.GraspSampler is deprecated; use GraspPlanner", DeprecationWarning, stacklevel=2)
+        return GraspPlanner
     raise AttributeError(f"module 'grasping' has no attribute {name!r}")
 

@@ -1,4 +1,4 @@
-"""An optional learned grasp planner: Contact-GraspNet (PyTorch port ``cgn-pytorch``) as a ``GraspSampler``.
+"""An optional learned grasp planner: Contact-GraspNet (PyTorch port ``cgn-pytorch``) as a ``GraspPlanner``.
 
 ``load_grasp_planner("contact-graspnet")`` builds :class:`ContactGraspNetSampler`. It needs the
 optional package ``cgn-pytorch`` 0.4.3 (trained weights included) with ``torch-geometric`` 2.4.0 and
@@ -149,7 +149,7 @@ class ContactGraspNetSampler:
     frame: str = "world"  # "world": world-frame cloud minus its mean (as trained); "camera": camera frame
     target_distance: float = 0.006  # m: the predicted contact point must be this close to a target point
     min_points_between: int = 10  # target points that must lie between the finger pads
-    width_margin: float = 0.016  # opening = target extent between the pads + this (clipped to 0.08)
+    width_margin: float = 0.016  # opening = target extent between the pads + this (clipped to MAX_WIDTH)
     min_slack: float = 0.008  # m: targets wider than MAX_WIDTH - this between the pads are dropped
     max_tilt_deg: float = 60.0  # approaches further than this from straight down are dropped
     recentre: bool = True  # move the TCP to the middle of the target's extent along the closing axis

@@ -20,11 +20,10 @@ import mujoco
 import numpy as np
 
 from grasping.ik import TcpIK
-from grasping.pose import PREGRASP_DISTANCE
+from grasping.pose import MAX_WIDTH, PREGRASP_DISTANCE
 
 LIFT_HEIGHT = 0.15  # m
 SUCCESS_LIFT = 0.05  # m above the rest height
-MAX_WIDTH = 0.08
 # Durations (simulated seconds): slow enough for the position servos to track closely.
 MOVE_TIME = 1.0
 APPROACH_TIME = 0.6

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-TCP_OFFSET = 0.1034  # hand z of the TCP
+TCP_OFFSET = 0.1034  # hand z of the TCP: finger base 0.0584 + pad centre 0.0445 (the scene's TCP site too)
 FINGER_BASE = 0.0584  # hand z where the fingers start
 FINGERTIP = 0.1123  # hand z of the fingertip ends
 FINGER_HALF_X = 0.0105

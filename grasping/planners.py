@@ -1,8 +1,8 @@
-"""The grasp-planner registry: names to ``GraspSampler`` factories, and plug-ins as ``module:Class``.
+"""The grasp-planner registry: names to ``GraspPlanner`` factories, and plug-ins as ``module:Class``.
 
-``load_grasp_planner("antipodal")`` builds the built-in sampler; ``load_grasp_planner("pkg.mod:Cls")``
+``load_grasp_planner("antipodal")`` builds the built-in antipodal sampler; ``load_grasp_planner("pkg.mod:Cls")``
 imports a plug-in. What is built needs a callable ``sample(observation, rng) -> list[GraspPose]``
-(``grasping.sampler.GraspSampler``). Registered names are imported only when loaded, so an optional
+(``grasping.sampler.GraspPlanner``). Registered names are imported only when loaded, so an optional
 planner's heavy dependencies (``contact-graspnet``: torch-geometric, torch-cluster) cost nothing until used.
 """
 
@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 from assets.plugins import PluginRegistry
-from grasping.sampler import GraspSampler
+from grasping.sampler import GraspPlanner
 
 DEFAULT_PLANNER = "antipodal"
 
@@ -25,8 +25,8 @@ _REGISTRY = PluginRegistry(
 )
 
 
-def register_grasp_planner(name: str, factory: Callable[..., GraspSampler] | str, *, overwrite: bool = False) -> None:
-    """Register ``factory`` (a callable returning a GraspSampler, or ``"module:attribute"``) under ``name``."""
+def register_grasp_planner(name: str, factory: Callable[..., GraspPlanner] | str, *, overwrite: bool = False) -> None:
+    """Register ``factory`` (a callable returning a GraspPlanner, or ``"module:attribute"``) under ``name``."""
     _REGISTRY.register(name, factory, overwrite=overwrite)
 
 
@@ -35,9 +35,20 @@ def available_grasp_planners() -> tuple[str, ...]:
     return _REGISTRY.names()
 
 
-def load_grasp_planner(name: str, **kwargs: Any) -> GraspSampler:
-    """Build the planner registered as ``name``, or a plug-in given as ``"package.module:ClassName"``;
-    ``kwargs`` go to its factory (e.g. ``load_grasp_planner("antipodal", max_grasps=5)``)."""
+def load_grasp_planner(name: str, **kwargs: Any) -> GraspPlanner:
+    """Build the planner registered as ``name``, or a plug-in given as ``"package.module:ClassName"``.
+
+    Args:
+        name: a registered name (``antipodal``, ``contact-graspnet``) or ``"package.module:ClassName"``.
+        **kwargs: passed to its factory, e.g. ``load_grasp_planner("antipodal", max_grasps=5)``.
+
+    Returns:
+        The planner: anything with ``sample(observation, rng) -> list[GraspPose]``.
+
+    Raises:
+        ValueError: the name is unknown, or what it builds has no ``sample``.
+        ImportError: an optional planner's package is missing (the message says how to install it).
+    """
     planner = _REGISTRY.factory(name)(**kwargs)
     if not callable(getattr(planner, "sample", None)):
         raise ValueError(

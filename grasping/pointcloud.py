@@ -14,7 +14,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-TABLE_HEIGHT = 0.0  # world z of the table top
+TABLE_HEIGHT = 0.0  # world z of the table top (hifics_sim.robot builds the table there: TABLE_TOP_Z)
 # Points this close to the table top are the table seen through a mask edge, not the object.
 MIN_HEIGHT_ABOVE_TABLE = 0.004
 # 8-neighbour pixel offsets (row, column).

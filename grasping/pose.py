@@ -11,7 +11,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-MAX_WIDTH = 0.08  # Panda hand maximum opening, metres
+from assets.panda import PANDA_MAX_OPENING_M
+
+MAX_WIDTH = PANDA_MAX_OPENING_M  # the widest opening a grasp may ask for, metres
 PREGRASP_DISTANCE = 0.10  # m: the executor starts each approach this far back along the approach axis
 # A quaternion further than this from unit norm is a caller bug, not rounding noise.
 _QUATERNION_NORM_TOLERANCE = 1e-3
@@ -77,7 +79,7 @@ class GraspPose:
 
     Construction validates every field and raises ``ValueError`` naming the bad one: ``position``
     (3,) finite; ``quaternion`` (4,) finite wxyz with unit norm (to 1e-3; stored renormalised);
-    ``width`` finite in [0, 0.08] m; ``score`` finite (higher is better, planner-specific scale).
+    ``width`` finite in [0, ``MAX_WIDTH``] m; ``score`` finite (higher is better, planner-specific scale).
     """
 
     position: np.ndarray

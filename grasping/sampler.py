@@ -1,18 +1,20 @@
-"""Grasp planning from one masked RGB-D view: the sampler protocol, the antipodal sampler, ``plan_grasp``.
+"""Grasp planning from one masked RGB-D view: the planner protocol, the antipodal sampler, ``plan_grasp``.
 
-The built-in sampler works on a *column model* of the view: the wrist camera looks down, so every
-observed point stands for the object (or obstacle) from that point down to the table. It proposes
-horizontal closing axes (footprint principal axes, a yaw grid, and antipodal contacts sampled on
-estimated normals), approach directions from top-down to tilted about the closing axis, and grasp
-heights from just above the table to the object's top; it sizes the opening from the object's
-cross-section between the fingers, ranks candidates by contact quality, centring, depth and
-approach, and keeps the best ones whose hand model clears the table, the scene and the target.
+The built-in planner, ``AntipodalGraspSampler``, works on a *column model* of the view: the wrist
+camera looks down, so every observed point stands for the object (or obstacle) from that point down
+to the table. It proposes horizontal closing axes (footprint principal axes, a yaw grid, and
+antipodal contacts sampled on estimated normals), approach directions from top-down to tilted about
+the closing axis, and grasp heights from just above the table to the object's top; it sizes the
+opening from the object's cross-section between the fingers, ranks candidates by contact quality,
+centring, depth and approach, and keeps the best ones whose hand model clears the table, the scene
+and the target.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -28,7 +30,7 @@ FAILURE_NO_GRASP = "no_grasp"
 
 @dataclass(frozen=True)
 class GraspObservation:
-    """Everything a sampler may use: the validated images and the cleaned world-frame point clouds."""
+    """Everything a planner may use: the validated images and the cleaned world-frame point clouds."""
 
     mask: np.ndarray  # (H, W) bool
     depth: np.ndarray  # (H, W) float64 metres, planar z
@@ -39,10 +41,35 @@ class GraspObservation:
 
 
 @runtime_checkable
-class GraspSampler(Protocol):
-    """Plug-in point for grasp generators (e.g. a learned model): return candidates, any order."""
+class GraspPlanner(Protocol):
+    """A grasp planner: the plug-in point for grasp generators (e.g. a learned model).
+
+    ``sample`` returns candidate grasps in any order; ``compute_grasp_plan`` ranks them by score.
+    Pass one as ``planner=`` (``compute_grasp_plan``, ``plan_grasp``, ``hifics_sim.agent.RGSAgent``)
+    or register it by name (``grasping.planners``). ``GraspSampler`` is its deprecated former name.
+    """
 
     def sample(self, observation: GraspObservation, rng: np.random.Generator) -> list[GraspPose]: ...
+
+
+def __getattr__(name: str) -> Any:
+    if name == "GraspSampler":
+        warnings.warn("grasping.sampler.GraspSampler is deprecated; use GraspPlanner", DeprecationWarning, stacklevel=2)
+        return GraspPlanner
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def resolve_planner(planner: GraspPlanner | None, sampler: GraspPlanner | None, caller: str) -> GraspPlanner | None:
+    """The planner from a ``planner=`` argument or its deprecated spelling ``sampler=`` (which warns).
+
+    ``caller`` names the function for the messages; passing both is a TypeError.
+    """
+    if sampler is None:
+        return planner
+    if planner is not None:
+        raise TypeError(f"{caller}() got both planner= and sampler=; pass planner= only (sampler= is its old name)")
+    warnings.warn(f"{caller}(sampler=...) is deprecated; use planner=", DeprecationWarning, stacklevel=3)
+    return sampler
 
 
 @dataclass(frozen=True)
@@ -151,7 +178,7 @@ class AntipodalGraspSampler:
     up to ``reach_penalty`` for a pre-grasp near the arm's reach (it may be negative there).
     """
 
-    width_margin: float = 0.016  # opening = object's cross-section + this (clipped to 0.08)
+    width_margin: float = 0.016  # opening = object's cross-section + this (clipped to MAX_WIDTH)
     max_object_width: float = 0.078  # wider cross-sections are not graspable
     table_clearance: float = 0.005  # every hand part stays this far above the table
     collision_margin: float = 0.003
@@ -384,7 +411,7 @@ class AntipodalGraspSampler:
 
 
 def observe(mask: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, camera_pose: np.ndarray) -> GraspObservation:
-    """Validate the inputs and build the point clouds a sampler works from."""
+    """Validate the inputs and build the point clouds a planner works from."""
     mask_bool, depth64, K, pose = validate_rgbd(mask, depth, intrinsics, camera_pose)
     return GraspObservation(
         mask=mask_bool,
@@ -402,21 +429,37 @@ def compute_grasp_plan(
     intrinsics: np.ndarray,
     camera_pose: np.ndarray,
     rng: np.random.Generator | int | None = None,
-    sampler: GraspSampler | None = None,
+    planner: GraspPlanner | None = None,
+    *,
+    sampler: GraspPlanner | None = None,
 ) -> GraspPlan:
     """Plan grasps for the masked object and say why when there are none.
 
-    Invalid inputs raise ValueError naming the field; an empty or tiny mask (fewer than
-    MIN_TARGET_POINTS usable points) is not an error: it gives failure ``"no_points"``; no
-    feasible, collision-free grasp gives ``"no_grasp"``. ``rng``: a Generator, a seed, or None
-    (seed 0), so the same inputs always give the same plan.
+    An empty or tiny mask (fewer than MIN_TARGET_POINTS usable points) is not an error: it gives
+    failure ``"no_points"``; no feasible, collision-free grasp gives ``"no_grasp"``.
+
+    Args:
+        mask: (H, W) binary mask of the target on the view.
+        depth: (H, W) float32 planar depth in metres, 0 where nothing was hit.
+        intrinsics: (3, 3) camera matrix.
+        camera_pose: (4, 4) world-from-camera, OpenCV axes.
+        rng: a Generator, a seed, or None (seed 0), so the same inputs always give the same plan.
+        planner: a ``GraspPlanner`` (default ``AntipodalGraspSampler()``).
+        sampler: the deprecated name of ``planner`` (warns).
+
+    Returns:
+        The grasps, best first, the failure reason when there are none, and the target's point count.
+
+    Raises:
+        ValueError: an input has the wrong shape, dtype or values (the message names it).
     """
+    planner = resolve_planner(planner, sampler, "compute_grasp_plan")
     generator = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0 if rng is None else rng)
     observation = observe(mask, depth, intrinsics, camera_pose)
     count = len(observation.target_points)
     if count < MIN_TARGET_POINTS:
         return GraspPlan([], FAILURE_NO_POINTS, count)
-    grasps = (sampler or AntipodalGraspSampler()).sample(observation, generator)
+    grasps = (planner if planner is not None else AntipodalGraspSampler()).sample(observation, generator)
     grasps = sorted(grasps, key=lambda grasp: -grasp.score)
     return GraspPlan(grasps, None if grasps else FAILURE_NO_GRASP, count)
 
@@ -427,7 +470,23 @@ def plan_grasp(
     intrinsics: np.ndarray,
     camera_pose: np.ndarray,
     rng: np.random.Generator | int | None = None,
-    sampler: GraspSampler | None = None,
+    planner: GraspPlanner | None = None,
+    *,
+    sampler: GraspPlanner | None = None,
 ) -> list[GraspPose]:
-    """Grasps for the masked object, best first; empty when there is none (see ``compute_grasp_plan``)."""
-    return compute_grasp_plan(mask, depth, intrinsics, camera_pose, rng, sampler).grasps
+    """Grasps for the masked object, best first; empty when there is none.
+
+    Args:
+        mask: (H, W) binary mask of the target on the view.
+        depth: (H, W) float32 planar depth in metres.
+        intrinsics: (3, 3) camera matrix.
+        camera_pose: (4, 4) world-from-camera, OpenCV axes.
+        rng: a Generator, a seed, or None (seed 0).
+        planner: a ``GraspPlanner`` (default: the antipodal planner).
+        sampler: the deprecated name of ``planner`` (warns).
+
+    Returns:
+        ``compute_grasp_plan(...).grasps``.
+    """
+    planner = resolve_planner(planner, sampler, "plan_grasp")
+    return compute_grasp_plan(mask, depth, intrinsics, camera_pose, rng, planner).grasps

@@ -1,7 +1,7 @@
 """Analytic RGB-D of boxes, upright cylinders and spheres on the table, seen by a pinhole camera.
 
 Exact ray casting, no renderer: the tests, the speed benchmark and anyone checking a custom
-``GraspSampler`` get depth whose true surfaces are known. Conventions match the env: OpenCV camera
+``GraspPlanner`` get depth whose true surfaces are known. Conventions match the env: OpenCV camera
 axes, planar depth in metres (0 where nothing is hit), table top at z = 0 (the table is infinite).
 """
 

@@ -1,4 +1,6 @@
-"""Visual grounding: the ``Grounder`` interface and registry, the oracle, HiFi-CS, training and metrics.
+"""Visual grounding: the ``Grounder`` interface and registry, the oracle, HiFi-CS and metrics.
+
+Training code lives in ``grounding.training``, which nothing here imports.
 
 ``import grounding`` stays light (numpy only); the torch-based names (``HiFiCS``, ``HiFiCSGrounder``,
 ``HiFiCSConfig``) import ``grounding.hifics`` on first access.

@@ -7,6 +7,8 @@ in torch.
 
 from __future__ import annotations
 
+import functools
+import inspect
 import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
@@ -79,6 +81,17 @@ def check_mask(mask: Any, shape: tuple[int, ...], name: str = "mask") -> np.ndar
     Accepted: bool; any integer dtype holding only 0 and 1; any float dtype holding exactly 0.0 and
     1.0. Refused: other dtypes (object, str, complex, ...), NaN or inf, any other value, and in
     particular a probability map (values strictly between 0 and 1), which its grounder must threshold.
+
+    Args:
+        mask: what a grounder returned.
+        shape: the image's (H, W).
+        name: what the message calls the mask (e.g. "mask returned by MyGrounder.predict").
+
+    Returns:
+        The mask as a bool array.
+
+    Raises:
+        ValueError: the shape, the dtype or a value is wrong; the message says which.
     """
     array = np.asarray(mask)
     if array.shape != tuple(shape):
@@ -138,28 +151,86 @@ _REGISTRY = PluginRegistry(
         "proposals": "grounding.proposals:ObjectProposer",
         "clip-zeroshot": "grounding.clip_zeroshot:ClipZeroShotGrounder.create",
         "hybrid": "grounding.hybrid:HybridGrounder.create",
+        # The model zoo (pip install -e '.[zoo]'): pretrained on the web, loaded from the Hugging Face cache.
+        "grounded-sam": "grounding.zoo.grounded_sam:GroundedSAM",
+        "owlv2-sam": "grounding.zoo.owlv2_sam:OWLv2SAM",
+        "clipseg": "grounding.zoo.clipseg:CLIPSeg",
+        "florence2": "grounding.zoo.florence2:Florence2",
     },
 )
 
 
 def register_grounder(name: str, factory: Callable[..., Grounder] | str, *, overwrite: bool = False) -> None:
-    """Register ``factory`` (a callable returning a Grounder, or ``"module:attribute"``) under ``name``."""
+    """Register ``factory`` under ``name``, so that ``load_grounder(name)`` and ``--grounder name`` build it.
+
+    Args:
+        name: the grounder's name.
+        factory: a callable returning a Grounder, or ``"module:attribute"`` (imported on first use).
+        overwrite: replace a grounder already registered under ``name``.
+
+    Raises:
+        ValueError: ``name`` is taken and ``overwrite`` is False.
+    """
     _REGISTRY.register(name, factory, overwrite=overwrite)
 
 
 def available_grounders() -> tuple[str, ...]:
-    """The registered grounder names, sorted."""
+    """The registered grounder names.
+
+    Returns:
+        The names, sorted.
+    """
     return _REGISTRY.names()
+
+
+HYBRID_PREFIX = "hybrid:"  # hybrid:DETECTOR+GROUNDER, the paper's rule with any two grounders
+
+
+def grounder_factory(name: str) -> Callable[..., Grounder]:
+    """What ``load_grounder(name)`` calls: the registered factory, a plug-in's, or for
+    ``"hybrid:DETECTOR+GROUNDER"`` the paper's rule with those two (``grounding.hybrid``).
+
+    Raises:
+        ValueError: the name is unknown, or a hybrid name is malformed.
+    """
+    if isinstance(name, str) and name.startswith(HYBRID_PREFIX):
+        detector, plus, referring = name[len(HYBRID_PREFIX) :].partition("+")
+        if not (plus and detector and referring):
+            raise ValueError(
+                f"a general hybrid is named 'hybrid:DETECTOR+GROUNDER' (e.g. 'hybrid:grounded-sam+hifics-sim'), got {name!r}"
+            )
+        from grounding.hybrid import HybridGrounder
+
+        return functools.partial(HybridGrounder.create, detector, referring)
+    return _REGISTRY.factory(name)
+
+
+def accepts_keyword(factory: Callable[..., Any], keyword: str) -> bool:
+    """Whether ``factory`` takes ``keyword`` (by name or through ``**kwargs``)."""
+    try:
+        parameters = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):  # a builtin or C callable without a signature
+        return False
+    return any(p.name == keyword or p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
 
 
 def load_grounder(name: str, **kwargs: Any) -> Grounder:
     """Build the grounder registered as ``name``, or a plug-in given as ``"package.module:ClassName"``.
 
-    ``kwargs`` go to the factory (e.g. ``load_grounder("hifics", checkpoint="model.safetensors")``).
     What it builds needs a callable ``predict``; one without ``predict_batch`` is given
     ``BaseGrounder.predict_batch`` (the loop over ``predict``) as a method of its own.
+
+    Args:
+        name: a registered name (``available_grounders()``) or ``"package.module:ClassName"``.
+        **kwargs: passed to the factory, e.g. ``load_grounder("hifics", checkpoint="model.safetensors")``.
+
+    Returns:
+        The grounder.
+
+    Raises:
+        ValueError: ``name`` is neither registered nor importable, or what it builds has no ``predict``.
     """
-    grounder = _REGISTRY.factory(name)(**kwargs)
+    grounder = grounder_factory(name)(**kwargs)
     if not callable(getattr(grounder, "predict", None)):
         raise ValueError(
             f"{name!r} built a {type(grounder).__name__}, which has no callable predict method; a grounder needs "

@@ -7,7 +7,7 @@ CLIP was trained:
 
 - ``"isolate"`` (the project's CLIP, ``hifics-sim-clip``): the full wrist view with everything but
   the proposal painted the table colour, resized to the resolution the CLIP was pretrained at,
-  exactly as ``hifics-sim pretrain-clip`` made its training images (``pretrain_clip.isolate_rgb``).
+  exactly as ``hifics-sim pretrain-clip`` made its training images (``grounding.sim_clip.isolate_rgb``).
 - ``"crop"`` (real CLIP weights): a square crop around the proposal (10 % margin, padded with the
   image's median colour where it leaves the frame), resized to the model input: the close-up
   framing of the photos CLIP was trained on.
@@ -32,8 +32,8 @@ from torch import nn
 
 from grounding.base import BaseGrounder, Camera, check_query, check_rgb, load_grounder
 from grounding.hifics import _create_clip, _set_torch_threads, register_open_clip_config, weights_loaded_next
-from grounding.pretrain_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
 from grounding.proposals import ObjectProposer, ProposalSource, check_k, check_proposal_source
+from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "clip.safetensors"
 INPUT_MODES = ("isolate", "crop")

@@ -554,7 +554,7 @@ class HiFiCSGrounder(BaseGrounder):
                 "the hifics grounder needs checkpoint=PATH to a .safetensors file written by "
                 "'hifics-sim train-grounder' or HiFiCS.save"
             )
-        model = HiFiCS.load(checkpoint, pretrained=pretrained, device=device)
+        model = HiFiCS.load(checkpoint, pretrained=pretrained, device=_device(device))
         return cls(model, threshold, num_threads, single_region)
 
     def predict_proba_batch(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[np.ndarray]:
@@ -600,13 +600,19 @@ def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int,
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "hifics-sim.safetensors"
 
 
-# Chosen on val, never on test, for the single-region masks hifics-sim returns. Shipped model, val level 3
-# (2,778 queries), mIoU / P@50: 87.8 / 93.0 at 0.1, 87.7 / 92.7 at 0.2, 87.5 / 92.5 at 0.3, 87.4 / 92.5 at
-# 0.4; all val levels 89.7 at 0.1. The plain thresholded mask: 84.0 / 92.1 at 0.4 (level 3: 80.8 / 89.2).
-# Those are stage 5's figures. The shipped model of issue #22 (step 13a), benchmarks/threshold_sweep.py on every
-# third five-view val level-3 query (1,429): mIoU / P@50 67.2 / 72.6 at 0.05 and 0.1, 66.7 / 71.7 at 0.2,
-# 65.9 / 70.6 at 0.4.
+# Chosen on val, never on test, for the single-region masks hifics-sim returns. The shipped model on every third
+# five-view val level-3 query (1,429 queries; python -m benchmarks.diagnostics.threshold_sweep --data
+# data/hifics_v5 --split val --level 3 --every 3), mIoU / P@50 / P@90: 69.2 / 74.4 / 57.2 at 0.05,
+# 69.1 / 74.0 / 57.5 at 0.1, 68.6 / 73.5 / 56.5 at 0.2, 67.5 / 72.3 / 53.3 at 0.4: flat below 0.2, and 0.1
+# keeps the best P@90.
 SIM_THRESHOLD = 0.1
+
+
+def _device(device: str) -> str:
+    """``device`` with "auto" resolved: cuda when torch sees a GPU, else cpu."""
+    if device == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return device
 
 
 def load_sim_grounder(
@@ -614,6 +620,7 @@ def load_sim_grounder(
     threshold: float = SIM_THRESHOLD,
     num_threads: int | None = None,
     single_region: bool = True,
+    device: str = "cpu",
 ) -> HiFiCSGrounder:
     """The registry's ``hifics-sim``: the committed offline checkpoint (sim-pretrained CLIP + decoder).
 
@@ -627,4 +634,4 @@ def load_sim_grounder(
             f"no HiFi-CS checkpoint at {path}; build one with the commands in grounding/checkpoints/README.md "
             "(hifics-sim export-dataset, pretrain-clip, train-grounder --include-backbone --half)"
         )
-    return HiFiCSGrounder(HiFiCS.load(path), threshold, num_threads, single_region)
+    return HiFiCSGrounder(HiFiCS.load(path, device=_device(device)), threshold, num_threads, single_region)

@@ -34,7 +34,17 @@ from typing import Any
 
 import numpy as np
 
-from grounding.base import BaseGrounder, Camera, Grounder, check_batch, check_query, check_rgb, load_grounder
+from grounding.base import (
+    BaseGrounder,
+    Camera,
+    Grounder,
+    accepts_keyword,
+    check_batch,
+    check_query,
+    check_rgb,
+    grounder_factory,
+    load_grounder,
+)
 from grounding.proposals import ProposalSource, check_proposal_source
 
 
@@ -48,9 +58,12 @@ def best_overlap(candidates: Sequence[np.ndarray], reference: np.ndarray) -> int
     return int(np.argmax(ious)) if ious else -1
 
 
-def _build(spec: Any, kwargs: Mapping[str, Any] | None, name: str) -> Any:
+def _build(spec: Any, kwargs: Mapping[str, Any] | None, name: str, device: str | None = None) -> Any:
     if isinstance(spec, str):
-        return load_grounder(spec, **dict(kwargs or {}))
+        kwargs = dict(kwargs or {})
+        if device is not None and "device" not in kwargs and accepts_keyword(grounder_factory(spec), "device"):
+            kwargs["device"] = device
+        return load_grounder(spec, **kwargs)
     if kwargs:
         raise ValueError(f"{name}_kwargs only apply when {name} is a registered name, not a {type(spec).__name__}")
     return spec
@@ -77,11 +90,15 @@ class HybridGrounder(BaseGrounder):
         top_k: int = 3,
         proposals_kwargs: Mapping[str, Any] | None = None,
         grounder_kwargs: Mapping[str, Any] | None = None,
+        device: str | None = None,
     ) -> HybridGrounder:
-        """The registry's ``hybrid``: each slot a registered name (built with its ``*_kwargs``) or an object,
-        e.g. ``load_grounder("hybrid", proposals="my_pkg.gsam:GroundedSAM", grounder="hifics-sim")``."""
+        """The registry's ``hybrid``, and ``hybrid:DETECTOR+GROUNDER``: each slot a registered name (built with
+        its ``*_kwargs``) or an object, e.g. ``load_grounder("hybrid", proposals="grounded-sam",
+        grounder="hifics-sim")``; ``device`` goes to each named slot that takes one."""
         return cls(
-            _build(proposals, proposals_kwargs, "proposals"), _build(grounder, grounder_kwargs, "grounder"), top_k
+            _build(proposals, proposals_kwargs, "proposals", device),
+            _build(grounder, grounder_kwargs, "grounder", device),
+            top_k,
         )
 
     def choose(

@@ -2,7 +2,7 @@
 
 Why: the project's CLIP was trained on this simulator's renders only, 49 seen object instances. Its image
 tower tells the instances it saw apart but does not carry "apple" over to an apple it never saw. Labelled by
-the nearest seen-object centroid (``benchmarks/feature_transfer.py``), its embeddings of isolated objects name
+the nearest seen-object centroid (``benchmarks.diagnostics.feature_transfer``), its embeddings of isolated objects name
 4-6 % of the novel instances right and their category 28-31 %, whether or not the tower was trained on the
 textured catalog; an ImageNet MobileNetV2's stride-16 features, averaged under each object's mask in the
 whole 320 px wrist view, name 41 % and their category 83 %. Appended to every extracted ViT block, those

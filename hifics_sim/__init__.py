@@ -4,7 +4,7 @@ Importing the package selects a headless OpenGL backend (``MUJOCO_GL=egl`` unles
 and registers the Gymnasium environment ``HiFiCS-Grasp-v0``. It never imports torch.
 """
 
-from hifics_sim import _gl  # noqa: F401  (must precede any mujoco import)
+from assets import _gl  # noqa: F401  (sets MUJOCO_GL; must precede any mujoco import)
 
 __version__ = "0.1.0"
 

@@ -215,12 +215,15 @@ MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = (
     ("export-dataset", "render referring-segmentation data (RGB, depth, masks, queries) in the HiFi-CS format",
      "hifics_sim.export"),
     ("pretrain-clip", "contrastively pretrain the small CLIP backbone on exported renders (resumable)",
-     "grounding.pretrain_clip"),
+     "grounding.training.pretrain_clip"),
     ("recolour-dataset", "add recoloured copies of an exported split's objects, queries rewritten to match",
-     "grounding.recolour"),
-    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)", "grounding.train_cli"),
+     "grounding.training.recolour"),
+    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)",
+     "grounding.training.train_cli"),
     ("eval-grounder", "evaluate any registered grounder on an exported split (mIoU, P@X, IoU by A)",
      "grounding.evaluate"),
+    ("models", "every registered grounder: the extra it needs, its checkpoints and whether they are here, size, "
+     "licence, devices", "grounding.models"),
 )
 
 BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (

@@ -1,4 +1,4 @@
-"""Robustness conditions (issue #23): their names, values, validation and per-seed draws.
+"""Robustness conditions: their names, values, validation and per-seed draws.
 
 The HiFi-CS paper's real test set labels every sample's lighting (dark / medium / bright), clutter
 (low / medium / high) and setup. ``Conditions`` names one rendering condition per axis; its defaults
@@ -22,7 +22,8 @@ in ``hifics_sim.rendering``; ``clutter`` goes to ``scenes.sample_scene``).
 ``camera_pose`` is the true pose of the rendered image); ``uncalibrated`` is a hand-eye calibration
 error (the image comes from the moved camera, the reported ``camera_pose`` stays the nominal one),
 so a pipeline that back-projects depth with the reported pose grasps up to ~2 cm off. The
-uncalibrated case is the robustness question; ``info["true_camera_pose"]`` keeps the truth.
+uncalibrated case is the robustness question; the truth stays in ``info["condition_draw"]``: the
+true pose is ``obs["camera_pose"] @ info["condition_draw"]["camera_offset"]``.
 
 Each condition draws from a stream of its own, seeded by (episode seed, condition): an episode's
 lighting does not change when its background does, and the scene itself (objects, layout, query)
@@ -88,7 +89,7 @@ RGB_NOISE_LEVELS = {
 JITTER_TRANSLATION_M = 0.02  # per camera axis
 JITTER_ROTATION_DEG = 3.0  # per camera axis (rotation vector components)
 
-_STREAM = 0x23C0  # the conditions' seed-sequence tag (issue #23), apart from the scene streams
+_STREAM = 0x23C0  # tags the conditions' seed sequences apart from the scene streams; fixed, as every draw depends on it
 
 
 def _check_value(name: str, value: object) -> None:

@@ -106,12 +106,16 @@ class HiFiCSGraspEnv(gym.Env):
     **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
 
     ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
-    ``queries`` (text, count, attributes), ``level``, ``seed``, ``target_category``,
-    ``target_name``, ``target_variant``, ``target_split``, ``failure``, ``timings``, ``conditions`` (name ->
-    value), ``condition_draw`` (the parameters drawn for this seed; with ``camera_jitter="uncalibrated"``
-    the true camera pose is ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the
-    target's ground-truth mask — PRIVILEGED information for the oracle grounder and for scoring
-    scripts; an agent that claims to ground from the image must not read it.
+    ``queries`` (the queries asked so far: text, count, attributes), ``ladder`` (every query of the
+    ladder, in the same form), ``minimal_count`` (the minimal query's attribute count),
+    ``correct_round`` (the round whose mask was correct, None before or without one; per view with 5
+    views), ``level``, ``seed``, ``target_category``, ``target_name``, ``target_variant``,
+    ``target_split``, ``failure``, ``grasp_detail`` (the executor's account of the grasp),
+    ``timings``, ``conditions`` (name -> value), ``condition_draw`` (the parameters drawn for this
+    seed; with ``camera_jitter="uncalibrated"`` the true camera pose is
+    ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the target's ground-truth
+    mask — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
+    claims to ground from the image must not read it.
 
     ``close()`` frees the renderers and the world: ``reset``, ``step`` and ``render`` then raise
     RuntimeError (make a new env); ``close()`` itself may be called again.
@@ -175,7 +179,24 @@ class HiFiCSGraspEnv(gym.Env):
 
     # -- episode ------------------------------------------------------------------------------
 
-    def reset(self, *, seed: int | None = None, options: Mapping[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        """Build the scene of ``seed`` and show the first query.
+
+        Args:
+            seed: the episode's seed: the same seed gives the same scene, queries and images.
+            options: per-episode overrides: ``level``, ``target_category``, ``objects`` (the target's
+                object split) and ``conditions`` (``{name: value}``).
+
+        Returns:
+            ``(observation, info)``: see the class docstring.
+
+        Raises:
+            TypeError: ``options`` is not a dict.
+            ValueError: an unknown option or value (the message names it).
+            RuntimeError: the env was closed.
+        """
         self._check_open("reset")
         if options is not None and not isinstance(options, Mapping):
             raise TypeError(
@@ -228,7 +249,19 @@ class HiFiCSGraspEnv(gym.Env):
         self._terminated = False
         return self._observation(), self._info()
 
-    def step(self, action: dict[str, Any]):
+    def step(self, action: dict[str, Any]) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        """Score a mask (grounding phase) or execute a grasp (grasp phase).
+
+        Args:
+            action: ``{"mask": (H, W) binary (per view with five views), "grasp": (8,) float}``.
+
+        Returns:
+            ``(observation, reward, terminated, truncated, info)``, as Gymnasium's.
+
+        Raises:
+            ValueError: the mask or the grasp has the wrong shape, dtype or values.
+            RuntimeError: ``reset`` was not called, the episode is over, or the env was closed.
+        """
         self._check_open("step")
         if self.scene is None:
             raise RuntimeError("call reset() before step()")

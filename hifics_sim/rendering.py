@@ -99,7 +99,7 @@ class CameraRenderer:
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except Exception as error:  # mujoco raises several types when no GL context can be made
-            from hifics_sim import _gl
+            from assets import _gl
 
             if _gl.MUJOCO_IMPORTED_FIRST:
                 raise RuntimeError(

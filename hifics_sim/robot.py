@@ -14,9 +14,12 @@ import mujoco
 import numpy as np
 
 from assets import ObjectAsset, add_object_body, panda_dir
+from assets.panda import PANDA_MAX_OPENING_M
+from grasping.hand_model import TCP_OFFSET
+from grasping.pointcloud import TABLE_HEIGHT
 from hifics_sim.conditions import TABLE_MATERIALS
 
-TABLE_TOP_Z = 0.0
+TABLE_TOP_Z = TABLE_HEIGHT  # the world z of the table top, under this module's name
 # Object workspace on the table (metres, world frame): 0.60 m wide x 0.45 m deep, inside the
 # measured top-down reach of the Menagerie Panda (x in [0.25, 0.70], |y| <= 0.35).
 WORKSPACE_X = (0.26, 0.71)
@@ -32,10 +35,9 @@ TCP_SITE = "tcp"
 WRIST_CAMERA = "wrist"
 OVERVIEW_CAMERA = "overview"
 OBJECT_BODY_PREFIX = "obj"
-MAX_OPENING = 0.08
+MAX_OPENING = PANDA_MAX_OPENING_M  # the gripper's control range: opening width in metres
+# The TCP site sits TCP_OFFSET (grasping.hand_model) along hand z, midway between the fingertip pads.
 
-# TCP: midway between the fingertip pads (finger base 0.0584 + pad centre 0.0445 along hand z).
-TCP_OFFSET = 0.1034
 # The wrist camera sits on the hand's +x side, looking along the approach axis (hand +z), like a
 # RealSense on a flange bracket: 9 cm off-axis keeps the fingers out of its 58 degree view.
 WRIST_CAMERA_POS = (0.09, 0.0, 0.03)

@@ -18,6 +18,7 @@ import numpy as np
 
 from assets import ObjectAsset, catalog
 from assets.catalog import VISUAL_GROUP
+from assets.packs import MAX_REST_TILT_DEG
 from hifics_sim.conditions import ConditionDraw, LightingDraw, kelvin_rgb
 from hifics_sim.rendering import CameraFrame, CameraRenderer, d455_depth, luminance, sensor_rgb
 from hifics_sim.robot import (
@@ -43,7 +44,7 @@ SETTLE_SPEED = 1e-3  # m/s: "settled" means every object slower than 1 mm/s
 SETTLE_MAX_TIME = 3.0  # s
 # Settled objects further than this from their placement, or tipped past this angle, are rejected.
 MAX_SETTLE_SHIFT = 0.02
-MAX_TILT_DEG = 20.0
+MAX_TILT_DEG = MAX_REST_TILT_DEG  # the same bound an asset pack's drop test applies
 VISIBILITY_IMAGE = (160, 120)  # width, height of the occlusion check renders
 PARKED_GROUP = 5  # geom group of parked objects' visual geoms: renderers show groups 0-2 only
 LIGHT_FIELDS = ("light_pos", "light_dir", "light_diffuse", "light_specular")

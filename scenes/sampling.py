@@ -16,7 +16,7 @@ from scenes.selection import choose_instances
 
 LEVELS = (1, 2, 3)
 MAX_ATTEMPTS = 25
-MIN_TARGET_VISIBLE = 0.5  # the issue's requirement: the target at least half unoccluded
+MIN_TARGET_VISIBLE = 0.5  # the target at least half unoccluded, so that its visible part identifies it
 MIN_OBJECT_VISIBLE = 0.25  # every object clearly visible, so distractors are real distractors
 # The target whole in the picture, not cut by the image border (0.998: a target that merely touches
 # the border in the low-resolution check). At 0.95, 11 of 180 targets touched it, all tall bottles and
@@ -97,6 +97,21 @@ def sample_scene(
     sets the placement area and the gaps between objects; every clutter draws from the same
     stream, so the same seed picks the same objects first and packs them differently. On return
     ``world`` holds the settled scene.
+
+    Args:
+        level: 1, 2 or 3: instances per category.
+        seed: the scene's seed.
+        target_category: the target's category, or None to draw it.
+        objects: the target's object split.
+        world: the simulator the scene is settled in.
+        clutter: a ``CLUTTER_LAYOUTS`` name.
+
+    Returns:
+        The scene: its objects, their attributes and poses, the target and its query ladder.
+
+    Raises:
+        ValueError: an argument is out of range (the message names it).
+        SceneSamplingError: no valid scene within ``MAX_ATTEMPTS`` draws.
     """
     _check_args(level, seed, target_category, objects, clutter)
     category_code = -1 if target_category is None else CATEGORIES.index(target_category)

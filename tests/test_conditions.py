@@ -1,4 +1,4 @@
-"""Robustness conditions (issue #23): validation, per-seed determinism, each condition's effect."""
+"""Robustness conditions: validation, per-seed determinism, each condition's effect."""
 
 import json
 

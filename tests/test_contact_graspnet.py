@@ -103,7 +103,7 @@ def grasp_phase():
     from hifics_sim.env import HiFiCSGraspEnv
 
     environment = HiFiCSGraspEnv(level=1)
-    agent = RGSAgent(load_grounder("oracle"), sampler=ContactGraspNetSampler(), seed=1100)
+    agent = RGSAgent(load_grounder("oracle"), planner=ContactGraspNetSampler(), seed=1100)
     obs, info = environment.reset(seed=1100, options={"target_category": "soda can"})
     while obs["phase"] == 0:
         obs, _, _, _, info = environment.step(agent.act(obs, info))

@@ -9,7 +9,8 @@ import pytest
 from PIL import Image
 
 from assets import SPLITS, get_asset
-from grounding import dataset, load_grounder, train, train_cli
+from grounding import dataset, load_grounder
+from grounding.training import train, train_cli
 from hifics_sim.cli import main as cli_main
 from hifics_sim.export import EXPORT_FILE, SPLIT_SEED_BASE, ExportError, export_dataset, split_sizes
 

@@ -44,3 +44,35 @@ def test_register_a_factory() -> None:
     planner = load_grasp_planner("narrow-antipodal")
     assert planner.max_grasps == 1 and "narrow-antipodal" in available_grasp_planners()
     assert isinstance(planner, AntipodalGraspSampler)
+
+
+def test_sampler_is_the_deprecated_name_of_planner() -> None:
+    import grasping
+    import grasping.sampler
+    from grasping import GraspPlanner, compute_grasp_plan
+    from grasping.synthetic import Shape, render, top_down_camera
+    from hifics_sim.agent import RGSAgent
+
+    with pytest.warns(DeprecationWarning, match="use GraspPlanner"):
+        assert grasping.GraspSampler is GraspPlanner
+    with pytest.warns(DeprecationWarning, match="use GraspPlanner"):
+        assert grasping.sampler.GraspSampler is GraspPlanner
+
+    K, pose = top_down_camera()
+    view = render([Shape("box", (0.48, 0.0), (0.04, 0.05, 0.05))], K, pose)
+    planner = AntipodalGraspSampler(max_grasps=1)
+    expected = compute_grasp_plan(view.mask(0), view.depth, K, pose, rng=3, planner=planner).grasps
+    assert len(expected) == 1
+    with pytest.warns(DeprecationWarning, match=r"compute_grasp_plan\(sampler=\.\.\.\) is deprecated; use planner="):
+        plan = compute_grasp_plan(view.mask(0), view.depth, K, pose, rng=3, sampler=planner)
+    assert [g.to_action().tolist() for g in plan.grasps] == [g.to_action().tolist() for g in expected]
+    with pytest.raises(TypeError, match="both planner= and sampler="):
+        compute_grasp_plan(view.mask(0), view.depth, K, pose, planner=planner, sampler=planner)
+
+    with pytest.warns(DeprecationWarning, match=r"RGSAgent\(sampler=\.\.\.\) is deprecated; use planner="):
+        agent = RGSAgent(object(), sampler=planner)
+    assert agent.planner is planner
+    with pytest.warns(DeprecationWarning, match="use RGSAgent.planner"):
+        assert agent.sampler is planner
+    with pytest.raises(TypeError, match="both planner= and sampler="):
+        RGSAgent(object(), planner=planner, sampler=planner)

@@ -1,4 +1,4 @@
-"""The antipodal grasp planner on analytic RGB-D scenes, the GraspPose contract, the sampler plug-in."""
+"""The antipodal grasp planner on analytic RGB-D scenes, the GraspPose contract, the planner plug-in."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from grasping import (
     MAX_WIDTH,
     AntipodalGraspSampler,
     GraspObservation,
+    GraspPlanner,
     GraspPose,
-    GraspSampler,
     compute_grasp_plan,
     draw_grasp,
     plan_grasp,
@@ -189,17 +189,17 @@ def test_same_seed_same_grasps() -> None:
     np.testing.assert_array_equal(np.array(first), np.array(second))
 
 
-class _FixedSampler:
+class _FixedPlanner:
     def sample(self, observation: GraspObservation, rng: np.random.Generator) -> list[GraspPose]:
         centre = observation.target_points.mean(axis=0)
         return [GraspPose(centre, TOP_DOWN, 0.05, score=0.2), GraspPose(centre, TOP_DOWN, 0.07, score=0.9)]
 
 
-def test_a_custom_sampler_plugs_in() -> None:
+def test_a_custom_planner_plugs_in() -> None:
     view = _view(Shape("box", (0.48, 0.0), (0.04, 0.05, 0.05)))
-    sampler = _FixedSampler()
-    assert isinstance(sampler, GraspSampler)
-    grasps = plan_grasp(view.mask(0), view.depth, K, POSE, sampler=sampler)
+    planner = _FixedPlanner()
+    assert isinstance(planner, GraspPlanner)
+    grasps = plan_grasp(view.mask(0), view.depth, K, POSE, planner=planner)
     assert [g.width for g in grasps] == [0.07, 0.05]
 
 

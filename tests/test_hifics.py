@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import torch
 
-from grounding import dataset, evaluate, load_grounder, train, train_cli
-from grounding.features import build_feature_cache
+from grounding import dataset, evaluate, load_grounder
 from grounding.hifics import HiFiCS, HiFiCSGrounder
-from grounding.recolour import recolour_split
-from grounding.train import TrainSettings, train_decoder
+from grounding.training import train, train_cli
+from grounding.training.features import build_feature_cache
+from grounding.training.recolour import recolour_split
+from grounding.training.train import TrainSettings, train_decoder
 
 ARCH = "hifics-test-tiny"
 TINY_CFG = {
@@ -193,7 +194,7 @@ def test_training_keeps_backbone_and_resume_reproduces(data_dir, tmp_path):
         assert torch.equal(value, backbone_before[key]), f"backbone tensor {key} changed"
     assert any(not torch.equal(v, decoder_before[k]) for k, v in model.decoder.state_dict().items())
 
-    with pytest.raises(KeyboardInterrupt):  # Ctrl-C at step 13; the last checkpoint is step 10's
+    with pytest.raises(KeyboardInterrupt):  # Ctrl-C during the 13th step; the last checkpoint is the 10th step's
         train_decoder(_tiny_model(), _InterruptedCache(cache, 13), settings, tmp_path / "split.pt", progress=False)
     resumed = _tiny_model()
     resumed_losses = train_decoder(resumed, cache, settings, tmp_path / "split.pt", resume=True, progress=False)

@@ -11,9 +11,10 @@ import pytest
 import torch
 import torchvision
 
-from grounding import image_prior, train, train_cli
-from grounding.features import build_feature_cache
+from grounding import image_prior
 from grounding.hifics import HiFiCS, HiFiCSConfig
+from grounding.training import train, train_cli
+from grounding.training.features import build_feature_cache
 
 # The synthetic export (fixtures data_dir and the one-thread one) of the HiFi-CS tests.
 from tests.test_hifics import DECODER, IMAGE_SHAPE, LAYERS, TINY_CFG, _one_torch_thread, data_dir  # noqa: F401

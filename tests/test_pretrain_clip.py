@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
-from grounding.pretrain_clip import ObjectView, isolate, load_views, query_caption, scene_batch
+from grounding.training.pretrain_clip import ObjectView, isolate, load_views, query_caption, scene_batch
 from hifics_sim.cli import main as cli_main
 
 

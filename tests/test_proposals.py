@@ -20,8 +20,8 @@ from grounding.clip_zeroshot import ClipZeroShotGrounder, noun_phrase, square_cr
 from grounding.hifics import HiFiCS, HiFiCSGrounder, register_open_clip_config
 from grounding.hybrid import HybridGrounder, best_overlap
 from grounding.metrics import mask_iou
-from grounding.pretrain_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG
 from grounding.proposals import ObjectProposer, ProposalConfig, fit_plane_ransac
+from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG
 from hifics_sim.world import TabletopWorld
 from scenes import sample_scene
 from scenes.language import TEMPLATES

@@ -1,4 +1,4 @@
-"""Recoloured copies of an exported split (grounding.recolour)."""
+"""Recoloured copies of an exported split (grounding.training.recolour)."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from grounding.dataset import GroundingRecord, load_mask, load_rgb, read_split, save_mask, save_rgb, write_split
-from grounding.recolour import recolour_object, recolour_split, to_lab
+from grounding.training.recolour import recolour_object, recolour_split, to_lab
 
 COLOURS = {"red": (200, 30, 30), "yellow": (230, 210, 40), "blue": (30, 60, 200)}
 

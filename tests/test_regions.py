@@ -59,7 +59,7 @@ def test_shipped_grounder_drops_the_look_alikes_on_a_held_out_scene():
 
     env = HiFiCSGraspEnv(level=3)
     try:
-        # A held-out level-3 scene of benchmarks/grounder_sa.py: "the blue food container"; the plain
+        # A held-out level-3 scene of benchmarks/diagnostics/grounder_sa.py: "the blue food container"; the plain
         # mask also covers part of another blue object (IoU 0.71; the one region 0.99).
         obs, info = env.reset(seed=3_503_017)
     finally:

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from grounding.dataset import GroundingRecord
-from grounding.relation_pairs import relation_twins
-from grounding.train import TrainSettings, train_decoder
+from grounding.training.relation_pairs import relation_twins
+from grounding.training.train import TrainSettings, train_decoder
 
 
 def _record(image: str, mask: str, text: str, **attributes: str) -> GroundingRecord:
@@ -67,7 +67,7 @@ def test_every_batch_holds_the_pairs_and_their_twins(tmp_path):
     from test_hifics import _tiny_model  # the tiny model and the toy export of the HiFi-CS tests
 
     from grounding import dataset
-    from grounding.features import build_feature_cache
+    from grounding.training.features import build_feature_cache
 
     rng = np.random.default_rng(0)
     records = []

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from grounding import train
-from grounding.features import build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSConfig
 from grounding.sentence_encoder import SentenceEncoder
+from grounding.training import train
+from grounding.training.features import build_feature_cache
 
 # The tiny CLIP and the synthetic export (fixtures data_dir and the one-thread one) of the HiFi-CS tests.
 from tests.test_hifics import ARCH, DECODER, IMAGE_SHAPE, LAYERS, TINY_CFG, _one_torch_thread, data_dir  # noqa: F401

@@ -11,13 +11,13 @@ OPPOSITE = {"smaller": "larger", "larger": "smaller"}
 
 @pytest.mark.parametrize("seed", [3_503_019, 3_503_044, 3_503_045])
 def test_smaller_and_larger_mark_different_look_alikes(seed):
-    # Held-out level-3 episodes of benchmarks/grounder_sa.py whose minimal query needs a size word
+    # Held-out level-3 episodes of benchmarks/diagnostics/grounder_sa.py whose minimal query needs a size word
     # (a smaller apple, a smaller apple, a larger white plug, on the 101-object textured catalog).
     # With the first CLIP's text tower both words embedded alike and marked the same object.
-    # Measured on seeds 3503000-3503059, the 32 whose minimal query has a size word: this check passes on
-    # 10 with the shipped model, step 21 (3503001, 003, 011, 016, 019, 028, 044, 045, 050, 058), on 7 with
-    # step 13a's (3503001, 003, 011, 019, 044, 045, 058), on 3 with step 12's (these), on 7 with stage 5's
-    # (3503003, 011, 019, 030, 044, 053, 058) (benchmarks/size_words.py; grounding/checkpoints/README.md).
+    # Measured on seeds 3503000-3503059, the 32 whose minimal query has a size word: the shipped model
+    # passes this check on 10 (3503001, 003, 011, 016, 019, 028, 044, 045, 050, 058). These three also pass
+    # with most of the weaker text towers compared in grounding/checkpoints/README.md, so a failure here is
+    # a regression rather than a borderline case (benchmarks/diagnostics/size_words.py measures them all).
     env = HiFiCSGraspEnv(level=3)
     try:
         obs, info = env.reset(seed=seed)

@@ -1,14 +1,14 @@
-"""Paired difference of SA between two ``grounder_sa.py --out`` runs on the same held-out scenes.
+"""Paired difference of SA between two ``grounder_sa --out`` runs on the same held-out scenes.
 
 Both runs must have met the same episodes (level, views, object split, seeds and targets); each episode's
 SA difference is one pair, so a scene's difficulty, shared by both sides, cancels. Prints B − A: the mean, its
 95 % paired-bootstrap interval, the sign-flip p-value, and how many episodes went each way; the same for the
 share of (episode, view) pairs grounded by the minimal query.
 
-    python benchmarks/grounder_sa.py --views 5 --objects novel-instance --episodes 100 --out a.json
-    python benchmarks/grounder_sa.py --views 5 --objects novel-instance --episodes 100 \\
+    python -m benchmarks.diagnostics.grounder_sa --views 5 --objects novel-instance --episodes 100 --out a.json
+    python -m benchmarks.diagnostics.grounder_sa --views 5 --objects novel-instance --episodes 100 \\
         --arg checkpoint=run/hifics.safetensors --out b.json
-    python benchmarks/compare_sa.py a.json b.json
+    python -m benchmarks.diagnostics.compare_sa a.json b.json
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def paired(a: dict, b: dict) -> dict:
             f"the runs differ in {differing}: {[a.get(k) for k in differing]} vs {[b.get(k) for k in differing]}"
         )
     if "per_episode" not in a or "per_episode" not in b:
-        raise ValueError("both files must come from grounder_sa.py --out (they hold per_episode)")
+        raise ValueError("both files must come from benchmarks.diagnostics.grounder_sa --out (they hold per_episode)")
     for x, y in zip(a["per_episode"], b["per_episode"], strict=True):
         if (x["seed"], x["target"]) != (y["seed"], y["target"]):
             raise ValueError(
@@ -65,8 +65,8 @@ def paired(a: dict, b: dict) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("a", type=Path, help="grounder_sa.py --out file of the reference run")
-    parser.add_argument("b", type=Path, help="grounder_sa.py --out file of the run compared with it")
+    parser.add_argument("a", type=Path, help="grounder_sa --out file of the reference run")
+    parser.add_argument("b", type=Path, help="grounder_sa --out file of the run compared with it")
     args = parser.parse_args()
     a, b = (json.loads(path.read_text()) for path in (args.a, args.b))
     print(json.dumps({"a": str(args.a), "b": str(args.b), "objects": a["objects"], **paired(a, b)}, indent=1))

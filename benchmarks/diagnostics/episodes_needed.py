@@ -5,8 +5,8 @@ The time is extrapolated from the measured run: its wall time per episode (the r
 and workers, setup included) times the episodes of a run at the derived count, per cell, for the
 same grounders, splits and cells. Reads the folder only.
 
-    hifics-bench --grounder oracle hifics-sim --views 5 --episodes-per-cell 2 --out /tmp/m24_v5
-    python benchmarks/episodes_needed.py /tmp/m24_v5
+    hifics-bench --grounder oracle hifics-sim --views 5 --episodes-per-cell 2 --out /tmp/bench_v5
+    python -m benchmarks.diagnostics.episodes_needed /tmp/bench_v5
 """
 
 from __future__ import annotations

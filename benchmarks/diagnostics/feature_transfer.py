@@ -6,13 +6,14 @@ centroid (cosine), and the share labelled right is printed: val objects (seen in
 novel-instance split's novel instances (by name and category), the novel-class split's novel classes (by
 category: their names have no centroid). Feature sources:
 
-- ``--clip FILE``: a project CLIP's image embedding of the isolated object (``pretrain_clip.isolate_rgb``, at
-  the resolution the file's position embedding tells): what ``pretrain-clip`` trains the image tower on;
+- ``--clip FILE``: a project CLIP's image embedding of the isolated object (``grounding.sim_clip.isolate_rgb``,
+  at the resolution the file's position embedding tells): what ``pretrain-clip`` trains the image tower on;
 - ``--image-prior NAME --weights FILE``: the image prior's map of the whole wrist view at the HiFi-CS input
   size, averaged under the object's mask: what a HiFi-CS model with that prior reads.
 
-    python benchmarks/feature_transfer.py --data data/hifics_v5 --clip grounding/checkpoints/clip.safetensors
-    python benchmarks/feature_transfer.py --data data/hifics_v5 --image-prior mobilenet-v2-imagenet \\
+    python -m benchmarks.diagnostics.feature_transfer --data data/hifics_v5 \\
+        --clip grounding/checkpoints/clip.safetensors
+    python -m benchmarks.diagnostics.feature_transfer --data data/hifics_v5 --image-prior mobilenet-v2-imagenet \\
         --weights mobilenet_v2-b0353104.pth
 """
 
@@ -35,7 +36,8 @@ from grounding.clip_zeroshot import _load_sim_clip
 from grounding.dataset import load_mask, load_rgb
 from grounding.hifics import register_open_clip_config
 from grounding.image_prior import ImagePrior, load_image_prior_weights
-from grounding.pretrain_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, ObjectView, isolate, load_views
+from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG
+from grounding.training.pretrain_clip import ObjectView, isolate, load_views
 
 INPUT_SIZE = 320  # the shipped HiFi-CS input
 CHUNK = 32

@@ -1,4 +1,4 @@
-"""GA with ground-truth masks: the grasp pipeline's upper bound (issue: grasping).
+"""GA with ground-truth masks: the grasp pipeline's upper bound.
 
 Runs the user's code path — ``HiFiCS-Grasp-v0`` + ``RGSAgent(oracle)`` (mask -> point cloud ->
 grasp planner -> mink IK executor) — over levels 1-3 x the five categories x the object splits
@@ -6,10 +6,11 @@ and prints GA per category, level and split, the failures by reason x category a
 and the median time per grasp attempt. ``--pictures DIR`` saves one picture per failure kind
 (the wrist view with the chosen grasp over a strip of the execution).
 
-    python benchmarks/grasp_oracle.py --per-cell 7 --out grasp_oracle.json [--picture docs/grasp.png]
-    python benchmarks/grasp_oracle.py --per-cell 7 --objects seen novel-instance novel-class --pictures fails/
-    python benchmarks/grasp_oracle.py --conditions depth_noise=d455   # the same scenes, noisy depth
-    python benchmarks/grasp_oracle.py --planner contact-graspnet      # another registered grasp planner
+    python -m benchmarks.diagnostics.grasp_oracle --per-cell 7 --out grasp_oracle.json [--picture docs/grasp.png]
+    python -m benchmarks.diagnostics.grasp_oracle --per-cell 7 --objects seen novel-instance novel-class \\
+        --pictures fails/
+    python -m benchmarks.diagnostics.grasp_oracle --conditions depth_noise=d455   # the same scenes, noisy depth
+    python -m benchmarks.diagnostics.grasp_oracle --planner contact-graspnet      # another registered grasp planner
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ def picture(path: Path, row: dict, conditions: Conditions, planner: str) -> None
 
     level, category, seed = row["level"], row["category"], row["seed"]
     env = HiFiCSGraspEnv(level=level, conditions=conditions)
-    agent = RGSAgent(load_grounder("oracle"), sampler=load_grasp_planner(planner), seed=seed)
+    agent = RGSAgent(load_grounder("oracle"), planner=load_grasp_planner(planner), seed=seed)
     obs, info = env.reset(seed=seed, options={"level": level, "target_category": category, "objects": row["split"]})
     obs, _, _, _, info = env.step(agent.act(obs, info))
     action = agent.act(obs, info)
@@ -133,7 +134,7 @@ def main() -> None:
     except (ValueError, ImportError) as error:
         parser.error(str(error))
     env = HiFiCSGraspEnv(level=1, conditions=conditions)
-    agent = RGSAgent(load_grounder("oracle"), sampler=sampler)
+    agent = RGSAgent(load_grounder("oracle"), planner=sampler)
     if not 1 <= args.per_cell <= 100:
         parser.error(f"--per-cell must be in 1..100, got {args.per_cell}")
     # Distinct seeds per (base seed, split, level, category, k): one digit block each.

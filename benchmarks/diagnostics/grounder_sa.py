@@ -1,14 +1,14 @@
 """SA of a grounder on the env's query ladder, and its median ``predict`` time.
 
 Runs the grounding phase of ``HiFiCS-Grasp-v0`` (the same code path the benchmark uses) on
-held-out scene seeds — the export's test range, never used for training or validation — and
+held-out scene seeds (``benchmarks.heldout``: past the exported scenes, never used for training or tuning) and
 prints the mean SA, the share of episodes grounded by the minimal query, and the median wall time on the CPU
 per ``predict`` call.
 
-    python benchmarks/grounder_sa.py --grounder hifics-sim --level 3 --episodes 100
-    python benchmarks/grounder_sa.py --arg checkpoint=run/hifics.safetensors --arg threshold=0.3
-    python benchmarks/grounder_sa.py --views 5 --objects novel-instance --episodes 100
-    python benchmarks/grounder_sa.py --views 5 --episodes 100 --first-episode 500   # scenes not yet compared on
+    python -m benchmarks.diagnostics.grounder_sa --grounder hifics-sim --level 3 --episodes 100
+    python -m benchmarks.diagnostics.grounder_sa --arg checkpoint=run/hifics.safetensors --arg threshold=0.3
+    python -m benchmarks.diagnostics.grounder_sa --views 5 --objects novel-instance --episodes 100
+    python -m benchmarks.diagnostics.grounder_sa --views 5 --episodes 100 --first-episode 500  # other scenes
 
 With ``--views 5`` the grounder is asked once per view (top, front, back, left, right) with the
 same query, and SA is the env's: the mean over views of each view's SA. "Grounded by the minimal
@@ -34,17 +34,12 @@ import numpy as np
 from tqdm import tqdm
 
 from assets import SPLITS
+from benchmarks.heldout import DEFAULT_GROUNDER, SEEDS_PER_LEVEL, held_out_seed
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
 from grounding.metrics import mask_iou
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv, segmentation_accuracy
-from hifics_sim.export import SPLIT_SEED_BASE
 from hifics_sim.views import VIEW_NAMES
-
-# Past the exported test scenes (1000 per level at most), so these scenes were never exported.
-HELD_OUT_SEED_BASE = SPLIT_SEED_BASE["test"] + 500_000
-SEEDS_PER_LEVEL = 1000  # level L's seeds are HELD_OUT_SEED_BASE + 1000 L + k, k < 1000
-
 
 OUTCOMES = ("correct", "partial", "elsewhere", "empty")
 
@@ -69,15 +64,15 @@ def minimal_query_outcome(mask: np.ndarray, target: np.ndarray, iou_threshold: f
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
+    parser.add_argument("--grounder", default=DEFAULT_GROUNDER, help="registered grounder name (default %(default)s)")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--episodes", type=int, default=40)
     parser.add_argument(
         "--first-episode",
         type=int,
         default=0,
-        help="index of the first held-out seed (default 0): scenes no earlier comparison has looked at start past "
-        "the episodes those comparisons used",
+        help="index of the first held-out seed (default 0): a later start gives scenes that other comparisons "
+        "have not looked at",
     )
     parser.add_argument("--views", type=int, default=1, choices=(1, 5), help="wrist-camera views per scene (default 1)")
     parser.add_argument("--objects", default="seen", choices=SPLITS, help="object split of the target (default seen)")
@@ -100,7 +95,7 @@ def main() -> None:
     start_time = time.perf_counter()
     with tqdm(range(args.first_episode, args.first_episode + args.episodes), unit="episode") as bar:
         for k in bar:
-            seed = HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * args.level + k
+            seed = held_out_seed(args.level, k)
             obs, info = env.reset(seed=seed)
             target_masks = info["target_mask"] if args.views > 1 else info["target_mask"][None]
             first_round = True

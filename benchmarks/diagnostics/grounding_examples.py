@@ -1,6 +1,6 @@
 """Draw a grounder's masks on held-out exported queries: prediction in magenta, ground-truth outline in green.
 
-    python benchmarks/grounding_examples.py --data data/hifics_v3 --out docs/grounding_level3.png
+    python -m benchmarks.diagnostics.grounding_examples --data data/hifics_v3 --out docs/grounding_level3.png
 
 Takes every ``--every``-th query of ``--level`` in ``--split`` (default: 6 level-3 test queries, every
 331st) and titles each panel with the query and its IoU.
@@ -19,6 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks.heldout import DEFAULT_GROUNDER  # noqa: E402
 from grounding.base import load_grounder  # noqa: E402
 from grounding.dataset import load_mask, load_rgb, read_split  # noqa: E402
 from grounding.metrics import mask_iou  # noqa: E402
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--data", type=Path, required=True, help="exported dataset directory")
     parser.add_argument("--split", default="test")
     parser.add_argument("--level", type=int, default=3, choices=(1, 2, 3))
-    parser.add_argument("--grounder", default="hifics-sim")
+    parser.add_argument("--grounder", default=DEFAULT_GROUNDER)
     parser.add_argument("--every", type=int, default=331, help="take every N-th query of the level")
     parser.add_argument("--panels", type=int, default=6)
     parser.add_argument("--out", type=Path, default=Path("grounding_examples.png"))

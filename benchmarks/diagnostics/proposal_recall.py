@@ -1,6 +1,6 @@
-"""Proposal quality of the ``proposals`` grounder on held-out scenes (issue 9, part 4).
+"""Proposal quality of the ``proposals`` grounder on held-out scenes.
 
-    python benchmarks/proposal_recall.py [--scenes 50] [--level 3] [--seed-base 3000000] [--no-camera]
+    python -m benchmarks.diagnostics.proposal_recall [--scenes 50] [--level 3] [--seed-base 3000000] [--no-camera]
 
 Scenes are the export's test seeds (``SPLIT_SEED_BASE["test"] + i``), rendered from the observe pose.
 For the target of each scene and, separately, for every visible object: the best IoU of any

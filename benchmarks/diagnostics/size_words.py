@@ -1,17 +1,17 @@
 """Does a grounder tell "the smaller X" from "the larger X"? The check of tests/test_shipped_grounder.py, swept.
 
-On held-out level-3 scenes (``grounder_sa.py``'s seeds) whose minimal query has a size word, the grounder is
-asked for "Pick the smaller X." and "Pick the larger X." (X the target's name); a scene passes when the
-right word's mask has IoU > 0.85 with the target and the other word's mask is non-empty and off the target.
-Prints the passing seeds.
+On held-out level-3 scenes (``benchmarks.heldout``'s seeds, as ``grounder_sa``) whose minimal query has a size
+word, the grounder is asked for "Pick the smaller X." and "Pick the larger X." (X the target's name); a scene
+passes when the right word's mask has IoU > 0.85 with the target and the other word's mask is non-empty and off
+the target. Prints the passing seeds.
 
 It also asks, in every view (``--views 5``: the five), the minimal query itself and the same query with its size
 word swapped, and prints how often each mask is on the target (IoU >= 0.5, the env's rule) and how often the
 right word's is while the other's is not: a decoder that ignores the word puts both on the same object.
 
-    python benchmarks/size_words.py --seeds 60
-    python benchmarks/size_words.py --seeds 100 --views 5 --arg checkpoint=run/hifics.safetensors
-    python benchmarks/size_words.py --grounder hifics --arg checkpoint=run/hifics.safetensors
+    python -m benchmarks.diagnostics.size_words --seeds 60
+    python -m benchmarks.diagnostics.size_words --seeds 100 --views 5 --arg checkpoint=run/hifics.safetensors
+    python -m benchmarks.diagnostics.size_words --grounder hifics --arg checkpoint=run/hifics.safetensors
 """
 
 from __future__ import annotations
@@ -21,32 +21,34 @@ import json
 import re
 import time
 
-from grounder_sa import HELD_OUT_SEED_BASE, SEEDS_PER_LEVEL  # the script beside this one
 from tqdm import tqdm
 
+from benchmarks.heldout import DEFAULT_GROUNDER, SEEDS_PER_LEVEL, held_out_seed
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
 from grounding.metrics import mask_iou
 from hifics_sim.env import HiFiCSGraspEnv
 
 OPPOSITE = {"smaller": "larger", "larger": "smaller"}
-HELD_OUT_FIRST_SEED = HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * 3  # grounder_sa.py's level-3 seeds: 3,503,000 on
+LEVEL = 3
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--grounder", default="hifics-sim", help="registered grounder name (default hifics-sim)")
-    parser.add_argument("--seeds", type=int, default=60, help="scene seeds from 3,503,000 (default 60)")
+    parser.add_argument("--grounder", default=DEFAULT_GROUNDER, help="registered grounder name (default %(default)s)")
+    parser.add_argument("--seeds", type=int, default=60, help="held-out level-3 scenes, the first ones (default 60)")
     parser.add_argument("--views", type=int, choices=(1, 5), default=1, help="wrist views per scene (default 1)")
     add_grounder_args_option(parser)
     args = parser.parse_args()
+    if not 1 <= args.seeds <= SEEDS_PER_LEVEL:
+        parser.error(f"--seeds must be in [1, {SEEDS_PER_LEVEL}]")
     grounder = load_grounder(args.grounder, **{"num_threads": 1, **dict(args.grounder_args)})
-    env = HiFiCSGraspEnv(level=3, views=args.views)
+    env = HiFiCSGraspEnv(level=LEVEL, views=args.views)
     asked, passed = [], []
     swap = {"pairs": 0, "right_on_target": 0, "swapped_on_target": 0, "right_on_target_swapped_off": 0}
     start = time.perf_counter()
     try:
-        for seed in tqdm(range(HELD_OUT_FIRST_SEED, HELD_OUT_FIRST_SEED + args.seeds), desc="scenes"):
+        for seed in tqdm([held_out_seed(LEVEL, k) for k in range(args.seeds)], desc="scenes"):
             obs, info = env.reset(seed=seed)
             word = next((w for w in OPPOSITE if w in obs["query"].split()), None)
             if word is None:

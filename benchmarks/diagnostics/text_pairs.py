@@ -5,8 +5,8 @@ embeddings nearly coincide ("the smaller X" / "the larger X") get nearly the sam
 decoder learned. Prints, for pairs that differ in a relative word, a colour, a name or a synonym, the cosine
 of their embeddings and their distance over the mean embedding norm:
 
-    python benchmarks/text_pairs.py
-    python benchmarks/text_pairs.py --checkpoint runs/decoder_v5_text/hifics.safetensors
+    python -m benchmarks.diagnostics.text_pairs
+    python -m benchmarks.diagnostics.text_pairs --checkpoint runs/decoder_v5_text/hifics.safetensors
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 The probabilities are computed once per query and every threshold's mask is scored on them, so a sweep costs
 one pass. Meant for choosing ``SIM_THRESHOLD`` on val, never on test:
 
-    python benchmarks/threshold_sweep.py --data data/hifics_v5 --split val --level 3 --every 3
-    python benchmarks/threshold_sweep.py --data data/hifics_v5 --arg checkpoint=run/hifics.safetensors
+    python -m benchmarks.diagnostics.threshold_sweep --data data/hifics_v5 --split val --level 3 --every 3
+    python -m benchmarks.diagnostics.threshold_sweep --data data/hifics_v5 --arg checkpoint=run/hifics.safetensors
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from benchmarks.heldout import DEFAULT_GROUNDER
 from grounding import load_grounder
 from grounding.dataset import load_mask, load_rgb, read_split
 from grounding.evaluate import add_grounder_args_option
@@ -64,7 +65,7 @@ def main() -> None:
     parser.add_argument("--level", type=int, default=3, help="scene level; 0 = every level (default 3)")
     parser.add_argument("--every", type=int, default=1, help="take every N-th record (default 1)")
     parser.add_argument("--thresholds", type=float, nargs="+", default=[0.05, 0.1, 0.15, 0.2, 0.3, 0.4])
-    parser.add_argument("--grounder", default="hifics-sim", help="a HiFi-CS grounder name (default hifics-sim)")
+    parser.add_argument("--grounder", default=DEFAULT_GROUNDER, help="a HiFi-CS grounder name (default %(default)s)")
     add_grounder_args_option(parser)
     parser.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args()

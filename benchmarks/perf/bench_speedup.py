@@ -6,7 +6,7 @@ it prints the CPU seconds of the workers and of the supervisor: "cores used" = w
 shows how much of the machine the run got, which on a shared machine explains a low speedup.
 The script also checks that both runs scored every episode the same.
 
-    python benchmarks/bench_speedup.py --levels 1 --episodes-per-cell 2
+    python -m benchmarks.perf.bench_speedup --levels 1 --episodes-per-cell 2
 """
 
 from __future__ import annotations

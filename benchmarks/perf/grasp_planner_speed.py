@@ -3,7 +3,7 @@
 Every object of every scene is planned with its ground-truth mask; the script prints the median and
 90th-percentile wall time per call and, per category, how often a grasp was found.
 
-    python benchmarks/grasp_planner_speed.py --scenes 4 --level 3 --picture /tmp/grasps.png
+    python -m benchmarks.perf.grasp_planner_speed --scenes 4 --level 3 --picture /tmp/grasps.png
 """
 
 from __future__ import annotations

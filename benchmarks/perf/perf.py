@@ -1,6 +1,6 @@
 """Env performance against the floor set by MuJoCo itself on the same work.
 
-    python benchmarks/perf.py --out perf.json [--episodes 10]
+    python -m benchmarks.perf.perf --out perf.json [--episodes 10]
 
 Figures (medians over repeated runs in one process):
 - ``reset_s`` per level, ``ground_step_s``, ``grasp_step_s``;
@@ -35,7 +35,7 @@ from pathlib import Path
 
 # The env measured as hifics-bench workers run it: numpy's BLAS single-threaded (hifics_sim/bench/
 # worker.py, worker_environment), set before numpy loads; torch keeps its threads for predict_ms.
-# OPENBLAS_NUM_THREADS=2 python benchmarks/perf.py measures numpy's default (a thread per core).
+# OPENBLAS_NUM_THREADS=2 python -m benchmarks.perf.perf measures numpy's default (a thread per core).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 # ruff: noqa: E402  (the imports below must follow the environment settings)

@@ -1,14 +1,14 @@
 """Median CPU time of a HiFi-CS grounder's ``predict`` on the env's 640x480 wrist images, and where it goes.
 
-Resets ``HiFiCS-Grasp-v0`` on held-out level-3 scene seeds (those of ``grounder_sa.py``), takes each
-episode's first query, and times ``predict`` on every image, ``--repeats`` times over. After each
+Resets ``HiFiCS-Grasp-v0`` on held-out level-3 scene seeds (``benchmarks.heldout``, as ``grounder_sa``), takes
+each episode's first query, and times ``predict`` on every image, ``--repeats`` times over. After each
 ``predict`` it runs the same steps one by one, timing each: resize and normalise, image tower, text
 tower, decoder, logits to probabilities at the image's size, and the mask (threshold, one region).
 The medians of the steps add up to about the ``predict`` median; the rest is call overhead. Times are
 wall-clock; the process CPU time per ``predict`` (all of torch's threads together) is printed beside them.
 
-    python benchmarks/predict_time.py
-    python benchmarks/predict_time.py --arg num_threads=1 --images 40
+    python -m benchmarks.perf.predict_time
+    python -m benchmarks.perf.predict_time --arg num_threads=1 --images 40
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from grounder_sa import HELD_OUT_SEED_BASE, SEEDS_PER_LEVEL
 from tqdm import tqdm
 
+from benchmarks.heldout import DEFAULT_GROUNDER, SEEDS_PER_LEVEL, held_out_seed
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
 from grounding.hifics import HiFiCSGrounder, probabilities_at_image_size
@@ -38,7 +38,7 @@ def held_out_images(count: int) -> list[tuple[np.ndarray, str]]:
     try:
         images = []
         for k in range(count):
-            obs, _ = env.reset(seed=HELD_OUT_SEED_BASE + SEEDS_PER_LEVEL * LEVEL + k)
+            obs, _ = env.reset(seed=held_out_seed(LEVEL, k))
             images.append((obs["rgb"], obs["query"]))
         return images
     finally:
@@ -70,14 +70,16 @@ def time_steps(grounder: HiFiCSGrounder, rgb: np.ndarray, query: str) -> dict[st
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--grounder", default="hifics-sim", help="a HiFi-CS grounder's registered name")
+    parser.add_argument(
+        "--grounder", default=DEFAULT_GROUNDER, help="a HiFi-CS grounder's registered name (default %(default)s)"
+    )
     parser.add_argument("--images", type=int, default=20, help="held-out level-3 scenes (default 20)")
     parser.add_argument("--repeats", type=int, default=4, help="passes over the images (default 4)")
     add_grounder_args_option(parser)
     parser.add_argument("--out", type=Path, default=None, help="also write the figures as JSON")
     args = parser.parse_args()
-    if args.images < 1 or args.repeats < 1:
-        parser.error("--images and --repeats must be at least 1")
+    if not 1 <= args.images <= SEEDS_PER_LEVEL or args.repeats < 1:
+        parser.error(f"--images must be in [1, {SEEDS_PER_LEVEL}] and --repeats at least 1")
 
     grounder = load_grounder(args.grounder, **dict(args.grounder_args))
     if not isinstance(grounder, HiFiCSGrounder):

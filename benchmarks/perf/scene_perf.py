@@ -1,6 +1,6 @@
 """Foundation figures: scene build time, wrist-camera render rates, physics step rate.
 
-    python benchmarks/scene_perf.py [--repeats 30]
+    python -m benchmarks.perf.scene_perf [--repeats 30]
 
 Build: compiling the tabletop with the Panda (empty) and with every catalog object parked
 (``TabletopWorld``). Renders: 640x480 wrist view of a settled level-3 scene, each modality on

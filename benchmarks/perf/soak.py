@@ -1,6 +1,6 @@
 """Soak test: many episodes of oracle, random and adversarial actions; nothing may crash or leak.
 
-    python benchmarks/soak.py --episodes 1000 [--image-size 320 240]
+    python -m benchmarks.perf.soak --episodes 1000 [--image-size 320 240]
 
 Per episode the policy is drawn from: oracle (RGSAgent with the ground-truth mask), random
 (``action_space.sample()``), empty masks, full masks, unreachable grasps (far corner, hand

@@ -20,7 +20,7 @@ def _subcommand(parser: argparse.ArgumentParser, name: str) -> argparse.Argument
 
 
 def command_help(program: str, subcommand: str | None) -> str:
-    os.environ["COLUMNS"] = "110"  # argparse wraps to the terminal: one width for every build
+    os.environ["COLUMNS"] = "86"  # argparse wraps to the terminal: one width for every build
     if program == "hifics-sim":
         from hifics_sim.cli import build_parser
 

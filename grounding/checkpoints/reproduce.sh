@@ -31,7 +31,7 @@ from safetensors.torch import load_file, save_file
 weights = load_file(sys.argv[1])
 save_file({k: v.half().contiguous() for k, v in weights.items()}, sys.argv[2], metadata={"arch": "hifics-sim-clip"})
 PY
-python -c "import json; from grounding.pretrain_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip_config.json"
+python -c "import json; from grounding.sim_clip import SIM_CLIP_CONFIG as c; print(json.dumps(c))" > "$RUNS/clip_config.json"
 
 # 3. The HiFi-CS decoder on the frozen backbone, FiLM before every block. One feature cache serves every
 #    decoder run on DATA.
@@ -157,7 +157,7 @@ done
 # 15. Issue #22 item 2's other half: the image tower itself trained on the five-view export. Step 2's CLIP, both
 #     towers, trained contrastively on every exported view of every seen training object (--views all, 12,124
 #     images), then its text tower tuned on that locked tower as in step 11. Measured with
-#     benchmarks/feature_transfer.py (model card): it learns the seen instances and carries nothing to unseen
+#     benchmarks.diagnostics.feature_transfer (model card): it learns the seen instances and carries nothing to unseen
 #     ones, so no decoder was trained on it to the end (a 600-step run as step 14's was stopped at step 300).
 hifics-sim pretrain-clip --data "$VIEWS_DATA" --out "$RUNS/clip_v5" --init "$RUNS/clip/clip.safetensors" \
   --views all --steps 400 --batch-size 64 --lr 2e-4 --warmup 20 $(resume_if "$RUNS/clip_v5/pretrain_state.pt")

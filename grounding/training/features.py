@@ -204,7 +204,13 @@ def build_feature_cache(
 
 
 def _fill_feature_cache(
-    model: HiFiCS, data_dir: Path, split: str, records: list, texts: list[str], cache_dir: Path, batch_size: int,
+    model: HiFiCS,
+    data_dir: Path,
+    split: str,
+    records: list,
+    texts: list[str],
+    cache_dir: Path,
+    batch_size: int,
     progress: bool,
 ) -> None:
     """Write the arrays and the index of ``records`` into the empty ``cache_dir`` (all but meta.json)."""

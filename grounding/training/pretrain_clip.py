@@ -17,7 +17,7 @@ category meet in a batch and only their relative size, "smaller" or "larger", te
 apart; and the captions are rendered as the benchmark's queries (``--captions queries``), with the
 scene's relative size and the asset's synonyms (position is left out: ``query_caption``). Random batches
 of objects never need those words (colour and name already separate almost every pair), so the first
-mode's text tower learned to ignore them. The image tower, and so every cached image activation, stays as it was.
+mode's text tower learns to ignore them. The image tower, and so every cached image activation, stays as it was.
 """
 
 from __future__ import annotations
@@ -31,15 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-SIM_CLIP_ARCH = "hifics-sim-clip"
-# A 4-block ViT at 320 px (20 x 20 patches of 16 px) and a 4-block text tower: ~50 ms per
-# grounding on a 2-core CPU with the HiFi-CS decoder, small enough to train here.
-SIM_CLIP_CONFIG = {
-    "embed_dim": 128,
-    "vision_cfg": {"image_size": 320, "layers": 4, "width": 192, "head_width": 64, "patch_size": 16, "mlp_ratio": 4.0},
-    "text_cfg": {"context_length": 32, "vocab_size": 49408, "width": 128, "heads": 2, "layers": 4},
-}
-MASK_DILATION_PX = 4
+from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
+
 # Pretraining runs at half the deployed resolution (4x fewer tokens: it fits a 2-core CPU); open_clip
 # interpolates the position embeddings when the weights are loaded at 320 px.
 PRETRAIN_IMAGE_SIZE = 160
@@ -91,10 +84,9 @@ def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
 
     The noun is any of the asset's synonyms for its name or category. Size, when the object has it, is
     kept more often than the intrinsic modifiers: it is what separates it from the other instances of its
-    category. Position is left out: the locked image tower's embedding
-    of an isolated object barely says where the object lies, so position words cannot be matched, and a
-    run that kept them taught the text tower to ignore "left" and "right" (cosine of the two queries 0.982
-    before, 1.000 after), which the decoder reads.
+    category. Position is left out: the locked image tower's embedding of an isolated object barely says
+    where the object lies, so position words cannot be matched, and keeping them teaches the text tower to
+    ignore "left" and "right" (the two queries' cosine goes from 0.982 to 1.000), which the decoder reads.
     """
     from scenes.language import TEMPLATES, Phrasing, render_query
 
@@ -165,20 +157,6 @@ def isolate(view: ObjectView, size: int) -> np.ndarray:
     suffix = view_suffix(view.view)
     rgb = load_rgb(view.scene_dir / f"rgb{suffix}.png")
     return isolate_rgb(rgb, load_mask(view.scene_dir / f"mask_{view.index}{suffix}.png"), size)
-
-
-def isolate_rgb(rgb: np.ndarray, mask: np.ndarray, size: int) -> np.ndarray:
-    """``rgb`` (H, W, 3) with everything but ``mask`` (slightly dilated) painted the median colour, at size x size.
-
-    The pretraining input, and what ``clip-zeroshot`` scores for each proposal with this CLIP.
-    """
-    import cv2
-
-    kernel = np.ones((2 * MASK_DILATION_PX + 1,) * 2, np.uint8)
-    keep = cv2.dilate(mask.astype(np.uint8), kernel) > 0
-    background = np.median(rgb[::8, ::8].reshape(-1, 3), axis=0).astype(np.uint8)
-    image = np.where(keep[..., None], rgb, background)
-    return cv2.resize(image, (size, size), interpolation=cv2.INTER_AREA)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

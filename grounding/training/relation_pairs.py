@@ -1,11 +1,11 @@
 """Relation twins: a training query and the one its size or position word, swapped, names on the same image.
 
-The shipped decoder reads "the smaller X" and "the larger X" and, in most level-3 scenes, masks the same X for
-both: it learned which instance stands out, not what the word says. The training split holds both queries of
-such a pair, but a batch drawn at random almost never holds both, so the loss seldom asks for the difference
-itself. A twin is the query with its relative word swapped ("smaller" / "larger", "left" / "right", "front" /
-"back"), kept only when the swapped attributes describe exactly one other object of the image, whose mask is
-then the twin's target. ``train-grounder --relation-pairs K`` puts K such pairs in every batch.
+A decoder trained on randomly drawn batches reads "the smaller X" and "the larger X" and, in most level-3 scenes,
+masks the same X for both: it learns which instance stands out, not what the word says. The training split holds
+both queries of such a pair, but a batch drawn at random almost never holds both, so the loss seldom asks for the
+difference itself. A twin is the query with its relative word swapped ("smaller" / "larger", "left" / "right",
+"front" / "back"), kept only when the swapped attributes describe exactly one other object of the image, whose
+mask is then the twin's target. ``train-grounder --relation-pairs K`` puts K such pairs in every batch.
 """
 
 from __future__ import annotations

@@ -1,12 +1,12 @@
-"""Train the HiFi-CS decoder on an exported dataset (``hifics-sim train-grounder``, parsed in ``grounding.train_cli``).
+"""Train the HiFi-CS decoder on an exported dataset (``hifics-sim train-grounder``, parsed in ``train_cli``).
 
 As in the paper: frozen CLIP, pixel-wise binary cross-entropy, AdamW, linear warm-up then cosine
 decay. Optionally (``--dice-weight``) a per-sample soft Dice term is added, so that a small target
 weighs as much as a large one; (``--text-lr``) the CLIP text tower is tuned by the same loss, its
 embeddings then computed each step instead of read from the cache; (``--relation-pairs``) each batch holds
-size and position queries beside their swapped twins (``grounding.relation_pairs``). CPU-friendly: the
+size and position queries beside their swapped twins (``grounding.training.relation_pairs``). CPU-friendly: the
 frozen backbone's activations are cached once per image and the text embeddings once per unique text
-(``grounding.features``), and the decoder trains on the cache.
+(``grounding.training.features``), and the decoder trains on the cache.
 
 Writes to ``--out``: ``train_state.pt`` (decoder, optimiser, RNG states, losses; every
 ``--save-every`` steps, for ``--resume``), ``hifics.safetensors`` (the model, see ``HiFiCS.save``),
@@ -25,9 +25,9 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from grounding.features import FeatureCache
 from grounding.hifics import HiFiCS, HiFiCSConfig
-from grounding.relation_pairs import RelationTwins
+from grounding.training.features import FeatureCache
+from grounding.training.relation_pairs import RelationTwins
 
 STATE_FILE = "train_state.pt"
 MODEL_FILE = "hifics.safetensors"
@@ -50,8 +50,9 @@ class TrainSettings:
     # setting). The decoder reads the text through the tower's pooled embedding only, and a tower tuned on
     # captions of single objects barely separates "smaller" from "larger" or "left" from "right" in it.
     text_lr: float = 0.0
-    # Relation twins per batch (grounding.relation_pairs): K queries with a size or position word, each beside
-    # its twin, the same words with that one swapped, on the same image; the rest of the batch is drawn as usual.
+    # Relation twins per batch (grounding.training.relation_pairs): K queries with a size or position word,
+    # each beside its twin, the same words with that one swapped, on the same image; the rest of the batch is
+    # drawn as usual.
     relation_pairs: int = 0
 
     def __post_init__(self) -> None:

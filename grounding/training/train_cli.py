@@ -2,7 +2,7 @@
 
 Parses the options into a ``TrainSettings`` and a ``HiFiCS`` model, builds the feature cache (and the relation
 twins with ``--relation-pairs``), trains with ``train_decoder``, writes the model and evaluates it on
-``--eval-splits``. What each output file holds: ``grounding.train``.
+``--eval-splits``. What each output file holds: ``grounding.training.train``.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from pathlib import Path
 
 from grounding.dataset import available_splits, read_split
 from grounding.evaluate import evaluate_grounder, write_report
-from grounding.features import build_feature_cache
 from grounding.hifics import HiFiCS, HiFiCSGrounder
 from grounding.image_prior import load_image_prior_weights
-from grounding.relation_pairs import relation_twins
-from grounding.train import MODEL_FILE, STATE_FILE, TrainSettings, init_decoder_from, train_decoder
+from grounding.training.features import build_feature_cache
+from grounding.training.relation_pairs import relation_twins
+from grounding.training.train import MODEL_FILE, STATE_FILE, TrainSettings, init_decoder_from, train_decoder
 
 
 def _layers(text: str) -> tuple[int, ...]:
@@ -115,7 +115,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=TrainSettings.relation_pairs,
         help="K: every batch holds K queries with a size or position word, each beside its twin, the same query "
-        "with that word swapped, on the same image (grounding.relation_pairs); default %(default)s",
+        "with that word swapped, on the same image (grounding.training.relation_pairs); default %(default)s",
     )
     parser.add_argument(
         "--init-decoder",

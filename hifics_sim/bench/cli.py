@@ -110,7 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
         dest="grasp_planners",
         metavar="NAME",
         help="grasp planners: registered names (" + ", ".join(available_grasp_planners()) + ") or plug-ins "
-        f"'package.module:ClassName' with a GraspSampler's sample(); every grounder runs with each, on the same "
+        f"'package.module:ClassName' with a GraspPlanner's sample(); every grounder runs with each, on the same "
         f"scenes, reported as 'grounder + planner' when there are several (default: {DEFAULT_PLANNER})",
     )
     parser.add_argument(
@@ -136,6 +136,25 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="robustness: the same scenes under nominal and each single perturbation "
         f"({', '.join(SUITES['robustness'][1:])}), with each one's paired difference from nominal",
+    )
+    parser.add_argument(
+        "--grounder-arg",
+        dest="grounder_args",
+        action="extend",
+        nargs="+",
+        type=_grounder_arg,
+        default=None,
+        metavar="NAME:KEY=VALUE",
+        help="keyword arguments for grounder NAME, repeatable: VALUE is read as JSON when it can be, else as a "
+        "string (e.g. grounded-sam:detector=/path/or/hub-id, grounded-sam:box_threshold=0.3); config.json "
+        "records them",
+    )
+    parser.add_argument(
+        "--device",
+        choices=("auto", "cpu", "cuda"),
+        default="auto",
+        help="where the grounders run, for those that take a device (auto: cuda when torch sees a GPU, else cpu; "
+        "config.json records the device used)",
     )
     add_object_pack_option(parser)  # config.json pins each pack's content hash
     parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
@@ -236,12 +255,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.resume and (args.out / CONFIG_FILE).is_file():
             parser.set_defaults(**_defaults_from_run(args.out / CONFIG_FILE))
             args = parser.parse_args(argv)
-        grounders = resolve_grounders(args.grounders, timeout_s=args.timeout)
+        device = _resolve_device(args.device)
+        grounder_args = _check_grounder_args(args.grounder_args or [], args.grounders)
+        grounders = resolve_grounders(args.grounders, args.timeout, grounder_args, device)
         if not grounders:
             raise BenchError(
                 f"none of the default grounders ({', '.join(DEFAULT_GROUNDERS)}) loads; name one with --grounder"
             )
-        config = config_from_args(args, grounders, resolve_grasp_planners(args.grasp_planners))
+        config = config_from_args(args, grounders, resolve_grasp_planners(args.grasp_planners), grounder_args, device)
         execution = Execution(
             workers=args.workers,
             backend=args.backend,
@@ -316,11 +337,49 @@ def _defaults_from_run(config_path: Path) -> dict:
         if suite is not None
         else [f"{k}={v}" for k, v in conditions_of(config.conditions[0]).items()] or None,
         "object_packs": [folder for folder, _ in config.object_packs],
+        "grounder_args": [tuple(arg) for arg in config.grounder_args],
+        "device": config.device,
     }
 
 
+def _grounder_arg(text: str) -> tuple[str, str, str]:
+    """argparse type of ``--grounder-arg NAME:KEY=VALUE``: (NAME, KEY, VALUE as JSON). NAME may hold ':'
+    itself (a plug-in, a general hybrid), so KEY is what follows its last ':'."""
+    left, equals, value = text.partition("=")
+    name, colon, key = left.rpartition(":")
+    if not (equals and colon and name and key.isidentifier()):
+        raise argparse.ArgumentTypeError(f"expected NAME:KEY=VALUE (e.g. grounded-sam:box_threshold=0.3), got {text!r}")
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        parsed = value  # a bare string such as a path or a hub id
+    return name, key, json.dumps(parsed, sort_keys=True)
+
+
+def _check_grounder_args(grounder_args: list, grounders: list[str] | None) -> tuple[tuple[str, str, str], ...]:
+    if grounders is not None:
+        strays = sorted({name for name, _, _ in grounder_args if name not in grounders})
+        if strays:
+            raise BenchError(f"--grounder-arg names {strays}, not among --grounder {list(grounders)}")
+    return tuple(grounder_args)
+
+
+def _resolve_device(device: str) -> str:
+    if device == "cpu":
+        return device
+    import torch
+
+    if device == "cuda" and not torch.cuda.is_available():
+        raise BenchError("--device cuda: torch sees no CUDA GPU here; use --device cpu")
+    return "cuda" if torch.cuda.is_available() else "cpu"
+
+
 def config_from_args(
-    args: argparse.Namespace, grounders: tuple[str, ...], grasp_planners: tuple[str, ...] = (DEFAULT_PLANNER,)
+    args: argparse.Namespace,
+    grounders: tuple[str, ...],
+    grasp_planners: tuple[str, ...] = (DEFAULT_PLANNER,),
+    grounder_args: tuple[tuple[str, str, str], ...] = (),
+    device: str = "cpu",
 ) -> BenchConfig:
     """The run's config: the protocol's views and episodes per cell unless given explicitly."""
     protocol = PROTOCOLS[args.protocol]
@@ -344,6 +403,8 @@ def config_from_args(
         conditions=conditions,
         object_packs=packs,
         grasp_planners=grasp_planners,
+        grounder_args=tuple(arg for arg in grounder_args if arg[0] in grounders),
+        device=device,
     )
 
 

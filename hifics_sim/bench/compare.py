@@ -39,9 +39,18 @@ def load_run(folder: Path) -> tuple[BenchConfig, list[dict[str, Any]]]:
 
 
 def compare_runs(folder_a: Path, folder_b: Path) -> dict[str, Any]:
-    """Every agent of run A against every agent of run B, as summary.json's ``comparisons`` entries
-    (labelled 'A:name' and 'B:name'); refuses runs whose configs differ in anything but the grounders
-    and grasp planners."""
+    """Every agent of run A against every agent of run B, paired on the episodes both have.
+
+    Args:
+        folder_a: a finished (or partial) ``hifics-bench`` run folder.
+        folder_b: another, of the same config but for its grounders and grasp planners.
+
+    Returns:
+        summary.json-style ``comparisons`` entries, labelled 'A:name' and 'B:name'.
+
+    Raises:
+        BenchError: a folder holds no run, or the configs differ in more than grounders and planners.
+    """
     config_a, records_a = load_run(folder_a)
     config_b, records_b = load_run(folder_b)
     differences = [

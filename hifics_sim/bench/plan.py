@@ -8,6 +8,7 @@ episode's index in its cell, so grounders are compared on identical scenes.
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -44,7 +45,7 @@ PROTOCOLS = {
     for protocol in (
         # 4 x 45 cells = 180 episodes per grounder: ~1.5 min for oracle + hifics-sim on 2 cores.
         Protocol("quick", views=1, episodes_per_cell=4, description="1 view, 4 episodes per cell: a quick look"),
-        # The count comes from hifics-sim's measured per-episode spread (benchmarks/episodes_needed.py):
+        # The count comes from hifics-sim's measured per-episode spread (benchmarks/diagnostics/episodes_needed.py):
         # the larger of the counts SA's +-3 and GA's +-5 targets need, over the run's 45 cells.
         Protocol(
             "paper",
@@ -81,11 +82,16 @@ class BenchConfig:
     object_packs: tuple[tuple[str, str], ...] = ()
     # Grasp planners (``grasping.planners`` names or 'module:Class'): every grounder runs with each.
     grasp_planners: tuple[str, ...] = (DEFAULT_PLANNER,)
+    # Keyword arguments of grounders as (grounder, key, JSON value), sorted: ``--grounder-arg NAME:KEY=VALUE``.
+    grounder_args: tuple[tuple[str, str, str], ...] = ()
+    # Where the grounders run ("cpu" or "cuda"; ``--device auto`` is resolved before it is recorded).
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         for name in ("grounders", "objects", "levels", "categories", "image_size", "conditions", "grasp_planners"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         object.__setattr__(self, "object_packs", tuple(tuple(pack) for pack in self.object_packs))
+        object.__setattr__(self, "grounder_args", tuple(sorted(tuple(arg) for arg in self.grounder_args)))
         if not self.grounders or not all(isinstance(g, str) and g for g in self.grounders):
             raise ValueError(f"grounders must be one or more non-empty names, got {self.grounders!r}")
         _check_unique("grounders", self.grounders)
@@ -121,6 +127,15 @@ class BenchConfig:
         _check_unique("conditions", self.conditions)
         if not all(len(pack) == 2 and all(isinstance(v, str) and v for v in pack) for pack in self.object_packs):
             raise ValueError(f"object_packs must be (folder, content hash) pairs, got {self.object_packs!r}")
+        for arg in self.grounder_args:
+            if len(arg) != 3 or not all(isinstance(v, str) and v for v in arg) or arg[0] not in self.grounders:
+                raise ValueError(f"grounder_args must be (grounder of the run, key, JSON value) triples, got {arg!r}")
+            json.loads(arg[2])  # a JSONDecodeError (a ValueError) names a value that is not JSON
+        keys = [arg[:2] for arg in self.grounder_args]
+        if len(set(keys)) != len(keys):
+            raise ValueError(f"grounder_args give one key twice: {sorted(k for k in keys if keys.count(k) > 1)}")
+        if not (self.device in ("cpu", "cuda") or (isinstance(self.device, str) and self.device.startswith("cuda:"))):
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
     @property
     def agents(self) -> tuple[str, ...]:
@@ -133,11 +148,17 @@ class BenchConfig:
             for key, value in asdict(self).items()
         }
 
+    def grounder_kwargs(self, grounder: str) -> dict[str, Any]:
+        """The keyword arguments ``grounder`` is loaded with (``load_grounder(grounder, **...)``), device aside."""
+        return {key: json.loads(value) for name, key, value in self.grounder_args if name == grounder}
+
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> BenchConfig:
         names = {f.name for f in fields(cls)}
         if not isinstance(data, dict):
             raise ValueError(f"a benchmark config must be a JSON object, got {data!r}")
+        # Keys added after version 2: a run made before them ran without grounder arguments, on the CPU.
+        data = {**{key: value for key, value in ADDED_IN_VERSION_3.items() if key not in data}, **data}
         if set(data) != names:
             missing, extra = sorted(names - set(data)), sorted(set(data) - names)
             raise ValueError(
@@ -145,6 +166,9 @@ class BenchConfig:
                 " a run folder made by an earlier version of hifics-sim cannot be resumed"
             )
         return cls(**data)
+
+
+ADDED_IN_VERSION_3: dict[str, Any] = {"grounder_args": [], "device": "cpu"}
 
 
 def config_differences(old: BenchConfig, new: BenchConfig) -> list[str]:

@@ -125,10 +125,8 @@ def supervise(
 # -- local processes --------------------------------------------------------------------------
 
 
-def _serve(
-    tasks: multiprocessing.Queue, events: multiprocessing.Queue, views: int, size: tuple, threads: int, packs: tuple
-) -> None:
-    server = EpisodeServer(views, size, threads, packs)
+def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, server: dict[str, Any]) -> None:
+    server = EpisodeServer(**server)
     parent = multiprocessing.parent_process()
     try:
         while True:
@@ -149,16 +147,17 @@ def _serve(
 
 
 class LocalWorker:
-    """A spawned process holding its own env and grounders (spawn: no GL or torch state inherited)."""
+    """A spawned process holding its own env and grounders (spawn: no GL or torch state inherited).
 
-    def __init__(
-        self, views: int, image_size: tuple[int, int], threads: int, object_packs: tuple[str, ...] = ()
-    ) -> None:
+    ``server`` holds ``EpisodeServer``'s keyword arguments (``threads`` among them).
+    """
+
+    def __init__(self, server: dict[str, Any]) -> None:
         context = multiprocessing.get_context("spawn")
         self._tasks = context.Queue()
         self._events = context.Queue()
-        arguments = (self._tasks, self._events, views, tuple(image_size), threads, tuple(object_packs))
-        self._process = context.Process(target=_serve, args=arguments, daemon=True)
+        threads = server.get("threads", 1)
+        self._process = context.Process(target=_serve, args=(self._tasks, self._events, server), daemon=True)
         # A spawned child copies os.environ at start, before it imports numpy or makes a GL context.
         extra = worker_environment(threads)
         os.environ.update(extra)
@@ -208,19 +207,18 @@ class LocalWorker:
 
 
 class RayWorker:
-    """An ``EpisodeServer`` as a Ray actor (1 CPU), on any node of the cluster ``ray.init`` joined."""
+    """An ``EpisodeServer`` as a Ray actor (1 CPU), on any node of the cluster ``ray.init`` joined.
 
-    def __init__(
-        self, views: int, image_size: tuple[int, int], threads: int, object_packs: tuple[str, ...] = ()
-    ) -> None:
+    ``server`` holds ``EpisodeServer``'s keyword arguments (``threads`` among them).
+    """
+
+    def __init__(self, server: dict[str, Any]) -> None:
         import ray
 
         self._ray = ray
         actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeServer)
-        runtime_env = {"env_vars": worker_environment(threads)}
-        self._actor = actor_class.options(runtime_env=runtime_env).remote(
-            views, tuple(image_size), threads, tuple(object_packs)
-        )
+        runtime_env = {"env_vars": worker_environment(server.get("threads", 1))}
+        self._actor = actor_class.options(runtime_env=runtime_env).remote(**server)
         self._prepare = self._run = None
 
     def submit(self, episode: Episode, video: bool, check_determinism: bool = False) -> None:

@@ -36,8 +36,18 @@ _RECORD_FIELDS: dict[str, tuple[type, ...]] = {
 
 
 def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
-    """The records in results.jsonl; a last line cut short by a kill is dropped (and, with ``repair``,
-    cut from the file, so that appending resumes on a line of its own)."""
+    """The records in results.jsonl; a last line cut short by a kill is dropped.
+
+    Args:
+        path: the results.jsonl file (absent: no records).
+        repair: also cut that partial last line from the file, so that appending resumes on a line of its own.
+
+    Returns:
+        One dict per line, in file order.
+
+    Raises:
+        BenchError: a line is not JSON, or not an episode record (its number and what is wrong are named).
+    """
     if not path.exists():
         return []
     data = path.read_bytes()

@@ -40,7 +40,7 @@ from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock
 from hifics_sim.bench.summary import build_summary, collect_meta
 from hifics_sim.bench.tables import table_markdown
-from hifics_sim.bench.worker import STOPPED_ERROR, printable
+from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
@@ -71,13 +71,20 @@ class Execution:
             raise ValueError(f"max_errors must be a non-negative integer, got {self.max_errors!r}")
 
 
-def resolve_grounders(names: Sequence[str] | None, timeout_s: float | None = None) -> tuple[str, ...]:
+def resolve_grounders(
+    names: Sequence[str] | None,
+    timeout_s: float | None = None,
+    grounder_args: tuple[tuple[str, str, str], ...] = (),
+    device: str = "cpu",
+) -> tuple[str, ...]:
     """The run's grounders, each loaded once here so a bad name or missing weights fail before any episode.
 
     Args:
         names: registered names or plug-ins 'package.module:ClassName'; ``None`` means the defaults:
             those of ``DEFAULT_GROUNDERS`` that are registered and load.
         timeout_s: how long loading one may take (``None``: no limit).
+        grounder_args: (grounder, key, JSON value) keyword arguments, as ``BenchConfig.grounder_args``.
+        device: where the grounders run, for those that take a ``device``.
 
     Returns:
         The names, in order.
@@ -92,7 +99,7 @@ def resolve_grounders(names: Sequence[str] | None, timeout_s: float | None = Non
         chosen = []
         for name in (n for n in DEFAULT_GROUNDERS if n in registered):
             try:
-                _load_within(name, timeout_s)
+                _load_within(name, timeout_s, grounder_args, device)
             except Exception as error:  # a default without its weights is skipped, not fatal
                 print(f"hifics-bench: skipping default grounder {name!r}: {printable(str(error))}", file=sys.stderr)
                 continue
@@ -105,13 +112,13 @@ def resolve_grounders(names: Sequence[str] | None, timeout_s: float | None = Non
                 "(or give a plug-in as 'package.module:ClassName')"
             )
         try:
-            _load_within(name, timeout_s)
+            _load_within(name, timeout_s, grounder_args, device)
         except Exception as error:
             raise BenchError(f"grounder {name!r} could not be loaded: {printable(str(error))}") from error
     return tuple(names)
 
 
-def _load_within(name: str, timeout_s: float | None) -> None:
+def _load_within(name: str, timeout_s: float | None, grounder_args: tuple = (), device: str = "cpu") -> None:
     """Load grounder ``name`` once; TimeoutError if that takes over ``timeout_s`` (a constructor that hangs
     cannot be stopped in this process, so it is left behind in a daemon thread)."""
     from grounding import load_grounder
@@ -120,7 +127,7 @@ def _load_within(name: str, timeout_s: float | None) -> None:
 
     def load() -> None:
         try:
-            load_grounder(name)
+            load_grounder(name, **grounder_load_kwargs(name, grounder_args, device))
         except BaseException as error:
             failure.append(error)
 
@@ -369,13 +376,19 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
     """Execute ``todo`` on the chosen backend; returns the number of workers used."""
     if not todo:
         return 0
-    packs = tuple(folder for folder, _ in config.object_packs)
+    server = {
+        "views": config.views,
+        "image_size": tuple(config.image_size),
+        "object_packs": tuple(folder for folder, _ in config.object_packs),
+        "grounder_args": config.grounder_args,
+        "device": config.device,
+    }
     if execution.backend == "local":
         workers = execution.workers or min(2, os.cpu_count() or 1)
         threads = max(1, (os.cpu_count() or 1) // workers)
         supervise(
             todo,
-            lambda: LocalWorker(config.views, config.image_size, threads, packs),
+            lambda: LocalWorker({**server, "threads": threads}),
             workers,
             config.views,
             execution.timeout_s,
@@ -396,7 +409,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         workers = min(execution.workers or cpus, cpus)
         supervise(
             todo,
-            lambda: RayWorker(config.views, config.image_size, threads=1, object_packs=packs),
+            lambda: RayWorker({**server, "threads": 1}),
             workers,
             config.views,
             execution.timeout_s,

@@ -9,6 +9,7 @@ the server stays usable.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import sys
 import time
@@ -26,6 +27,17 @@ ERROR_FAILURE = "error"
 TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR = "timeout", "worker_died", "stopped"
 # results.jsonl and the console get the message on one line, cut here; errors.log has it whole.
 MESSAGE_LIMIT = 300
+
+
+def grounder_load_kwargs(grounder: str, grounder_args: tuple[tuple[str, str, str], ...], device: str) -> dict[str, Any]:
+    """The keyword arguments ``load_grounder(grounder, ...)`` gets in a run: its ``--grounder-arg`` values
+    (``BenchConfig.grounder_args``), and ``device`` when its factory takes one and no argument set it."""
+    from grounding.base import accepts_keyword, grounder_factory
+
+    kwargs = {key: json.loads(value) for name, key, value in grounder_args if name == grounder}
+    if "device" not in kwargs and accepts_keyword(grounder_factory(grounder), "device"):
+        kwargs["device"] = device
+    return kwargs
 
 
 def worker_environment(threads: int) -> dict[str, str]:
@@ -114,9 +126,17 @@ class EpisodeServer:
     """
 
     def __init__(
-        self, views: int, image_size: tuple[int, int], threads: int = 1, object_packs: tuple[str, ...] = ()
+        self,
+        views: int,
+        image_size: tuple[int, int],
+        threads: int = 1,
+        object_packs: tuple[str, ...] = (),
+        grounder_args: tuple[tuple[str, str, str], ...] = (),
+        device: str = "cpu",
     ) -> None:
         self.views = views
+        self.grounder_args = tuple(grounder_args)
+        self.device = device
         self.image_size = tuple(image_size)
         self.threads = threads
         self.object_packs = tuple(object_packs)  # exactly the run's packs, never $HIFICS_OBJECT_PACKS
@@ -175,7 +195,9 @@ class EpisodeServer:
             self._env = HiFiCSGraspEnv(
                 level=1, views=self.views, image_size=self.image_size, object_packs=list(self.object_packs)
             )
-        self._grounders[grounder] = load_grounder(grounder)
+        self._grounders[grounder] = load_grounder(
+            grounder, **grounder_load_kwargs(grounder, self.grounder_args, self.device)
+        )
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(self.threads)
 
@@ -189,7 +211,7 @@ class EpisodeServer:
 
             self._planners[episode.planner] = load_grasp_planner(episode.planner)
         # The planner's seed is the episode's, so the grasp does not depend on what ran before.
-        agent = RGSAgent(self._grounders[episode.grounder], sampler=self._planners[episode.planner], seed=episode.seed)
+        agent = RGSAgent(self._grounders[episode.grounder], planner=self._planners[episode.planner], seed=episode.seed)
         start = time.perf_counter()
         clip = None
         predict_s = plan_s = 0.0

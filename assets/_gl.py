@@ -1,4 +1,8 @@
-"""Select a headless OpenGL backend before anything imports mujoco."""
+"""Select a headless OpenGL backend before anything imports mujoco: the one place that sets ``MUJOCO_GL``.
+
+``assets/__init__.py`` imports this module before anything else (its catalog imports mujoco), so
+importing ``assets`` or any package above it (``hifics_sim`` included) selects the backend in time.
+"""
 
 import os
 import sys
