@@ -65,6 +65,24 @@ class BaseGrounder:
         return [self.predict(r, q, d, c) for r, q, d, c in zip(rgbs, queries, depths, cameras, strict=True)]
 
 
+class BatchGrounder(BaseGrounder):
+    """Base of grounders that run a batch as one model call: ``predict`` is ``predict_batch`` of one image."""
+
+    def predict(
+        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
+    ) -> np.ndarray:
+        return self.predict_batch([rgb], [query], [depth], [camera])[0]
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+    ) -> list[np.ndarray]:
+        raise NotImplementedError
+
+
 def check_rgb(rgb: np.ndarray, name: str = "rgb") -> np.ndarray:
     """Return ``rgb`` as an (H, W, 3) uint8 array, or raise ValueError saying what is wrong."""
     array = np.asarray(rgb)

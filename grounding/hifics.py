@@ -30,10 +30,10 @@ from safetensors import safe_open
 from safetensors.torch import save_file
 from torch import nn
 
-from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import check_batch, check_query, check_rgb
 from grounding.film import HiFiCSDecoder
 from grounding.image_prior import ImagePrior
-from grounding.regions import most_probable_region
+from grounding.regions import ProbabilityMapGrounder
 from grounding.sentence_encoder import SentenceEncoder
 
 _METADATA_KEY = "hifics_config"
@@ -511,7 +511,7 @@ def _set_torch_threads(num_threads: int | None) -> None:
         torch.set_num_threads(usable)
 
 
-class HiFiCSGrounder(BaseGrounder):
+class HiFiCSGrounder(ProbabilityMapGrounder):
     """Grounder around a HiFiCS model: resize to the model input, CLIP-normalise, threshold the
     probability at ``threshold``, and bring the mask back to each image's (H, W).
 
@@ -566,26 +566,6 @@ class HiFiCSGrounder(BaseGrounder):
             logits = self.model(self.model.preprocess(rgbs), queries)
             return probabilities_at_image_size(logits, [rgb.shape[:2] for rgb in rgbs])
 
-    def masks_from_probabilities(self, probabilities: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """The returned masks: the most probable region, or every pixel above the threshold."""
-        if self.single_region:
-            return [most_probable_region(p, self.threshold) for p in probabilities]
-        return [p > self.threshold for p in probabilities]
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
-        return self.predict_batch([rgb], [query])[0]
-
-    def predict_batch(
-        self,
-        rgbs: Sequence[np.ndarray],
-        queries: Sequence[str],
-        depths: Sequence[np.ndarray | None] | None = None,
-        cameras: Sequence[Camera | None] | None = None,
-    ) -> list[np.ndarray]:
-        check_batch(rgbs, queries, depths, cameras)
-        return self.masks_from_probabilities(self.predict_proba_batch(rgbs, queries))
 
 
 def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int, int]]) -> list[np.ndarray]:

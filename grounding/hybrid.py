@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from grounding.base import (
-    BaseGrounder,
+    BatchGrounder,
     Camera,
     Grounder,
     accepts_keyword,
@@ -69,7 +69,7 @@ def _build(spec: Any, kwargs: Mapping[str, Any] | None, name: str, device: str |
     return spec
 
 
-class HybridGrounder(BaseGrounder):
+class HybridGrounder(BatchGrounder):
     """Among the top ``top_k`` proposals of ``proposals`` for the query, the one that best overlaps
     ``grounder``'s mask (module docstring)."""
 
@@ -112,11 +112,6 @@ class HybridGrounder(BaseGrounder):
         if not candidates:
             return reference
         return np.asarray(candidates[best_overlap(candidates, reference)], dtype=bool)
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
-        return self.predict_batch([rgb], [query], [depth], [camera])[0]
 
     def predict_batch(
         self,

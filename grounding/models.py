@@ -144,7 +144,9 @@ def model_rows() -> list[ModelRow]:
     for name in available_grounders():
         info = MODELS.get(name, GrounderInfo(name, None, (), (), ("?",), "no model information"))
         installed = all(importlib.util.find_spec(module) is not None for module in info.modules)
-        checkpoints = "; ".join(f"{c.argument}={_shown(c.default)} ({_state(c.default, is_cached)})" for c in info.checkpoints)
+        checkpoints = "; ".join(
+            f"{c.argument}={_shown(c.default)} ({_state(c.default, is_cached)})" for c in info.checkpoints
+        )
         total = sum(_parameters_m(c) for c in info.checkpoints) if info.checkpoints else None
         rows.append(
             ModelRow(

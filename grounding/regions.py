@@ -9,8 +9,12 @@ single connected region that carries the most probability mass, which is the mod
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import cv2
 import numpy as np
+
+from grounding.base import BatchGrounder, Camera, check_batch
 
 
 def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndarray:
@@ -33,3 +37,31 @@ def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndar
         return foreground
     mass = np.bincount(labels[foreground], weights=probabilities[foreground], minlength=count)
     return labels == 1 + int(np.argmax(mass[1:]))
+
+
+class ProbabilityMapGrounder(BatchGrounder):
+    """Base of grounders whose model scores pixels: ``predict_proba_batch`` gives each image's (H, W)
+    probabilities, and the mask is the most probable region above ``threshold`` (``single_region``) or
+    every pixel above it. Subclasses set ``threshold`` and ``single_region``."""
+
+    threshold: float
+    single_region: bool
+
+    def predict_proba_batch(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[np.ndarray]:
+        raise NotImplementedError
+
+    def masks_from_probabilities(self, probabilities: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """The returned masks: the most probable region, or every pixel above the threshold."""
+        if self.single_region:
+            return [most_probable_region(p, self.threshold) for p in probabilities]
+        return [p > self.threshold for p in probabilities]
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+    ) -> list[np.ndarray]:
+        check_batch(rgbs, queries, depths, cameras)
+        return self.masks_from_probabilities(self.predict_proba_batch(rgbs, queries))

@@ -33,8 +33,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
-from grounding.regions import most_probable_region
+from grounding.base import check_batch, check_query, check_rgb
+from grounding.regions import ProbabilityMapGrounder
 from grounding.zoo.hf import load_pretrained, require_transformers, resolve_device
 
 NAME = "clipseg"
@@ -42,7 +42,7 @@ DEFAULT_CHECKPOINT = "CIDAS/clipseg-rd64-refined"
 THRESHOLD = 0.3
 
 
-class CLIPSeg(BaseGrounder):
+class CLIPSeg(ProbabilityMapGrounder):
     """A CLIPSeg checkpoint (hub id or ``save_pretrained`` folder) as a grounder.
 
     Args:
@@ -97,23 +97,3 @@ class CLIPSeg(BaseGrounder):
             ]
         return [p.cpu().numpy() for p in resized]
 
-    def masks_from_probabilities(self, probabilities: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """The returned masks: the most probable region, or every pixel above the threshold."""
-        if self.single_region:
-            return [most_probable_region(p, self.threshold) for p in probabilities]
-        return [p > self.threshold for p in probabilities]
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
-        return self.predict_batch([rgb], [query])[0]
-
-    def predict_batch(
-        self,
-        rgbs: Sequence[np.ndarray],
-        queries: Sequence[str],
-        depths: Sequence[np.ndarray | None] | None = None,
-        cameras: Sequence[Camera | None] | None = None,
-    ) -> list[np.ndarray]:
-        check_batch(rgbs, queries, depths, cameras)
-        return self.masks_from_probabilities(self.predict_proba_batch(rgbs, queries))

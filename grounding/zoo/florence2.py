@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import BatchGrounder, Camera, check_batch, check_query, check_rgb
 from grounding.zoo.hf import load_pretrained, require_transformers, resolve_device
 
 NAME = "florence2"
@@ -82,7 +82,7 @@ def polygons_to_mask(polygons: Sequence[Sequence[float] | np.ndarray], height: i
     return np.cumsum(runs, axis=1)[:, :width] > 0
 
 
-class Florence2(BaseGrounder):
+class Florence2(BatchGrounder):
     """A native-transformers Florence-2 checkpoint (hub id or ``save_pretrained`` folder) as a grounder.
 
     Args:
@@ -146,11 +146,6 @@ class Florence2(BaseGrounder):
         parsed = self.processor.post_process_generation(text, task=TASK, image_size=(width, height))
         instances = parsed[TASK]["polygons"]  # per referred instance, its polygons
         return polygons_to_mask([polygon for polygons in instances for polygon in polygons], height, width)
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
-        return self.predict_batch([rgb], [query])[0]
 
     def predict_batch(
         self,

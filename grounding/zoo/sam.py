@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import BatchGrounder, Camera, check_batch, check_query, check_rgb
 from grounding.zoo.hf import load_pretrained, require_transformers, resolve_device
 
 
@@ -102,7 +102,7 @@ class SamBoxSegmenter:
         return masks
 
 
-class BoxPromptedGrounder(BaseGrounder):
+class BoxPromptedGrounder(BatchGrounder):
     """A detector's best box for the query, segmented by SAM; subclasses implement ``detect``.
 
     ``last_boxes`` holds the last batch's ``Detections`` (one per image, all boxes above the threshold), for
@@ -116,11 +116,6 @@ class BoxPromptedGrounder(BaseGrounder):
     def detect(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> list[Detections]:
         """The detections for each (image, query) pair, in one detector forward pass."""
         raise NotImplementedError
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
-        return self.predict_batch([rgb], [query], [depth], [camera])[0]
 
     def predict_batch(
         self,
