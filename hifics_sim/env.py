@@ -16,12 +16,12 @@ from assets import CATEGORIES, SPLITS
 from assets.packs import scene_objects
 from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
-from hifics_sim.conditions import Conditions, draw_conditions
+from hifics_sim.conditions import ConditionDraw, Conditions, draw_conditions
 from hifics_sim.rendering import CameraFrame, CameraRenderer
 from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig
 from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
 from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
-from hifics_sim.world import TabletopWorld
+from hifics_sim.world import SavedScene, TabletopWorld
 from scenes import LEVELS, Scene, sample_scene
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
@@ -56,6 +56,17 @@ def segmentation_accuracy(correct_round: int | None) -> float:
     return 0.0 if correct_round is None else 100.0 - SA_STEP * correct_round
 
 
+@dataclass(frozen=True)
+class _SavedEpisodeScene:
+    """What ``reset`` computed for ``key``, kept for the next reset with the same key (``reuse_scenes``)."""
+
+    key: tuple
+    scene: Scene
+    frames: tuple[CameraFrame, ...]
+    target_masks: np.ndarray
+    world: SavedScene
+
+
 class HiFiCSGraspEnv(gym.Env):
     """Ground a referring query to a mask on the wrist RGB-D image, then grasp the object.
 
@@ -80,6 +91,13 @@ class HiFiCSGraspEnv(gym.Env):
     layout, target, queries) of a seed as it is and change only what the camera reports.
     ``object_packs`` (asset-pack folders, ``assets.packs``; None: ``$HIFICS_OBJECT_PACKS``) add
     their objects to those scenes are drawn from, each in its own split.
+
+    **Scene reuse.** Building a scene (sampling, settling, rendering) is most of a reset. With
+    ``reuse_scenes`` (the default) the env keeps the last reset's scene (simulation state, images,
+    masks, condition draw), and a reset with the same seed and options restores it instead:
+    observations, info and the episode's physics are bit for bit those of a fresh build, so
+    grounders and grasp planners run one after the other on one scene pay for it once.
+    ``info["timings"].reset_s`` is then the restore's time. One scene is kept, never more.
 
     **Success conditions.** Grounding: IoU(mask, target mask) >= ``iou_threshold``. SA = 100 - 25 x
     (attributes added beyond the MRQ), 0 if the ladder runs out; with 5 views SA is the mean over
@@ -134,6 +152,7 @@ class HiFiCSGraspEnv(gym.Env):
         conditions: Mapping[str, str] | Conditions | None = None,
         shadows: bool = False,
         object_packs: Sequence[str | Path] | None = None,
+        reuse_scenes: bool = True,
     ) -> None:
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
@@ -176,6 +195,8 @@ class HiFiCSGraspEnv(gym.Env):
         self._target_masks: np.ndarray | None = None
         self._episode: dict[str, Any] = {}
         self._terminated = True
+        self.reuse_scenes = bool(reuse_scenes)
+        self._saved: _SavedEpisodeScene | None = None  # the last reset's scene, while reuse_scenes
 
     # -- episode ------------------------------------------------------------------------------
 
@@ -221,18 +242,17 @@ class HiFiCSGraspEnv(gym.Env):
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
 
         start = time.perf_counter()
-        self.world.apply_conditions(None)  # scenes are sampled through the nominal camera
-        self.scene = sample_scene(
-            level, scene_seed, target_category=category, objects=objects, world=self.world, clutter=conditions.clutter
-        )
-        draw = draw_conditions(conditions, scene_seed)
-        self.world.apply_conditions(draw)
-        self._frames = self._render_views()
-        self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
-        ladder = self.scene.ladder or []
-        for query in ladder:
-            if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
-                raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
+        key = self._scene_key(scene_seed, level, category, objects, conditions)
+        saved = self._saved if self.reuse_scenes else None
+        if saved is not None and saved.key == key:
+            self.world.restore_scene(saved.world)
+            self.scene, self._frames, self._target_masks = saved.scene, list(saved.frames), saved.target_masks
+            draw = saved.world.condition_draw
+        else:
+            self._saved = None  # the build below changes the world: a failed one must not leave it restorable
+            draw = self._build_scene(level, scene_seed, category, objects, conditions)
+            if self.reuse_scenes:
+                self._saved = self._save_scene(key)
         self._episode = {
             "round": 0,
             "phase": 0,
@@ -248,6 +268,34 @@ class HiFiCSGraspEnv(gym.Env):
         }
         self._terminated = False
         return self._observation(), self._info()
+
+    def _scene_key(self, seed: int, level: int, category: str | None, objects: str, conditions: Conditions) -> tuple:
+        """What decides a reset's scene and images: the episode's seed and options, and the settings
+        that could have changed since the scene was saved (the world's renderer is public)."""
+        return (seed, level, category, objects, conditions, self.views, self.world.renderer.shadows)
+
+    def _build_scene(
+        self, level: int, seed: int, category: str | None, objects: str, conditions: Conditions
+    ) -> ConditionDraw:
+        """Sample, settle and render the scene; returns the condition draw applied to it."""
+        self.world.apply_conditions(None)  # scenes are sampled through the nominal camera
+        self.scene = sample_scene(
+            level, seed, target_category=category, objects=objects, world=self.world, clutter=conditions.clutter
+        )
+        draw = draw_conditions(conditions, seed)
+        self.world.apply_conditions(draw)
+        self._frames = self._render_views()
+        self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
+        for query in self.scene.ladder or []:
+            if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
+                raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
+        return draw
+
+    def _save_scene(self, key: tuple) -> _SavedEpisodeScene:
+        # Read-only: the episode hands out copies only; a write into these would change the next replay.
+        for array in (self._target_masks, *(a for f in self._frames for a in vars(f).values() if a is not None)):
+            array.setflags(write=False)
+        return _SavedEpisodeScene(key, self.scene, tuple(self._frames), self._target_masks, self.world.save_scene())
 
     def step(self, action: dict[str, Any]) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Score a mask (grounding phase) or execute a grasp (grasp phase).

@@ -62,6 +62,23 @@ class SettledLayout:
     settle_time: float  # simulated seconds
 
 
+@dataclass(frozen=True)
+class SavedScene:
+    """A settled scene as ``TabletopWorld.save_scene`` found it, for ``restore_scene``.
+
+    ``data`` is a whole copy of the simulation data, not the ``mj_getState`` vector: island sleeping
+    keeps its bookkeeping outside every ``mjtState`` element (``tree_asleep`` and the awake lists
+    derived from it, which the engine updates only as trees fall asleep or wake, and which Python
+    cannot recompute), so a scene restored from ``mjSTATE_INTEGRATION``, even with ``tree_asleep``
+    copied back, steps differently (measured: grasps ending micrometres to millimetres apart). The
+    copy holds that state, warm start, controls and time alike: ~2 MB, under a millisecond.
+    """
+
+    active: tuple[int, ...]  # catalog indices of the scene's objects, in scene order
+    condition_draw: ConditionDraw | None
+    data: mujoco.MjData
+
+
 def _tilt_deg(quaternion: np.ndarray) -> float:
     w, x, y, z = quaternion
     # z-axis of the body in the world: third column of the rotation matrix
@@ -151,14 +168,19 @@ class TabletopWorld:
         if len(set(indices)) != len(indices):
             raise ValueError("a scene may use each catalog variant at most once")
         mujoco.mj_resetDataKeyframe(self.model, self.data, self._observe_key)
-        self._park_all()
+        self._activate(indices)
         for index, position, quaternion in zip(indices, positions, quaternions, strict=True):
-            self._set_active(index, True)
             adr = self._qpos_adr[index]
             self.data.qpos[adr : adr + 3] = position
             self.data.qpos[adr + 3 : adr + 7] = quaternion
-        self.active = indices
         mujoco.mj_forward(self.model, self.data)
+
+    def _activate(self, indices: Sequence[int]) -> None:
+        """Unpark the catalog objects ``indices`` (the scene's, in scene order) and park every other."""
+        self._park_all()
+        for index in indices:
+            self._set_active(index, True)
+        self.active = list(indices)
 
     def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
         adr = self._qpos_adr[self.active]
@@ -222,6 +244,22 @@ class TabletopWorld:
             stable=stable,
             settle_time=elapsed,
         )
+
+    def save_scene(self) -> SavedScene:
+        """The current scene (objects, conditions, simulation state), for ``restore_scene``."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_copyData(data, self.model, self.data)
+        return SavedScene(tuple(self.active), self.condition_draw, data)
+
+    def restore_scene(self, saved: SavedScene) -> None:
+        """Put the world back exactly as ``save_scene`` found it, whatever ran in between.
+
+        The model's per-scene fields (contacts, parking, lights, table, camera mount) are set again by
+        the code that set them, so this stays complete as that code changes; the data is copied whole.
+        """
+        self._activate(saved.active)
+        self.apply_conditions(saved.condition_draw)
+        mujoco.mj_copyData(self.data, self.model, saved.data)
 
     # -- conditions ---------------------------------------------------------------------------
 

@@ -276,7 +276,7 @@ def test_clear_errors(tmp_path, capsys):
 
 
 def test_parallel_run_writes_results_reports_and_clips(tmp_path):
-    # a registered name and the same class as a plug-in: two grounders, two workers, one scene
+    # a registered name and the same class as a plug-in: two grounders, one scene (so one of the two workers)
     config = BenchConfig(
         grounders=("oracle", "grounding.oracle:OracleGrounder"),
         objects=("seen",),
@@ -291,7 +291,7 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     assert len(records) == 2 and {r["grounder"] for r in records} == set(config.grounders)
     assert {r["seed"] for r in records} == {episode_seed(0, 1, "fruit", 0)}
     first, second = (strip_timings({k: v for k, v in r.items() if k != "grounder"}) for r in records)
-    assert first == second  # same scene, same masks, same grasp, in two different worker processes
+    assert first == second  # same scene, same masks, same grasp: the second on the scene restored
     assert records[0]["sa"] == 100.0 and records[0]["iou"] == [1.0] and records[0]["error"] is None
     assert set(records[0]["timings"]) >= {"reset_s", "grasp_s", "predict_s", "episode_s"}
 

@@ -216,7 +216,9 @@ def main() -> None:
             args.out.write_text(json.dumps(figures, indent=1))
         return
 
-    env = HiFiCSGraspEnv(level=1)
+    # Without scene reuse: each episode's counted replay below must build its scene again, as the
+    # timed run did, for bare MuJoCo to redo the same steps and renders.
+    env = HiFiCSGraspEnv(level=1, reuse_scenes=False)
     agent = RGSAgent(load_grounder("oracle"))
     env.reset(seed=0)  # warm caches (observe IK, renderer) outside the measurements
     reset_s = {}

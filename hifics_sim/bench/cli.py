@@ -42,6 +42,7 @@ from hifics_sim.bench.runner import (
     resolve_grounders,
     run_benchmark,
 )
+from hifics_sim.bench.server import DEFAULT_BATCH_SIZE
 from hifics_sim.bench.summary import grounder_sections
 from hifics_sim.bench.worker import STOPPED_ERROR
 from hifics_sim.cli import add_object_pack_option
@@ -222,6 +223,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="local process pool, or Ray actors (RAY_ADDRESS selects a cluster)",
     )
     parser.add_argument(
+        "--grounder-server",
+        choices=("on", "off", "auto"),
+        default="auto",
+        help="one process per model grounds every worker's views in batches, instead of a copy of the model in "
+        "each worker (the oracle always runs in the workers); auto: on when the device is cuda; local backend "
+        "only, for now: off with --backend ray (default auto)",
+    )
+    parser.add_argument(
+        "--batch-size",
+        type=_positive_int,
+        default=DEFAULT_BATCH_SIZE,
+        metavar="N",
+        help=f"with the grounder server: most images in one batch (default {DEFAULT_BATCH_SIZE})",
+    )
+    parser.add_argument(
         "--timeout",
         type=_positive_float,
         default=300.0,
@@ -269,6 +285,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             timeout_s=args.timeout,
             video=args.video,
             max_errors=args.max_errors,
+            grounder_server={"on": True, "off": False, "auto": None}[args.grounder_server],
+            batch_size=args.batch_size,
         )
         summary = run_benchmark(
             config, args.out, execution, resume=args.resume, progress=not args.no_progress, keep_failed=args.keep_failed

@@ -9,6 +9,7 @@ episode's index in its cell, so grounders are compared on identical scenes.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
@@ -199,6 +200,26 @@ class Episode:
     @property
     def key(self) -> tuple[str, str, str, str, int, str, int]:
         return (self.grounder, self.planner, self.conditions, self.split, self.level, self.category, self.index)
+
+    @property
+    def scene_key(self) -> tuple[int, str, int, str, str]:
+        """What decides the episode's scene (``HiFiCSGraspEnv.reset``'s seed and options): every
+        grounder and planner gets the same scene for the same key."""
+        return (self.seed, self.split, self.level, self.category, self.conditions)
+
+
+def scene_groups(episodes: Iterable[Episode]) -> list[list[Episode]]:
+    """``episodes`` grouped by ``scene_key``, each group in the given order, the groups in the order of
+    their first episodes.
+
+    A worker runs a group back to back, so its env builds the scene once for all of them
+    (``HiFiCSGraspEnv(reuse_scenes=True)``). ``plan_episodes``' order gives index-major groups: a
+    partial run still covers every cell evenly, now with every agent on the same scenes.
+    """
+    groups: dict[tuple[int, str, int, str, str], list[Episode]] = {}
+    for episode in episodes:
+        groups.setdefault(episode.scene_key, []).append(episode)
+    return list(groups.values())
 
 
 def record_key(record: dict[str, Any]) -> tuple[str, str, str, str, int, str, int]:

@@ -3,8 +3,10 @@
 ``concurrent.futures`` cannot stop a task that hangs, so the supervisor here hands one episode at
 a time to each worker, watches a deadline per episode, and replaces a worker that dies or runs
 past it; that episode is recorded as failed (``error`` set, ``error_type`` "timeout" or
-"worker_died") and the run goes on. Two kinds of worker: a spawned local process
-(``LocalWorker``) and a Ray actor (``RayWorker``).
+"worker_died") and the run goes on. The episodes of one scene (``plan.scene_groups``: every
+grounder and planner on it) go to one worker back to back, so its env builds the scene once; a
+replacement worker takes over the rest of its predecessor's group. Two kinds of worker: a
+spawned local process (``LocalWorker``) and a Ray actor (``RayWorker``).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from hifics_sim.bench.plan import Episode
+from hifics_sim.bench.plan import Episode, scene_groups
 from hifics_sim.bench.worker import (
     STOPPED_ERROR,
     TIMEOUT_ERROR,
@@ -77,15 +79,18 @@ def supervise(
     their grounder's determinism. An episode for which ``skip_reason`` (asked as its turn comes)
     gives a message is not run: it is recorded as failed with that message (``STOPPED_ERROR``).
     """
-    pending = deque(episodes)
-    handles: list[Worker] = [start_worker() for _ in range(min(workers, len(pending)))]
+    groups = deque(deque(group) for group in scene_groups(episodes))
+    handles: list[Worker] = [start_worker() for _ in range(min(workers, len(groups)))]
+    queued: list[deque[Episode]] = [deque() for _ in handles]  # slot -> the rest of the scene group it runs
     busy: dict[int, tuple[Episode, float, bool]] = {}  # slot -> (episode, deadline, started)
     try:
-        while pending or busy:
+        while groups or any(queued) or busy:
             progressed = False
             for slot, handle in enumerate(handles):
-                while slot not in busy and pending:
-                    episode = pending.popleft()
+                while slot not in busy and (queued[slot] or groups):
+                    if not queued[slot]:
+                        queued[slot] = groups.popleft()
+                    episode = queued[slot].popleft()
                     reason = skip_reason(episode)
                     if reason is not None:
                         on_result(error_record(episode, views, reason, STOPPED_ERROR), None, "")

@@ -15,8 +15,9 @@ from hifics_sim.bench.plan import BenchConfig, plan_episodes, record_key
 from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 LOCK_FILE = ".lock"
-# Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again.
-RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR)
+# Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again (the last:
+# a grounder server that died under the episode, ``hifics_sim.bench.server``).
+RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR, "GrounderServerError")
 # What each results.jsonl line must hold, and of which type, for the reports to be computed from it.
 _RECORD_FIELDS: dict[str, tuple[type, ...]] = {
     "grounder": (str,),

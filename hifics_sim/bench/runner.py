@@ -38,6 +38,7 @@ from hifics_sim.bench.plan import (
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock
+from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta
 from hifics_sim.bench.tables import table_markdown
 from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
@@ -57,6 +58,14 @@ class Execution:
     timeout_s: float = 300.0  # per episode, after the worker's setup; also for loading each grounder here
     video: int = 0  # clips of the first ``video`` episodes of each grounder
     max_errors: int = DEFAULT_MAX_ERRORS  # stop a grounder after this many errors in a row; 0: never
+    # Each worker's env restores the scene its last episode built when the next one is on the same
+    # scene (HiFiCSGraspEnv(reuse_scenes=...)); False rebuilds every scene, to time or rule out reuse.
+    reuse_scenes: bool = True
+    # One process per model answering every worker in batches (hifics_sim.bench.server), local backend
+    # only; None: on when the run's device is cuda, where per-worker copies would multiply GPU memory.
+    grounder_server: bool | None = None
+    batch_size: int = DEFAULT_BATCH_SIZE  # most images in one batch of a grounder server
+    max_wait_ms: float = DEFAULT_MAX_WAIT_S * 1000  # how long a server waits for more requests to join a batch
 
     def __post_init__(self) -> None:
         if self.workers is not None and (not isinstance(self.workers, int) or self.workers < 1):
@@ -69,6 +78,16 @@ class Execution:
             raise ValueError(f"video must be a non-negative integer, got {self.video!r}")
         if not isinstance(self.max_errors, int) or self.max_errors < 0:
             raise ValueError(f"max_errors must be a non-negative integer, got {self.max_errors!r}")
+        if not isinstance(self.reuse_scenes, bool):
+            raise ValueError(f"reuse_scenes must be True or False, got {self.reuse_scenes!r}")
+        if self.grounder_server not in (None, True, False):
+            raise ValueError(f"grounder_server must be True, False or None, got {self.grounder_server!r}")
+        if self.grounder_server and self.backend != "local":
+            raise ValueError("grounder_server: the grounder server runs with the local backend only, for now")
+        if not isinstance(self.batch_size, int) or self.batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {self.batch_size!r}")
+        if not self.max_wait_ms >= 0:
+            raise ValueError(f"max_wait_ms must be non-negative, got {self.max_wait_ms!r}")
 
 
 def resolve_grounders(
@@ -382,21 +401,23 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         "object_packs": tuple(folder for folder, _ in config.object_packs),
         "grounder_args": config.grounder_args,
         "device": config.device,
+        "reuse_scenes": execution.reuse_scenes,
     }
     if execution.backend == "local":
         workers = execution.workers or min(2, os.cpu_count() or 1)
         threads = max(1, (os.cpu_count() or 1) // workers)
-        supervise(
-            todo,
-            lambda: LocalWorker({**server, "threads": threads}),
-            workers,
-            config.views,
-            execution.timeout_s,
-            on_result,
-            video_keys,
-            check_keys,
-            skip_reason,
-        )
+        with _grounder_servers(config, execution, threads) as served:
+            supervise(
+                todo,
+                lambda: LocalWorker({**server, "threads": threads, "served": served}),
+                workers,
+                config.views,
+                execution.timeout_s,
+                on_result,
+                video_keys,
+                check_keys,
+                skip_reason,
+            )
         return workers
     ray = _require_ray()
     started_here = not ray.is_initialized()
@@ -422,6 +443,24 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         if started_here:
             ray.shutdown()
     return workers
+
+
+def _grounder_servers(config: BenchConfig, execution: Execution, threads: int):
+    """A server for each of the run's grounders when ``execution.grounder_server`` (or, left None, the device)
+    says so; the grounder is then loaded there once, besides the check ``resolve_grounders`` made here."""
+    on = execution.grounder_server if execution.grounder_server is not None else config.device == "cuda"
+    names = config.grounders if on else ()
+    return grounder_servers(
+        names,
+        {name: grounder_load_kwargs(name, config.grounder_args, config.device) for name in names},
+        batch_size=execution.batch_size,
+        max_wait_s=execution.max_wait_ms / 1000,
+        # A worker's share of the cores, as its own copy would have had: torch's thread pool stalls at every
+        # barrier while the workers' rendering holds a core it wants (measured on 2 shared cores, 2 workers:
+        # one-view grounding 1.2 to 19 times slower with 2 threads than with 1, never faster).
+        threads=threads,
+        timeout_s=execution.timeout_s,
+    )
 
 
 def _require_ray():

@@ -123,6 +123,10 @@ class EpisodeServer:
 
     ``threads`` caps torch's threads so that N workers on N cores do not oversubscribe them; the
     process should also start with ``worker_environment(threads)`` (read as libraries load).
+    ``reuse_scenes``: the env restores its last episode's scene for a next episode on the same one
+    (``HiFiCSGraspEnv(reuse_scenes=...)``); the records are the same either way.
+    ``served`` maps a grounder to the ``ServerHandle`` of the process that serves it
+    (``hifics_sim.bench.server``): such a grounder is asked there, not loaded here.
     """
 
     def __init__(
@@ -133,10 +137,14 @@ class EpisodeServer:
         object_packs: tuple[str, ...] = (),
         grounder_args: tuple[tuple[str, str, str], ...] = (),
         device: str = "cpu",
+        reuse_scenes: bool = True,
+        served: dict[str, Any] | None = None,
     ) -> None:
         self.views = views
+        self.served = dict(served or {})
         self.grounder_args = tuple(grounder_args)
         self.device = device
+        self.reuse_scenes = reuse_scenes
         self.image_size = tuple(image_size)
         self.threads = threads
         self.object_packs = tuple(object_packs)  # exactly the run's packs, never $HIFICS_OBJECT_PACKS
@@ -195,9 +203,14 @@ class EpisodeServer:
             self._env = HiFiCSGraspEnv(
                 level=1, views=self.views, image_size=self.image_size, object_packs=list(self.object_packs)
             )
-        self._grounders[grounder] = load_grounder(
-            grounder, **grounder_load_kwargs(grounder, self.grounder_args, self.device)
-        )
+        if grounder in self.served:
+            from hifics_sim.bench.server import ServedGrounder
+
+            self._grounders[grounder] = ServedGrounder(self.served[grounder])
+        else:
+            self._grounders[grounder] = load_grounder(
+                grounder, **grounder_load_kwargs(grounder, self.grounder_args, self.device)
+            )
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(self.threads)
 
@@ -206,6 +219,7 @@ class EpisodeServer:
         from hifics_sim.bench.video import EpisodeVideo
 
         env = self._env
+        env.reuse_scenes = self.reuse_scenes  # _load builds the env with its default: the server says here
         if episode.planner not in self._planners:
             from grasping.planners import load_grasp_planner
 

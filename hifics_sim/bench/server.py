@@ -1,0 +1,445 @@
+"""One process per model, answering every worker's grounding requests in dynamic batches.
+
+With a model on a GPU, N simulator workers that each load it hold N copies in GPU memory and never
+batch across episodes. A ``GrounderServer`` is a spawned process that loads the grounder once and
+listens on a Unix socket (``multiprocessing.connection``, with a random authkey); a worker's agent
+holds a ``ServedGrounder`` built from the server's picklable ``ServerHandle``, which connects on
+first use, so a worker replaced by the supervisor simply connects again.
+
+Batching rule: the first waiting request opens a batch; requests that arrive within ``max_wait_s``
+join it while it stays at most ``batch_size`` images, and the wait ends early once every connected
+client has a request in it (a client waits for its reply, so none can come again). A batch is ONE
+``predict_batch`` call; a request larger than ``batch_size`` runs alone. A batch that raises is run
+again one request at a time, so the error reaches only the episode that caused it.
+
+A server that dies is restarted by the watchdog thread of ``grounder_servers`` (in the supervisor's
+process); a request in flight then raises ``GrounderServerError`` in its worker, so that episode is
+recorded as an error, and the next request goes to the new server.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import multiprocessing
+import os
+import pickle
+import queue
+import shutil
+import signal
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from multiprocessing.connection import Client, Connection, Listener
+from typing import Any
+
+import numpy as np
+
+from grounding.base import check_batch, check_mask
+from hifics_sim.bench.errors import BenchError
+from hifics_sim.bench.worker import describe, format_traceback
+
+DEFAULT_BATCH_SIZE = 16
+DEFAULT_MAX_WAIT_S = 0.005
+WATCH_INTERVAL_S = 0.2
+RETRY_INTERVAL_S = 0.05
+
+
+class GrounderServerError(RuntimeError):
+    """The grounder server could not answer a request: it died, or cannot be reached."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ServerHandle:
+    """What a worker needs to reach a server: picklable, valid across the server's restarts."""
+
+    grounder: str
+    address: str
+    authkey: bytes
+    timeout_s: float  # the longest a request may wait for its reply
+    class_name: str = ""  # the served grounder's class, so that mask errors name it
+
+
+class ServedGrounder:
+    """A grounder whose ``predict``/``predict_batch`` are answered by a ``GrounderServer``."""
+
+    def __init__(self, handle: ServerHandle) -> None:
+        self.handle = handle
+        self._connection: Connection | None = None
+        self._request_id = 0
+        self._lock = threading.Lock()  # one request at a time on the connection
+
+    def predict(self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera=None) -> np.ndarray:
+        mask = self._request([rgb], [query], [depth], [camera])[0]
+        return check_mask(mask, np.shape(rgb)[:2], f"mask returned by {self.handle.class_name}.predict")
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Any] | None = None,
+    ) -> list[np.ndarray]:
+        depths, cameras = check_batch(rgbs, queries, depths, cameras)
+        masks = self._request(list(rgbs), list(queries), list(depths), list(cameras))
+        name = f"{self.handle.class_name}.predict_batch"
+        return [
+            check_mask(m, np.shape(r)[:2], f"mask {v} returned by {name}")
+            for v, (m, r) in enumerate(zip(masks, rgbs, strict=True))
+        ]
+
+    def close(self) -> None:
+        if self._connection is not None:
+            self._connection.close()
+            self._connection = None
+
+    def _request(self, rgbs: list, queries: list, depths: list, cameras: list) -> list[np.ndarray]:
+        with self._lock:
+            deadline = time.monotonic() + self.handle.timeout_s
+            connection = self._connect(deadline)
+            self._request_id += 1
+            reply = None
+            try:
+                connection.send((self._request_id, rgbs, queries, depths, cameras))
+                while reply is None and connection.poll(max(0.0, deadline - time.monotonic())):
+                    message = connection.recv()
+                    if message[1] == self._request_id:  # an older id is the late answer to a request that timed out
+                        reply = message
+            except (EOFError, OSError):
+                self.close()
+                raise self._died(deadline) from None
+        if reply is None:
+            raise TimeoutError(
+                f"grounder server for {self.handle.grounder!r} gave no answer in {self.handle.timeout_s:g} s"
+            )
+        if reply[0] == "ok":
+            return reply[2]
+        raise _remote_error(*reply[2:])
+
+    def _connect(self, deadline: float) -> Connection:
+        """The connection to the server; one the server closed while this client was idle is replaced."""
+        if self._connection is not None:
+            try:
+                while self._connection.poll(0):  # only a late answer, or the EOF of a server that died
+                    self._connection.recv()
+            except (EOFError, OSError):
+                self.close()
+        if self._connection is None:
+            self._connection, _ = self._open(deadline)
+        return self._connection
+
+    def _open(self, deadline: float) -> tuple[Connection, int | None]:
+        """A new connection and the exit code of the server's previous process (None: it never died)."""
+        while True:
+            try:
+                connection = Client(self.handle.address, family="AF_UNIX", authkey=self.handle.authkey)
+                if connection.poll(max(0.0, deadline - time.monotonic())):
+                    return connection, connection.recv()
+                connection.close()
+            except (EOFError, OSError) as error:  # not listening yet (restarting), or closed at once
+                last = error
+            else:
+                last = TimeoutError("it accepted the connection but sent no greeting")
+            if time.monotonic() >= deadline:
+                raise GrounderServerError(
+                    f"cannot reach the grounder server for {self.handle.grounder!r} at {self.handle.address}: "
+                    f"{describe(last)}"
+                )
+            time.sleep(RETRY_INTERVAL_S)
+
+    def _died(self, deadline: float) -> GrounderServerError:
+        # The restarted server's greeting carries the old one's exit code; waiting for it also means the
+        # episode is recorded only once a server is back.
+        name = self.handle.grounder
+        try:
+            self._connection, exit_code = self._open(max(deadline, time.monotonic() + 60.0))
+        except GrounderServerError as error:
+            return GrounderServerError(f"grounder server for {name!r} died and did not come back ({error})")
+        return GrounderServerError(
+            f"grounder server for {name!r} died (exit code {exit_code}); its episode failed; the server was restarted"
+        )
+
+
+def _remote_error(pickled: bytes | None, description: str, traceback_text: str) -> BaseException:
+    """The server's exception, raised again here so the episode's record names it as in-worker runs do."""
+    try:
+        error = pickle.loads(pickled) if pickled is not None else None
+    except Exception:
+        error = None
+    if not isinstance(error, Exception):
+        error = GrounderServerError(f"grounder server raised {description}")
+    error.__cause__ = GrounderServerError(f"raised in the grounder server:\n{traceback_text}")  # for errors.log
+    return error
+
+
+# -- the server process -----------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class _Request:
+    connection: Connection
+    request_id: int
+    rgbs: list
+    queries: list
+    depths: list
+    cameras: list
+
+
+def _accept(listener: Listener, inbox: queue.Queue, clients: set, previous_exit: int | None) -> None:
+    while True:
+        try:
+            connection = listener.accept()
+            connection.send(previous_exit)
+        except Exception:  # a client that died during the handshake
+            continue
+        clients.add(connection)
+        threading.Thread(target=_read, args=(connection, inbox, clients), daemon=True).start()
+
+
+def _read(connection: Connection, inbox: queue.Queue, clients: set) -> None:
+    try:
+        while True:
+            inbox.put(_Request(connection, *connection.recv()))
+    except Exception:  # the worker closed its end or died
+        pass
+    finally:
+        clients.discard(connection)
+
+
+def _serve(
+    grounder: str,
+    load_kwargs: dict[str, Any],
+    address: str,
+    authkey: bytes,
+    batch_size: int,
+    max_wait_s: float,
+    threads: int,
+    previous_exit: int | None,
+    ready: Connection,
+) -> None:
+    from grounding import load_grounder
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group; the supervisor stops this
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(address)  # left by the process this one replaces
+    listener = Listener(address, family="AF_UNIX", authkey=authkey)
+    inbox: queue.Queue = queue.Queue()
+    clients: set = set()  # the live connections: a batch stops waiting once each has a request in it
+    # Listening before loading: requests sent while a restarted server loads wait for it.
+    threading.Thread(target=_accept, args=(listener, inbox, clients, previous_exit), daemon=True).start()
+    model, load_error = None, None
+    try:
+        model = load_grounder(grounder, **load_kwargs)
+        if "torch" in sys.modules:
+            sys.modules["torch"].set_num_threads(threads)
+        status = ("ready", type(model).__name__, bool(getattr(model, "uses_target_mask", False)))
+    except Exception as error:
+        load_error = (None, f"grounder {grounder!r} failed to load: {describe(error)}", format_traceback())
+        status = ("failed", load_error[1])
+    with contextlib.suppress(OSError):
+        ready.send(status)
+    parent = multiprocessing.parent_process()
+    leftover = None
+    while True:
+        if leftover is None:
+            try:
+                leftover = inbox.get(timeout=1.0)
+            except queue.Empty:
+                if parent.is_alive():
+                    continue
+                return  # the supervisor was killed: do not linger as an orphan
+        batch, leftover = _gather(leftover, inbox, batch_size, max_wait_s, clients)
+        if model is None:
+            for request in batch:
+                _reply(request, ("error", request.request_id, *load_error))
+        else:
+            _answer(model, batch)
+
+
+def _gather(first: _Request, inbox: queue.Queue, batch_size: int, max_wait_s: float, clients: set):
+    """(batch, the request that did not fit or None), by the batching rule of the module docstring."""
+    batch, images = [first], len(first.rgbs)
+    deadline = time.monotonic() + max_wait_s
+    while images < batch_size and len(batch) < len(clients):
+        try:
+            request = inbox.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            break
+        if images + len(request.rgbs) > batch_size:
+            return batch, request
+        batch.append(request)
+        images += len(request.rgbs)
+    return batch, None
+
+
+def _answer(model: Any, batch: list[_Request]) -> None:
+    """One ``predict_batch`` call for every image of ``batch``; each request gets its own masks back."""
+    try:
+        masks = model.predict_batch(
+            [r for q in batch for r in q.rgbs],
+            [t for q in batch for t in q.queries],
+            [d for q in batch for d in q.depths],
+            [c for q in batch for c in q.cameras],
+        )
+        total = sum(len(q.rgbs) for q in batch)
+        if len(masks) != total:
+            raise ValueError(f"{type(model).__name__}.predict_batch returned {len(masks)} masks for {total} images")
+        masks = [np.asarray(mask) for mask in masks]
+    except Exception as error:
+        if len(batch) > 1:
+            for request in batch:
+                _answer(model, [request])
+            return
+        try:
+            pickled = pickle.dumps(error)
+        except Exception:
+            pickled = None
+        _reply(batch[0], ("error", batch[0].request_id, pickled, describe(error), format_traceback()))
+        return
+    start = 0
+    for request in batch:
+        _reply(request, ("ok", request.request_id, masks[start : start + len(request.rgbs)]))
+        start += len(request.rgbs)
+
+
+def _reply(request: _Request, message: tuple) -> None:
+    with contextlib.suppress(OSError):  # its worker is gone (killed by the supervisor, say)
+        request.connection.send(message)
+
+
+# -- the supervisor's side --------------------------------------------------------------------
+
+
+class GrounderServer:
+    """A spawned process serving grounder ``grounder`` (``load_grounder(grounder, **load_kwargs)``)."""
+
+    def __init__(
+        self,
+        grounder: str,
+        load_kwargs: Mapping[str, Any] | None = None,
+        batch_size: int = DEFAULT_BATCH_SIZE,
+        max_wait_s: float = DEFAULT_MAX_WAIT_S,
+        threads: int = 1,
+        timeout_s: float = 300.0,
+    ) -> None:
+        self._context = multiprocessing.get_context("spawn")  # no GL or CUDA state inherited
+        self._folder = tempfile.mkdtemp(prefix="hifics-grounder-")
+        self._args = (grounder, dict(load_kwargs or {}), os.path.join(self._folder, "socket"), os.urandom(32))
+        self._args += (batch_size, max_wait_s, threads)
+        self.handle = ServerHandle(grounder, self._args[2], self._args[3], timeout_s)
+        self.uses_target_mask = False
+        self._process = self._ready = None
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid if self._process is not None else None
+
+    def start(self, load_timeout_s: float | None = None) -> None:
+        """Start the process and wait until it has loaded the grounder.
+
+        Raises:
+            RuntimeError: loading failed, or the process died while loading.
+            TimeoutError: loading took over ``load_timeout_s``.
+        """
+        self._spawn(None)
+        if not self._ready.poll(load_timeout_s):
+            raise TimeoutError(f"loading took over {load_timeout_s:g} s")
+        try:
+            status = self._ready.recv()
+        except EOFError:
+            self._process.join(timeout=5)
+            raise RuntimeError(f"the server process died while loading (exit code {self._process.exitcode})") from None
+        if status[0] == "failed":
+            raise RuntimeError(status[1])
+        self.handle = dataclasses.replace(self.handle, class_name=status[1])
+        self.uses_target_mask = status[2]
+
+    def restart_if_dead(self) -> int | None:
+        """Start a new process if the old one died; its exit code, or None when it was alive."""
+        if self._process.is_alive():
+            return None
+        exit_code = self._process.exitcode
+        self._spawn(exit_code)
+        return exit_code
+
+    def stop(self) -> None:
+        if self._process is not None and self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=10)
+            if self._process.is_alive():
+                self._process.kill()
+                self._process.join(timeout=10)
+        if self._ready is not None:
+            self._ready.close()
+        shutil.rmtree(self._folder, ignore_errors=True)
+
+    def _spawn(self, previous_exit: int | None) -> None:
+        if self._ready is not None:
+            self._ready.close()
+        self._ready, writer = self._context.Pipe(duplex=False)
+        self._process = self._context.Process(
+            target=_serve,
+            args=(*self._args, previous_exit, writer),
+            name=f"grounder server {self._args[0]}",
+            daemon=True,
+        )
+        self._process.start()
+        writer.close()  # so that the process dying shows here as EOF
+
+
+def _watch(servers: Mapping[str, GrounderServer], stopping: threading.Event) -> None:
+    while not stopping.wait(WATCH_INTERVAL_S):
+        for name, server in servers.items():
+            try:
+                exit_code = server.restart_if_dead()
+                news = None if exit_code is None else f"died (exit code {exit_code}); restarted it"
+            except Exception as error:  # tried again at the next tick
+                news = f"could not be restarted: {describe(error)}"
+            if news is not None:
+                print(f"hifics-bench: grounder server for {name!r} {news}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def grounder_servers(
+    grounders: Sequence[str],
+    load_kwargs: Mapping[str, Mapping[str, Any]],
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    max_wait_s: float = DEFAULT_MAX_WAIT_S,
+    threads: int = 1,
+    timeout_s: float = 300.0,
+) -> Iterator[dict[str, ServerHandle]]:
+    """Serve each of ``grounders`` from its own process while the block runs; yields their handles.
+
+    A grounder with ``uses_target_mask`` (the oracle: privileged per-episode data, no model) is not
+    served and has no handle. ``timeout_s`` bounds loading each one and every request. Servers that
+    die are restarted; all are stopped when the block ends, however it ends.
+
+    Raises:
+        BenchError: a server could not load its grounder.
+    """
+    servers: dict[str, GrounderServer] = {}
+    stopping = threading.Event()
+    watchdog = threading.Thread(target=_watch, args=(servers, stopping), name="grounder servers", daemon=True)
+    try:
+        for name in grounders:
+            server = servers[name] = GrounderServer(
+                name, load_kwargs.get(name), batch_size, max_wait_s, threads, timeout_s
+            )
+            try:
+                server.start(timeout_s)
+            except Exception as error:
+                raise BenchError(f"grounder server for {name!r} could not start: {describe(error)}") from error
+            if server.uses_target_mask:
+                del servers[name]
+                server.stop()
+        if servers:
+            watchdog.start()
+        yield {name: server.handle for name, server in servers.items()}
+    finally:
+        stopping.set()
+        if watchdog.is_alive():
+            watchdog.join()
+        for server in servers.values():
+            server.stop()
