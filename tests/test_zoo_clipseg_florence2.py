@@ -21,6 +21,7 @@ except ModuleNotFoundError:
 except RuntimeError as error:  # e.g. "operator torchvision::nms does not exist": built for another torch
     pytest.skip(f"torchvision is installed but broken: {error}", allow_module_level=True)
 import torch  # noqa: E402
+from episodes import run_episode  # noqa: E402
 from tokenizers.pre_tokenizers import ByteLevel  # noqa: E402
 
 from grounding import load_grounder  # noqa: E402
@@ -28,8 +29,6 @@ from grounding.base import check_mask  # noqa: E402
 from grounding.zoo.clipseg import CLIPSeg  # noqa: E402
 from grounding.zoo.florence2 import Florence2, polygons_to_mask  # noqa: E402
 from grounding.zoo.hf import WeightsUnavailableError  # noqa: E402
-from hifics_sim.agent import RGSAgent  # noqa: E402
-from hifics_sim.env import HiFiCSGraspEnv  # noqa: E402
 
 QUERIES = ("the red apple", "a small blue mug", "the green cube left of the bottle")
 H, W = 480, 640
@@ -280,16 +279,7 @@ def test_florence2_says_a_remote_code_checkpoint_is_the_wrong_format(tmp_path):
 
 def test_an_episode_runs_to_the_end_with_clipseg(clipseg_dir):
     grounder = load_grounder("grounding.zoo.clipseg:CLIPSeg", checkpoint=clipseg_dir, device="cpu")
-    agent = RGSAgent(grounder)
-    env = HiFiCSGraspEnv(level=1, image_size=(160, 120))
-    try:
-        obs, info = env.reset(seed=0)
-        done, steps = False, 0
-        while not done:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-            done, steps = terminated or truncated, steps + 1
-    finally:
-        env.close()
+    info, steps = run_episode(grounder)
     assert steps >= 2 and info["sa"] is not None and info["ga"] in (0.0, 100.0)
 
 

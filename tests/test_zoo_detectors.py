@@ -14,6 +14,7 @@ import huggingface_hub.constants
 import numpy as np
 import pytest
 import torch
+from episodes import run_episode
 
 from grounding import load_grounder
 from grounding.base import check_mask
@@ -21,8 +22,6 @@ from grounding.zoo.grounded_sam import GroundedSAM, caption
 from grounding.zoo.hf import WeightsUnavailableError, box_mask
 from grounding.zoo.owlv2_sam import OWLv2SAM
 from grounding.zoo.sam import SamBoxSegmenter
-from hifics_sim.agent import RGSAgent
-from hifics_sim.env import HiFiCSGraspEnv
 
 # The zoo modules import transformers only when a grounder is built, so the imports above need none.
 transformers = pytest.importorskip("transformers", reason="the zoo grounders need transformers (the zoo extra)")
@@ -286,16 +285,7 @@ def test_missing_checkpoint_is_one_line_naming_grounder_checkpoint_and_download(
 
 def test_an_episode_runs_to_the_end_with_grounded_sam(dino_dir, sam_dir):
     spec = "grounding.zoo.grounded_sam:GroundedSAM"  # the path a plug-in name takes through the registry
-    agent = RGSAgent(load_grounder(spec, detector=dino_dir, segmenter=sam_dir, device="cpu"))
-    env = HiFiCSGraspEnv(level=1, image_size=(160, 120))
-    try:
-        obs, info = env.reset(seed=0)
-        done, steps = False, 0
-        while not done:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-            done, steps = terminated or truncated, steps + 1
-    finally:
-        env.close()
+    info, steps = run_episode(load_grounder(spec, detector=dino_dir, segmenter=sam_dir, device="cpu"))
     assert steps >= 2 and info["sa"] is not None and info["ga"] in (0.0, 100.0)
 
 
