@@ -30,6 +30,7 @@ from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
     BenchConfig,
+    Episode,
     agent_label,
     config_differences,
     plan_episodes,
@@ -328,8 +329,10 @@ def _run_missing(
         bar.set_postfix_str(f"SA {sa_total / count:.1f}  GA {ga_total / count:.1f}  errors {errors}", refresh=False)
         bar.update()
 
+    def skip_reason(episode: Episode) -> str | None:
+        return stopped.get((episode.grounder, episode.planner))
+
     try:
-        skip_reason = lambda episode: stopped.get((episode.grounder, episode.planner))  # noqa: E731
         workers = _run(todo, config, execution, video_keys, check_keys, on_result, skip_reason)
     except BaseException:
         _close(results, error_log, out, quietly=True)
