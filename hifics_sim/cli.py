@@ -98,9 +98,13 @@ def cmd_conditions(args: argparse.Namespace) -> None:
         # One fixed depth range for every column, so that noise and holes (black) compare.
         near, far = 0.25, 0.55
         scaled = np.clip((far - obs["depth"]) / (far - near), 0.0, 1.0)
-        depth = cv2.cvtColor(cv2.applyColorMap((255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS), cv2.COLOR_BGR2RGB)
+        depth = cv2.cvtColor(
+            cv2.applyColorMap((255 * scaled).astype(np.uint8), cv2.COLORMAP_VIRIDIS), cv2.COLOR_BGR2RGB
+        )
         depth[obs["depth"] == 0] = 0
-        tiles.append(np.concatenate([label(obs["rgb"], conditions.label, scale=0.45), label(depth, "depth", scale=0.45)]))
+        tiles.append(
+            np.concatenate([label(obs["rgb"], conditions.label, scale=0.45), label(depth, "depth", scale=0.45)])
+        )
     env.close()
     rows = [tiles[i : i + args.columns] for i in range(0, len(tiles), args.columns)]
     rows[-1] += [np.zeros_like(tiles[0])] * (args.columns - len(rows[-1]))
@@ -152,12 +156,16 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
         + ", ".join(f"sheet_{split}.png" for split in SPLITS)
         + ". --split SPLIT writes that split's sheet to --out; --split all puts every object on one sheet."
     )
-    parser = sub.add_parser("assets", help="contact sheets of the catalog objects, one per split", description=description)
+    parser = sub.add_parser(
+        "assets", help="contact sheets of the catalog objects, one per split", description=description
+    )
     parser.add_argument("--out", required=True, help="output PNG path (per split: the stem gains _<split>)")
     parser.add_argument(
         "--split", choices=("per-split", "all", *SPLITS), default="per-split", help="which objects (default per-split)"
     )
-    parser.add_argument("--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)")
+    parser.add_argument(
+        "--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)"
+    )
     parser.add_argument("--columns", type=_positive_int, default=6, help="tiles per row (default 6)")
     add_object_pack_option(parser)
     parser.set_defaults(func=cmd_assets)
@@ -212,18 +220,37 @@ def _add_module_command(
 
 
 MODULE_COMMANDS: tuple[tuple[str, str, str], ...] = (
-    ("export-dataset", "render referring-segmentation data (RGB, depth, masks, queries) in the HiFi-CS format",
-     "hifics_sim.export"),
-    ("pretrain-clip", "contrastively pretrain the small CLIP backbone on exported renders (resumable)",
-     "grounding.training.pretrain_clip"),
-    ("recolour-dataset", "add recoloured copies of an exported split's objects, queries rewritten to match",
-     "grounding.training.recolour"),
-    ("train-grounder", "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)",
-     "grounding.training.train_cli"),
-    ("eval-grounder", "evaluate any registered grounder on an exported split (mIoU, P@X, IoU by A)",
-     "grounding.evaluate"),
-    ("models", "every registered grounder: the extra it needs, its checkpoints and whether they are here, size, "
-     "licence, devices", "grounding.models"),
+    (
+        "export-dataset",
+        "render referring-segmentation data (RGB, depth, masks, queries) in the HiFi-CS format",
+        "hifics_sim.export",
+    ),
+    (
+        "pretrain-clip",
+        "contrastively pretrain the small CLIP backbone on exported renders (resumable)",
+        "grounding.training.pretrain_clip",
+    ),
+    (
+        "recolour-dataset",
+        "add recoloured copies of an exported split's objects, queries rewritten to match",
+        "grounding.training.recolour",
+    ),
+    (
+        "train-grounder",
+        "train the HiFi-CS decoder on an exported data set (frozen CLIP backbone)",
+        "grounding.training.train_cli",
+    ),
+    (
+        "eval-grounder",
+        "evaluate any registered grounder on an exported split (mIoU, P@X, IoU by A)",
+        "grounding.evaluate",
+    ),
+    (
+        "models",
+        "every registered grounder: the extra it needs, its checkpoints and whether they are here, size, "
+        "licence, devices",
+        "grounding.models",
+    ),
 )
 
 BUILTIN_COMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (

@@ -257,7 +257,9 @@ def draw_conditions(conditions: Conditions, seed: int) -> ConditionDraw:
     return ConditionDraw(
         conditions=c,
         seed=int(seed),
-        lighting=None if c.lighting == "default" else _draw_lighting(LIGHTING_BANDS[c.lighting], _rng(seed, "lighting")),
+        lighting=None
+        if c.lighting == "default"
+        else _draw_lighting(LIGHTING_BANDS[c.lighting], _rng(seed, "lighting")),
         background=background,
         camera_offset=None if c.camera_jitter == "none" else _draw_camera_offset(_rng(seed, "camera_jitter")),
         rgb=None if c.rgb_noise == "none" else _draw_rgb(RGB_NOISE_LEVELS[c.rgb_noise], _rng(seed, "rgb_noise")),

@@ -381,7 +381,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         help="output folder (created; a rerun with the same --image-size and object packs resumes it)",
     )
-    parser.add_argument("--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)")
+    parser.add_argument(
+        "--levels", type=int, nargs="+", default=[1, 2, 3], choices=(1, 2, 3), help="levels (default 1 2 3)"
+    )
     parser.add_argument(
         "--scenes",
         type=int,
@@ -398,7 +400,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="wrist-camera views per scene: 1 (top) or 5 (top, front, back, left, right, as the env's views=5;"
         " default 1)",
     )
-    parser.add_argument("--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)")
+    parser.add_argument(
+        "--image-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"), help="image size (default 640 480)"
+    )
     parser.add_argument(
         "--layout",
         choices=LAYOUTS,

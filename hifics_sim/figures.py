@@ -48,6 +48,17 @@ def outline_mask(image: np.ndarray, mask: np.ndarray, color: tuple[int, int, int
     return out
 
 
+MASK_TINT = (40, 120, 255)  # predicted masks: blue, beside the green outline of the true target
+
+
+def tint_mask(image: np.ndarray, mask: np.ndarray, color: tuple[int, int, int] = MASK_TINT) -> np.ndarray:
+    """A copy of ``image`` with the pixels of a boolean ``mask`` blended 55 % towards ``color``."""
+    out = image.astype(np.float32)
+    chosen = mask.astype(bool)
+    out[chosen] = 0.45 * out[chosen] + 0.55 * np.asarray(color, dtype=np.float32)
+    return out.astype(np.uint8)
+
+
 def save_png(path: str, image: np.ndarray) -> None:
     """Write an RGB uint8 array as PNG, creating parent folders."""
     from pathlib import Path

@@ -111,13 +111,20 @@ def _add_table_materials(spec: mujoco.MjSpec) -> None:
     for background in TABLE_MATERIALS:
         name = table_material_name(background)
         texture = spec.add_texture(
-            name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, width=TABLE_TEXTURE_SIZE, height=TABLE_TEXTURE_SIZE,
+            name=name,
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            width=TABLE_TEXTURE_SIZE,
+            height=TABLE_TEXTURE_SIZE,
             nchannel=3,
         )
         texture.data = table_texture(background).tobytes()
         spec.add_material(
-            name=name, textures=["", name], texrepeat=[TABLE_TEXTURE_REPEAT] * 2, texuniform=True,
-            specular=0.3 if background in ("white-laminate", "marble") else 0.05, shininess=0.3,
+            name=name,
+            textures=["", name],
+            texrepeat=[TABLE_TEXTURE_REPEAT] * 2,
+            texuniform=True,
+            specular=0.3 if background in ("white-laminate", "marble") else 0.05,
+            shininess=0.3,
         )
 
 
@@ -212,42 +219,74 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     for light in list(spec.lights):
         spec.delete(light)
     world = spec.worldbody
-    world.add_light(name="key", pos=[0.5, -0.4, 1.6], dir=[0.0, 0.25, -1.0], diffuse=[0.4, 0.4, 0.4], specular=[0.1, 0.1, 0.1], castshadow=True)
-    world.add_light(name="fill", pos=[0.6, 0.6, 1.4], dir=[0.0, -0.4, -1.0], diffuse=[0.2, 0.2, 0.2], specular=[0.0, 0.0, 0.0], castshadow=False)
+    world.add_light(
+        name="key",
+        pos=[0.5, -0.4, 1.6],
+        dir=[0.0, 0.25, -1.0],
+        diffuse=[0.4, 0.4, 0.4],
+        specular=[0.1, 0.1, 0.1],
+        castshadow=True,
+    )
+    world.add_light(
+        name="fill",
+        pos=[0.6, 0.6, 1.4],
+        dir=[0.0, -0.4, -1.0],
+        diffuse=[0.2, 0.2, 0.2],
+        specular=[0.0, 0.0, 0.0],
+        castshadow=False,
+    )
 
     spec.add_texture(
-        name="floor_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        rgb1=[0.32, 0.34, 0.36], rgb2=[0.26, 0.28, 0.30], width=256, height=256,
+        name="floor_tex",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        rgb1=[0.32, 0.34, 0.36],
+        rgb2=[0.26, 0.28, 0.30],
+        width=256,
+        height=256,
     )
     spec.add_material(name="floor_mat", textures=["", "floor_tex"], texrepeat=[6, 6])
     spec.add_material(name="table_mat", rgba=[0.56, 0.47, 0.38, 1.0], specular=0.05, shininess=0.05)
     spec.add_material(name="leg_mat", rgba=[0.35, 0.35, 0.38, 1.0])
     world.add_geom(
-        name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05], pos=[0, 0, TABLE_TOP_Z - 0.75],
+        name="floor",
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[3, 3, 0.05],
+        pos=[0, 0, TABLE_TOP_Z - 0.75],
         material="floor_mat",
     )
     table_half = (0.65, 0.65, 0.025)
     table_center = (0.40, 0.0, TABLE_TOP_Z - table_half[2])
     _add_table_materials(spec)
     world.add_geom(
-        name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(table_half), pos=list(table_center),
-        material="table_mat", friction=[0.8, 0.005, 0.0001],
+        name=TABLE_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(table_half),
+        pos=list(table_center),
+        material="table_mat",
+        friction=[0.8, 0.005, 0.0001],
     )
     # A mat marking the object workspace (visual only): gives people and models a visual reference.
     spec.add_material(name="mat_mat", rgba=[0.64, 0.56, 0.46, 1.0], specular=0.0, shininess=0.0)
     world.add_geom(
-        name=WORKSPACE_MAT_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+        name=WORKSPACE_MAT_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_BOX,
         size=[0.5 * (WORKSPACE_X[1] - WORKSPACE_X[0]) + 0.03, 0.5 * (WORKSPACE_Y[1] - WORKSPACE_Y[0]) + 0.03, 0.0005],
         pos=[WORKSPACE_CENTER[0], WORKSPACE_CENTER[1], TABLE_TOP_Z + 0.0005],
-        material="mat_mat", contype=0, conaffinity=0,
+        material="mat_mat",
+        contype=0,
+        conaffinity=0,
     )
     for sx in (-1, 1):
         for sy in (-1, 1):
             world.add_geom(
                 name=f"table_leg_{'p' if sx > 0 else 'n'}{'p' if sy > 0 else 'n'}",
-                type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.025, 0.025, 0.36],
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[0.025, 0.025, 0.36],
                 pos=[table_center[0] + sx * 0.6, sy * 0.6, TABLE_TOP_Z - 0.05 - 0.36],
-                material="leg_mat", contype=0, conaffinity=0,
+                material="leg_mat",
+                contype=0,
+                conaffinity=0,
             )
     # Overview: from the far side of the table, looking back at the robot and the workspace.
     eye = np.array([1.2, -0.75, 0.95])
@@ -257,7 +296,9 @@ def _add_environment(spec: mujoco.MjSpec, config: SceneConfig) -> None:
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
     world.add_camera(
-        name=OVERVIEW_CAMERA, pos=eye.tolist(), fovy=45.0,
+        name=OVERVIEW_CAMERA,
+        pos=eye.tolist(),
+        fovy=45.0,
     )
     overview = spec.camera(OVERVIEW_CAMERA)
     overview.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES

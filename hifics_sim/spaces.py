@@ -67,7 +67,9 @@ def validate_action(action: object, space: spaces.Dict) -> tuple[np.ndarray, np.
     missing = {"mask", "grasp"} - set(action)
     extra = set(action) - {"mask", "grasp"}
     if missing or extra:
-        raise ValueError(f"action must have exactly the keys 'mask' and 'grasp' (missing {sorted(missing)}, extra {sorted(extra)})")
+        raise ValueError(
+            f"action must have exactly the keys 'mask' and 'grasp' (missing {sorted(missing)}, extra {sorted(extra)})"
+        )
 
     mask = check_mask(action["mask"], space["mask"].shape, "action['mask']")
 

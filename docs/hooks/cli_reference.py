@@ -30,6 +30,10 @@ def command_help(program: str, subcommand: str | None) -> str:
         from hifics_sim.bench.compare import build_parser as build_compare_parser
 
         return build_compare_parser().format_help()
+    if program == "hifics-bench" and subcommand == "report":
+        from hifics_sim.bench.cli import build_report_parser
+
+        return build_report_parser().format_help()
     if program == "hifics-bench" and subcommand is None:
         from hifics_sim.bench.cli import build_parser as build_bench_parser
 
@@ -41,7 +45,9 @@ def _hifics_sim_subcommands() -> set[str]:
     from hifics_sim.cli import build_parser
 
     parser = build_parser()
-    return {name for action in parser._actions if isinstance(action, argparse._SubParsersAction) for name in action.choices}
+    return {
+        name for action in parser._actions if isinstance(action, argparse._SubParsersAction) for name in action.choices
+    }
 
 
 def on_page_markdown(markdown: str, page, **kwargs) -> str:

@@ -21,6 +21,7 @@ from pathlib import Path
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_packs, pack_paths
 from grasping.planners import DEFAULT_PLANNER, available_grasp_planners
+from hifics_sim.bench.episode_files import SAVE_EPISODES
 from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
@@ -33,11 +34,14 @@ from hifics_sim.bench.plan import (
     BenchConfig,
     conditions_of,
 )
+from hifics_sim.bench.report import REPORT_FILE
 from hifics_sim.bench.runner import (
     BACKENDS,
     CONFIG_FILE,
     DEFAULT_MAX_ERRORS,
+    VIDEO_FAILURES,
     Execution,
+    rebuild_reports,
     resolve_grasp_planners,
     resolve_grounders,
     run_benchmark,
@@ -61,6 +65,10 @@ def _non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text}")
     return value
+
+
+def _video(text: str) -> int | str:
+    return VIDEO_FAILURES if text == VIDEO_FAILURES else _non_negative_int(text)
 
 
 def _positive_float(text: str) -> float:
@@ -211,10 +219,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--video",
-        type=_non_negative_int,
+        type=_video,
         default=0,
-        metavar="K",
-        help="GIF clips of the first K episodes of each grounder into --out/videos",
+        metavar="K|failures",
+        help="GIF clips into --out/videos: of the first K episodes of each grounder, or of every failed episode "
+        "(each episode is then recorded, which slows it down; default 0: none)",
+    )
+    parser.add_argument(
+        "--save-episodes",
+        choices=SAVE_EPISODES,
+        default="failures",
+        help="whose pictures (each round's masks over the views, the grasp, the lift) the report's episode browser "
+        "gets in --out/report/episodes: failed episodes and each cell's first one (default), all, or none",
     )
     parser.add_argument(
         "--backend",
@@ -263,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from hifics_sim.bench.compare import main as compare_main
 
         return compare_main(argv[1:])
+    if argv[:1] == ["report"]:
+        return report_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -284,6 +302,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             backend=args.backend,
             timeout_s=args.timeout,
             video=args.video,
+            save_episodes=args.save_episodes,
             max_errors=args.max_errors,
             grounder_server={"on": True, "off": False, "auto": None}[args.grounder_server],
             batch_size=args.batch_size,
@@ -298,6 +317,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for line in console_summary(summary):
         print(line)
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
+    print(f"report: {(args.out / REPORT_FILE).resolve().as_uri()} (open it in a browser)")
     for name, section in grounder_sections(summary).items():
         if section.get("deterministic") is False:
             print(
@@ -314,6 +334,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
+    return 0
+
+
+def build_report_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="hifics-bench report",
+        description="Write a run's summary.json, table.md, plots/ and report/index.html again from its config.json and "
+        "results.jsonl (e.g. after an interrupted run, or with a newer hifics-sim); runs nothing.",
+    )
+    parser.add_argument("run", type=Path, metavar="DIR", help="the run's folder (its --out)")
+    return parser
+
+
+def report_main(argv: Sequence[str]) -> int:
+    parser = build_report_parser()
+    args = parser.parse_args(argv)
+    try:
+        rebuild_reports(args.run)
+    except ValueError as error:  # BenchError, or a config.json that does not parse
+        parser.exit(2, f"hifics-bench report: error: {error}\n")
+    except OutputWriteError as error:
+        parser.exit(3, f"hifics-bench report: error: {error}\n")
+    print(f"report: {(args.run / REPORT_FILE).resolve().as_uri()}")
     return 0
 
 

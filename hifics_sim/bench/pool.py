@@ -18,7 +18,7 @@ import queue
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from hifics_sim.bench.plan import Episode, scene_groups
@@ -39,14 +39,15 @@ POLL_INTERVAL_S = 0.02
 
 @dataclass(frozen=True)
 class Event:
-    """What a worker reports: ``started`` (setup done), ``done`` (record, clip, details) or ``dead`` (message).
+    """What a worker reports: ``started`` (setup done), ``done`` (record, files, details) or ``dead`` (message).
 
-    ``details`` is the traceback of an episode that raised (``EpisodeServer.run``), else "".
+    ``files`` maps paths under the run's folder to the bytes the episode wrote there (its clip, its
+    pictures); ``details`` is the traceback of an episode that raised (``EpisodeServer.run``), else "".
     """
 
     kind: str
     record: dict[str, Any] | None = None
-    clip: bytes | None = None
+    files: dict[str, bytes] = field(default_factory=dict)
     details: str = ""
     message: str = ""
 
@@ -67,12 +68,12 @@ def supervise(
     workers: int,
     views: int,
     timeout_s: float,
-    on_result: Callable[[dict[str, Any], bytes | None, str], None],
+    on_result: Callable[[dict[str, Any], dict[str, bytes], str], None],
     video_keys: frozenset = frozenset(),
     check_keys: frozenset = frozenset(),
     skip_reason: Callable[[Episode], str | None] = lambda episode: None,
 ) -> None:
-    """Run every episode once, calling ``on_result(record, clip, details)`` in the caller's process as each finishes.
+    """Run every episode once, calling ``on_result(record, files, details)`` in the caller's process as each finishes.
 
     ``details`` is the full traceback of an episode that raised; "" otherwise, and for a timeout or
     a dead worker, whose record's message says all there is. The episodes in ``check_keys`` check
@@ -93,7 +94,7 @@ def supervise(
                     episode = queued[slot].popleft()
                     reason = skip_reason(episode)
                     if reason is not None:
-                        on_result(error_record(episode, views, reason, STOPPED_ERROR), None, "")
+                        on_result(error_record(episode, views, reason, STOPPED_ERROR), {}, "")
                         progressed = True
                         continue
                     handle.submit(episode, episode.key in video_keys, episode.key in check_keys)
@@ -105,7 +106,7 @@ def supervise(
                     progressed = True
                 elif event is not None and event.kind == "done":
                     del busy[slot]
-                    on_result(event.record, event.clip, event.details)
+                    on_result(event.record, event.files, event.details)
                     progressed = True
                 elif event is not None or time.monotonic() > deadline:
                     if event is not None:
@@ -118,7 +119,7 @@ def supervise(
                     handles[slot].kill()
                     handles[slot] = start_worker()
                     del busy[slot]
-                    on_result(error_record(episode, views, message, error_type), None, "")
+                    on_result(error_record(episode, views, message, error_type), {}, "")
                     progressed = True
             if not progressed:
                 time.sleep(POLL_INTERVAL_S)
@@ -145,8 +146,8 @@ def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, server: 
                 return
             episode, video, check = task
             started = functools.partial(events.put, ("started",))
-            record, clip, details = server.run(episode, video, started, check_determinism=check)
-            events.put(("done", record, clip, details))
+            record, files, details = server.run(episode, video, started, check_determinism=check)
+            events.put(("done", record, files, details))
     finally:
         server.close()
 
@@ -187,7 +188,7 @@ class LocalWorker:
                 return Event("dead", message=f"worker process died (exit code {self._process.exitcode})")
         if message[0] == "started":
             return Event("started")
-        return Event("done", record=message[1], clip=message[2], details=message[3])
+        return Event("done", record=message[1], files=message[2], details=message[3])
 
     def kill(self) -> None:
         self._process.kill()
@@ -245,11 +246,11 @@ class RayWorker:
         if not ray.wait([self._run], timeout=0)[0]:
             return None
         try:
-            record, clip, details = ray.get(self._run)
+            record, files, details = ray.get(self._run)
         except ray.exceptions.RayError as error:
             summary = str(error).strip().splitlines()[0]  # Ray appends pages of actor and node details
             return Event("dead", message=f"Ray actor died: {type(error).__name__}: {summary}")
-        return Event("done", record=record, clip=clip, details=details)
+        return Event("done", record=record, files=files, details=details)
 
     def kill(self) -> None:
         self._ray.kill(self._actor, no_restart=True)

@@ -13,9 +13,9 @@ read-only folder) ends the run with ``OutputWriteError``; what was written stays
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-import re
 import sys
 import threading
 import time
@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from grasping.planners import DEFAULT_PLANNER
+from hifics_sim.bench.episode_files import SAVE_EPISODES
 from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
@@ -38,15 +39,17 @@ from hifics_sim.bench.plan import (
 )
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
+from hifics_sim.bench.report import write_report
 from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
-from hifics_sim.bench.summary import build_summary, collect_meta
+from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
 from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
 ERRORS_FILE = "errors.log"
+VIDEO_FAILURES = "failures"  # Execution.video: record every episode, keep the clips of those that failed
 DEFAULT_MAX_ERRORS = 10
 
 
@@ -57,7 +60,8 @@ class Execution:
     workers: int | None = None  # None: min(2, CPUs) locally, the cluster's CPUs with Ray
     backend: str = "local"
     timeout_s: float = 300.0  # per episode, after the worker's setup; also for loading each grounder here
-    video: int = 0  # clips of the first ``video`` episodes of each grounder
+    video: int | str = 0  # clips of the first ``video`` episodes of each grounder, or "failures": of the failed ones
+    save_episodes: str = "failures"  # whose pictures the report's episode browser gets (SAVE_EPISODES)
     max_errors: int = DEFAULT_MAX_ERRORS  # stop a grounder after this many errors in a row; 0: never
     # Each worker's env restores the scene its last episode built when the next one is on the same
     # scene (HiFiCSGraspEnv(reuse_scenes=...)); False rebuilds every scene, to time or rule out reuse.
@@ -75,8 +79,10 @@ class Execution:
             raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
         if not self.timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {self.timeout_s!r}")
-        if not isinstance(self.video, int) or self.video < 0:
-            raise ValueError(f"video must be a non-negative integer, got {self.video!r}")
+        if self.video != VIDEO_FAILURES and (not isinstance(self.video, int) or self.video < 0):
+            raise ValueError(f"video must be a non-negative integer or {VIDEO_FAILURES!r}, got {self.video!r}")
+        if self.save_episodes not in SAVE_EPISODES:
+            raise ValueError(f"save_episodes must be one of {SAVE_EPISODES}, got {self.save_episodes!r}")
         if not isinstance(self.max_errors, int) or self.max_errors < 0:
             raise ValueError(f"max_errors must be a non-negative integer, got {self.max_errors!r}")
         if not isinstance(self.reuse_scenes, bool):
@@ -278,7 +284,8 @@ def _run_missing(
         agent: [e for e in episodes if (e.grounder, e.planner) == agent]
         for agent in ((g, p) for g in config.grounders for p in config.grasp_planners)
     }
-    video_keys = frozenset(e.key for part in by_agent.values() for e in part[: execution.video])
+    first = len(episodes) if execution.video == VIDEO_FAILURES else execution.video
+    video_keys = frozenset(e.key for part in by_agent.values() for e in part[:first])
     # Each agent's first episode predicts its first round twice (unless it ran before a resume).
     check_keys = frozenset(part[0].key for part in by_agent.values()) - finished
     sa_total, ga_total = sum(r["sa"] for r in done), sum(r["ga"] for r in done)
@@ -293,7 +300,7 @@ def _run_missing(
     except OSError as error:
         raise OutputWriteError(out, error) from None
 
-    def on_result(record: dict[str, Any], clip: bytes | None, details: str) -> None:
+    def on_result(record: dict[str, Any], files: dict[str, bytes], details: str) -> None:
         nonlocal sa_total, ga_total, errors, count
         agent = (record["grounder"], record.get("planner", DEFAULT_PLANNER))
         try:
@@ -308,9 +315,9 @@ def _run_missing(
                 error_log.write((details or record["error"]).rstrip("\n") + "\n\n")
                 error_log.flush()
                 bar.write(f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}", file=sys.stderr)
-            if clip is not None:
-                (out / "videos").mkdir(exist_ok=True)
-                (out / "videos" / clip_name(record)).write_bytes(clip)
+            for name, content in files.items():
+                (out / name).parent.mkdir(parents=True, exist_ok=True)
+                (out / name).write_bytes(content)
         except OSError as error:
             raise OutputWriteError(out, error) from None
         if record["error_type"] != STOPPED_ERROR:
@@ -362,13 +369,39 @@ def _close(results, error_log, out: Path, quietly: bool = False) -> None:
 
 
 def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> dict[str, Any]:
-    """summary.json, table.md and plots/ from results.jsonl; returns the summary."""
-    records = planned_records(read_results(out / RESULTS_FILE), config)
+    """summary.json, table.md, plots/ and report/index.html from results.jsonl; returns the summary."""
+    records = sort_records(planned_records(read_results(out / RESULTS_FILE), config), config)
     summary = build_summary(records, config, collect_meta(config, execution))
     _write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     _write_atomic(out / TABLE_FILE, table_markdown(summary))
     write_plots(summary, out / "plots")
+    write_report(out, summary, records)
     return summary
+
+
+def rebuild_reports(out: Path) -> dict[str, Any]:
+    """summary.json, table.md, plots/ and the report of the run in ``out`` again, from its config.json and
+    results.jsonl (and the execution facts its summary.json recorded, when it has one); returns the summary.
+
+    Raises:
+        BenchError: ``out`` holds no run, or a run is going on in it.
+        OutputWriteError: a report could not be written.
+    """
+    out = Path(out)
+    if not (out / CONFIG_FILE).is_file() or not (out / RESULTS_FILE).is_file():
+        raise BenchError(
+            f"{out} holds no benchmark run (no {CONFIG_FILE} and {RESULTS_FILE}): give a run's --out folder"
+        )
+    config = BenchConfig.from_json(json.loads((out / CONFIG_FILE).read_text()))
+    execution: dict[str, Any] = {}
+    if (out / SUMMARY_FILE).is_file():
+        with contextlib.suppress(ValueError, KeyError, TypeError):
+            execution = json.loads((out / SUMMARY_FILE).read_text())["meta"]["execution"]
+    with run_lock(out):
+        try:
+            return write_reports(out, config, execution)
+        except OSError as error:
+            raise OutputWriteError(out, error) from None
 
 
 def episode_label(record: dict[str, Any]) -> str:
@@ -382,18 +415,6 @@ def episode_label(record: dict[str, Any]) -> str:
     )
 
 
-def clip_name(record: dict[str, Any]) -> str:
-    grounder = re.sub(r"[^A-Za-z0-9_-]+", "_", record["grounder"])
-    planner = record.get("planner", DEFAULT_PLANNER)
-    if planner != DEFAULT_PLANNER:
-        grounder += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", planner)
-    category = record["category"].replace(" ", "_")
-    conditions = record.get("conditions", NOMINAL_LABEL)
-    if conditions != NOMINAL_LABEL:
-        grounder += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", conditions)
-    return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}.gif"
-
-
 def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys, on_result, skip_reason) -> int:
     """Execute ``todo`` on the chosen backend; returns the number of workers used."""
     if not todo:
@@ -405,6 +426,8 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         "grounder_args": config.grounder_args,
         "device": config.device,
         "reuse_scenes": execution.reuse_scenes,
+        "save_episodes": execution.save_episodes,
+        "clips_of_failures_only": execution.video == VIDEO_FAILURES,
     }
     if execution.backend == "local":
         workers = execution.workers or min(2, os.cpu_count() or 1)

@@ -79,6 +79,9 @@ DEFINITIONS = {
     f"grounder), '{TIMEOUT_ERROR}' (past the timeout or the worker setup allowance), '{WORKER_DIED_ERROR}' "
     f"(the worker process or Ray actor died), '{STOPPED_ERROR}' (not run: the grounder was stopped after "
     "--max-errors errors in a row), 'unknown' for records older than error_type; tracebacks are in errors.log",
+    "failure_breakdown": "per grounder: one row per (object split, level, category) with a failed episode: its "
+    "episodes, the count of each grasp failure reason ('error' for an episode that did not finish) and "
+    "'grounding_missed', the episodes whose minimal query's mask was not right (SA < 100)",
     "deterministic": "per grounder: whether its first episode's first round, predicted twice on the same input, "
     "gave the same masks (false: its scores may not reproduce); null when that episode did not get that far",
 }
@@ -203,6 +206,7 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
             **summarize_grounder(part, grounder),
             "by_split": {split: summarize_grounder(rows, grounder, split) for split, rows in by_split.items() if rows},
             "sample_size": sample_size(part, cells),
+            "failure_breakdown": failure_breakdown(part),
         }
         checks = [r["deterministic"] for r in part if "deterministic" in r]
         summary[grounder]["deterministic"] = all(checks) if checks else None
@@ -213,6 +217,30 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
         compare_records(mine[a], mine[b], a, b, config.objects) for i, a in enumerate(names) for b in names[i + 1 :]
     ]
     return summary
+
+
+def failure_breakdown(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows (split, level, category) of the (sorted) records that hold a failure: episodes, the count per
+    failure reason and the episodes not grounded on the minimal query; in the records' order."""
+    cells: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
+    for record in records:
+        cells.setdefault((record["split"], record["level"], record["category"]), []).append(record)
+    rows = []
+    for (split, level, category), cell in cells.items():
+        reasons = Counter(r["failure"] for r in cell if r["failure"] is not None)
+        missed = sum(r["sa"] < 100 for r in cell)
+        if reasons or missed:
+            rows.append(
+                {
+                    "split": split,
+                    "level": level,
+                    "category": category,
+                    "episodes": len(cell),
+                    "reasons": dict(sorted(reasons.items())),
+                    "grounding_missed": missed,
+                }
+            )
+    return rows
 
 
 def sample_size(records: Sequence[dict[str, Any]], cells: int) -> dict[str, Any]:

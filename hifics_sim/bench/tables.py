@@ -182,9 +182,30 @@ def robustness_table(summary: dict[str, Any]) -> str:
     return "\n".join([caption, "", *lines])
 
 
+def failure_table(summary: dict[str, Any], name: str) -> str | None:
+    """One grounder's failures: rows (split, level, category) with a failure, a column per failure reason,
+    and the episodes not grounded on the minimal query; None when it has none."""
+    rows = grounder_sections(summary)[name].get("failure_breakdown", [])
+    if not rows:
+        return None
+    reasons = sorted({reason for row in rows for reason in row["reasons"]})
+    header = ["Objects", "Level", "Category", "Episodes", *reasons, "SA < 100"]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for row in rows:
+        counts = [str(row["reasons"].get(reason, 0)) for reason in reasons]
+        cells = [row["split"], str(row["level"]), CATEGORY_HEADINGS[row["category"]], str(row["episodes"])]
+        lines.append(_row([*cells, *counts, str(row["grounding_missed"])]))
+    caption = (
+        f"**Failures of `{name}`.** Per (object split, level, category) with a failed episode: how many episodes "
+        "ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
+        "were not grounded on the minimal query (SA < 100); cells without failures are left out."
+    )
+    return "\n".join([caption, "", *lines])
+
+
 def table_markdown(summary: dict[str, Any]) -> str:
-    """table.md: the split summary, the paired comparisons (two or more grounders), then the paper's
-    Table 5 and Table 3 layouts per object split."""
+    """table.md: the split summary, the paired comparisons (two or more grounders), the paper's Table 5
+    and Table 3 layouts per object split, then each grounder's failures."""
     planners = summary["meta"]["config"].get("grasp_planners", ["antipodal"])  # older runs had one planner
     parts = ["# hifics-bench results", f"Grasp planner{'s' if len(planners) > 1 else ''}: {', '.join(planners)}."]
     parts.append(split_table(summary))
@@ -194,6 +215,9 @@ def table_markdown(summary: dict[str, Any]) -> str:
         parts.append(comparison_table(summary[COMPARISONS]))
     for split in summary["meta"]["config"]["objects"]:
         parts += [f"## Objects: {split}", table5(summary, split), table3(summary, split)]
+    failures = [table for name in grounder_sections(summary) if (table := failure_table(summary, name))]
+    if failures:
+        parts += ["## Failures", *failures]
     return "\n\n".join(parts) + "\n"
 
 

@@ -13,14 +13,13 @@ import numpy as np
 from PIL import Image
 
 from hifics_sim.env import HiFiCSGraspEnv
-from hifics_sim.figures import hstack_images, label, outline_mask, text_panel
+from hifics_sim.figures import hstack_images, label, outline_mask, text_panel, tint_mask
 from hifics_sim.rendering import CameraRenderer
 from hifics_sim.robot import OVERVIEW_CAMERA
 
 PANEL_SIZE = (320, 240)  # width, height of each of the two panels
 FPS = 10
 PHYSICS_STEPS_PER_FRAME = 50  # 0.1 s of simulated time at the 2 ms timestep: real time at FPS
-MASK_TINT = np.array([40, 120, 255], dtype=np.float32)
 
 
 class EpisodeVideo:
@@ -55,10 +54,7 @@ class EpisodeVideo:
         rgb = obs["rgb"] if obs["rgb"].ndim == 3 else obs["rgb"][0]
         mask = mask if mask.ndim == 2 else mask[0]
         target_mask = target_mask if target_mask.ndim == 2 else target_mask[0]
-        tinted = rgb.astype(np.float32)
-        chosen = mask.astype(bool)
-        tinted[chosen] = 0.45 * tinted[chosen] + 0.55 * MASK_TINT
-        image = outline_mask(tinted.astype(np.uint8), target_mask, color=(0, 255, 0))
+        image = outline_mask(tint_mask(rgb, mask), target_mask, color=(0, 255, 0))
         image = cv2.resize(image, PANEL_SIZE, interpolation=cv2.INTER_AREA)
         self._wrist = label(image, f"round {obs['round']}: IoU {iou:.2f}", scale=0.5)
         self._caption = f'"{obs["query"]}"'

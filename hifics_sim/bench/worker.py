@@ -127,6 +127,8 @@ class EpisodeServer:
     (``HiFiCSGraspEnv(reuse_scenes=...)``); the records are the same either way.
     ``served`` maps a grounder to the ``ServerHandle`` of the process that serves it
     (``hifics_sim.bench.server``): such a grounder is asked there, not loaded here.
+    ``save_episodes`` says whose pictures the report gets (``episode_pictures.SAVE_EPISODES``);
+    ``clips_of_failures_only``: a clip recorded for an episode that did not fail is dropped.
     """
 
     def __init__(
@@ -139,7 +141,15 @@ class EpisodeServer:
         device: str = "cpu",
         reuse_scenes: bool = True,
         served: dict[str, Any] | None = None,
+        save_episodes: str = "none",
+        clips_of_failures_only: bool = False,
     ) -> None:
+        from hifics_sim.bench.episode_files import SAVE_EPISODES
+
+        if save_episodes not in SAVE_EPISODES:
+            raise ValueError(f"save_episodes must be one of {SAVE_EPISODES}, got {save_episodes!r}")
+        self.save_episodes = save_episodes
+        self.clips_of_failures_only = clips_of_failures_only
         self.views = views
         self.served = dict(served or {})
         self.grounder_args = tuple(grounder_args)
@@ -151,6 +161,7 @@ class EpisodeServer:
         self._env = None
         self._grounders: dict[str, Any] = {}
         self._planners: dict[str, Any] = {}
+        self._overview = None  # the renderer of the episodes' "after the grasp" pictures, made on first use
         self._load_errors: dict[str, tuple[str, str, str]] = {}  # grounder -> (message, type, traceback)
 
     def prepare(self, grounder: str) -> None:
@@ -170,7 +181,8 @@ class EpisodeServer:
         started: Callable[[], None] | None = None,
         check_determinism: bool = False,
     ):
-        """(record, clip, details) for ``episode``; ``clip`` is GIF bytes when ``video``, else None.
+        """(record, files, details) for ``episode``; ``files`` maps paths under the run's folder to their
+        bytes: the clip (GIF) when ``video``, the report's pictures when ``save_episodes`` keeps them.
 
         ``details`` is the full traceback when the episode (or loading its grounder) raised, else "".
 
@@ -181,16 +193,19 @@ class EpisodeServer:
         self.prepare(episode.grounder)
         if episode.grounder in self._load_errors:
             message, error_type, details = self._load_errors[episode.grounder]
-            return error_record(episode, self.views, message, error_type), None, details
+            return error_record(episode, self.views, message, error_type), {}, details
         if started is not None:
             started()
         try:
-            record, clip = self._episode(episode, video, check_determinism)
+            record, files = self._episode(episode, video, check_determinism)
         except Exception as error:
-            return error_record(episode, self.views, describe(error), type(error).__name__), None, format_traceback()
-        return record, clip, ""
+            return error_record(episode, self.views, describe(error), type(error).__name__), {}, format_traceback()
+        return record, files, ""
 
     def close(self) -> None:
+        if self._overview is not None:
+            self._overview.close()
+            self._overview = None
         if self._env is not None:
             self._env.close()
             self._env = None
@@ -216,7 +231,10 @@ class EpisodeServer:
 
     def _episode(self, episode: Episode, video: bool, check_determinism: bool = False):
         from hifics_sim.agent import RGSAgent
+        from hifics_sim.bench.episode_files import episode_stem, failed, should_save
+        from hifics_sim.bench.episode_pictures import PICTURE_SIZE, EpisodePictures
         from hifics_sim.bench.video import EpisodeVideo
+        from hifics_sim.rendering import CameraRenderer
 
         env = self._env
         env.reuse_scenes = self.reuse_scenes  # _load builds the env with its default: the server says here
@@ -230,6 +248,7 @@ class EpisodeServer:
         clip = None
         predict_s = plan_s = 0.0
         recorder = EpisodeVideo(env) if video else None
+        pictures = EpisodePictures(self.views) if self.save_episodes != "none" else None
         deterministic = None
         with recorder if recorder is not None else contextlib.nullcontext():
             options = {
@@ -254,6 +273,11 @@ class EpisodeServer:
                     plan_s += time.perf_counter() - tick
                 grounding_obs, target_mask = obs, info["target_mask"]
                 obs, _, done, _, info = env.step(action)
+                if pictures is not None:
+                    if grounding_obs["phase"] == 0:
+                        pictures.grounding_round(grounding_obs, action["mask"], target_mask, info["iou"][-1])
+                    else:
+                        pictures.grasp(grounding_obs, action["grasp"])
                 if recorder is not None and grounding_obs["phase"] == 0:
                     top_iou = info["iou"][-1] if self.views == 1 else info["iou"][-1][0]
                     recorder.grounding_round(grounding_obs, action["mask"], target_mask, top_iou)
@@ -283,4 +307,11 @@ class EpisodeServer:
         }
         if deterministic is not None:
             record["deterministic"] = deterministic
-        return record, clip
+        files = {}
+        if clip is not None and not (self.clips_of_failures_only and not failed(record)):
+            files[f"videos/{episode_stem(record)}.gif"] = clip
+        if pictures is not None and should_save(record, self.save_episodes):
+            if self._overview is None:
+                self._overview = CameraRenderer(env.world.model, *PICTURE_SIZE)
+            files.update(pictures.files(episode_stem(record), record, self._overview, env.world.data))
+        return record, files

@@ -1,0 +1,297 @@
+"""A run's folder -> report/index.html: the tables, the plots and one card per episode, in one page.
+
+The page is self-contained: its style, script and plots are inside it; the episode pictures the
+workers drew (``episode_pictures``) and the clips are beside it, linked by relative paths, so the
+folder can be moved and opened from the file system, with no network. Built from summary.json's
+figures, results.jsonl's records and the files on disk alone: ``hifics-bench report DIR`` rebuilds it.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import re
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from grasping.planners import DEFAULT_PLANNER
+from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem, failed
+from hifics_sim.bench.plan import NOMINAL_LABEL, record_key
+from hifics_sim.bench.tables import table_markdown
+
+REPORT_FOLDER = "report"
+REPORT_FILE = f"{REPORT_FOLDER}/index.html"
+TABS = (("overview", "Overview"), ("failures", "Failures"), ("episodes", "Episodes"), ("run", "Run"))
+# The browser's filters: (data attribute, label); a card's value for each comes from ``facets``.
+FACETS = (
+    ("grounder", "Grounder"),
+    ("split", "Objects"),
+    ("level", "Level"),
+    ("category", "Category"),
+    ("conditions", "Conditions"),
+    ("outcome", "Outcome"),
+)
+
+
+def outcome(record: dict[str, Any]) -> str:
+    """What became of an episode, as the browser's outcome filter names it: ``error``, the grasp's failure
+    reason, ``grounding missed`` (lifted, but the minimal query's mask was not right) or ``success``."""
+    if record["error"] is not None:
+        return "error"
+    if record["failure"] is not None:
+        return record["failure"]
+    return "grounding missed" if record["sa"] < 100 else "success"
+
+
+def facets(record: dict[str, Any]) -> dict[str, str]:
+    """The card's value of each filter."""
+    planner = record.get("planner", DEFAULT_PLANNER)
+    return {
+        "grounder": record["grounder"] + ("" if planner == DEFAULT_PLANNER else f" + {planner}"),
+        "split": record["split"],
+        "level": str(record["level"]),
+        "category": record["category"],
+        "conditions": record.get("conditions", NOMINAL_LABEL),
+        "outcome": outcome(record),
+    }
+
+
+def episode_key(record: dict[str, Any]) -> str:
+    """The episode's key (``record_key``: grounder, planner, conditions, split, level, category, index) as text."""
+    return "|".join(str(part) for part in record_key(record))
+
+
+def write_report(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]]) -> Path:
+    """Write ``out/report/index.html`` from the run's summary and (sorted) records; returns its path."""
+    path = Path(out) / REPORT_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    try:
+        partial.write_text(report_html(Path(out), summary, records), errors="backslashreplace")
+        partial.replace(path)
+    finally:
+        partial.unlink(missing_ok=True)
+    return path
+
+
+def report_html(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]]) -> str:
+    """The page's text; ``out`` is the run's folder, where the plots, pictures and clips are looked up."""
+    config = summary["meta"]["config"]
+    meta = summary["meta"]
+    subtitle = (
+        f"{len(records)} episodes · {', '.join(config['grounders'])} · {config['protocol']} protocol, "
+        f"{config['views']} view(s), {config['episodes_per_cell']} per cell · seed {config['seed']} · "
+        f"commit {meta.get('git_commit') or 'unknown'}"
+    )
+    body = [
+        '<header class="top"><h1>hifics-bench report</h1>',
+        f"<p>{_text(subtitle)}</p></header>",
+        '<nav class="tabs">'
+        + "".join(f'<a href="#tab={tab}" data-tab="{tab}">{title}</a>' for tab, title in TABS)
+        + "</nav>",
+        "<main>",
+        _overview(out, summary),
+        _failures(summary),
+        _browser(out, records),
+        _run_section(summary),
+        "</main>",
+        f"<script>{_asset('report.js')}</script>",
+    ]
+    return "\n".join(
+        [
+            "<!DOCTYPE html>",
+            '<html lang="en"><head><meta charset="utf-8">',
+            '<meta name="viewport" content="width=device-width, initial-scale=1">',
+            f"<title>hifics-bench report: {_text(', '.join(config['grounders']))}</title>",
+            f"<style>{_asset('report.css')}</style></head>",
+            "<body>",
+            *body,
+            "</body></html>",
+            "",
+        ]
+    )
+
+
+def _overview(out: Path, summary: dict[str, Any]) -> str:
+    """table.md's summary tables, the plots, then its per-split tables, each split folded (the failures
+    are their own section)."""
+    tables = table_markdown(summary).split("\n## Failures\n")[0]
+    head, *splits = tables.split("\n## Objects: ")
+    plots = sorted((out / "plots").glob("*.png"), key=_plot_order)
+    figures = "".join(
+        f'<figure class="plot"><img alt="{_text(plot.stem)}" src="data:image/png;base64,'
+        f'{base64.b64encode(plot.read_bytes()).decode()}"><figcaption>plots/{_text(plot.name)}</figcaption></figure>'
+        for plot in plots
+    )
+    folded = "".join(
+        f'<details class="split"{" open" if index == 0 else ""}><summary>Objects: {_text(part.split(chr(10), 1)[0])}: '
+        f'Table 5 and Table 3 layouts</summary><div class="md">{markdown_html(part.split(chr(10), 1)[1])}</div></details>'
+        for index, part in enumerate(splits)
+    )
+    return (
+        f'<section id="overview" data-tab="overview"><h2>Overview</h2><div class="md">{markdown_html(head)}</div>'
+        f"<h3>Plots</h3>{figures or '<p>No plots.</p>'}<h3>Per object split</h3>{folded}</section>"
+    )
+
+
+def _plot_order(path: Path) -> tuple[int, str]:
+    order = ("splits", "robustness", "sa_ga", "iou_by_count")
+    return next((i for i, prefix in enumerate(order) if path.stem.startswith(prefix)), len(order)), path.stem
+
+
+def _failures(summary: dict[str, Any]) -> str:
+    tables = table_markdown(summary).split("\n## Failures\n")
+    content = markdown_html(tables[1]) if len(tables) > 1 else "<p>No episode failed.</p>"
+    return f'<section id="failures" data-tab="failures"><h2>Failures</h2><div class="md">{content}</div></section>'
+
+
+def _browser(out: Path, records: Sequence[dict[str, Any]]) -> str:
+    # Failed episodes first; within each group the run's order (the records come sorted).
+    ordered = [r for r in records if failed(r)] + [r for r in records if not failed(r)]
+    values = {facet: [] for facet, _ in FACETS}
+    for record in ordered:
+        for facet, value in facets(record).items():
+            if value not in values[facet]:
+                values[facet].append(value)
+    selects = []
+    for facet, title in FACETS:
+        options = "".join(f'<option value="{_attr(v)}">{_text(v)}</option>' for v in sorted(values[facet], key=str))
+        selects.append(
+            f'<label>{title}<select data-facet="{facet}"><option value="">all ({len(values[facet])})</option>'
+            f"{options}</select></label>"
+        )
+    legend = (
+        '<p class="legend">Pictures: the true target outlined<span class="swatch" style="background:#00ff00"></span>'
+        'green, the predicted mask<span class="swatch" style="background:#2878ff"></span>tinted blue; the grasp '
+        'on the top view<span class="swatch" style="background:#ffdc00"></span>yellow when it held,'
+        '<span class="swatch" style="background:#ff3c3c"></span>red when not. Episodes without pictures were '
+        "not saved (--save-episodes).</p>"
+    )
+    cards = "\n".join(episode_card(out, record) for record in ordered)
+    return (
+        '<section id="episodes" data-tab="episodes"><h2>Episodes</h2>'
+        f'<div class="filters">{"".join(selects)}<span id="shown"></span></div>{legend}'
+        f'<div class="cards">{cards}</div></section>'
+    )
+
+
+def episode_card(out: Path, record: dict[str, Any]) -> str:
+    """One episode's card: what it was, its query ladder with each round's IoU (and picture), the grasp."""
+    values = facets(record)
+    stem = episode_stem(record)
+    state = "failed" if record["error"] is not None or record["ga"] < 100 else "partial" if failed(record) else "ok"
+    data = " ".join(f'data-{facet}="{_attr(value)}"' for facet, value in values.items())
+    title = f"{values['grounder']} · {record['split']} · level {record['level']} · {record['category']}"
+    facts = (
+        f"#{record['index']} · seed {record['seed']} · target {record['target_name'] or '?'}"
+        f"{'' if values['conditions'] == NOMINAL_LABEL else ' · ' + values['conditions']} · "
+        f'SA {record["sa"]:.0f} · GA {record["ga"]:.0f} · <span class="outcome">{_text(values["outcome"])}</span>'
+    )
+    parts = [
+        f'<article class="card {state}" data-episode="{_attr(episode_key(record))}" {data}>',
+        f"<h4>{_text(title)}</h4>",
+        f'<div class="facts">{facts}</div>',
+    ]
+    if record["error"] is not None:
+        parts.append(f'<div class="detail">{_text(record["error"])}</div>')
+    rounds = []
+    for index, (query, iou) in enumerate(zip(record["queries"], record["iou"], strict=False)):
+        ious = iou if isinstance(iou, list) else [iou]
+        correct = record["correct_round"]
+        right = index == (correct[0] if isinstance(correct, list) else correct)
+        picture = _picture(out, f"{stem}_r{index}.jpg", f"round {index}")
+        iou_text = ", ".join(f"{value:.2f}" for value in ious)
+        rounds.append(
+            f'<li class="{"right" if right else ""}">{_text(query["text"])} '
+            f'<span class="iou">A={query["count"]} · IoU {iou_text}</span>{picture}</li>'
+        )
+    if rounds:
+        parts.append(f'<ol start="0">{"".join(rounds)}</ol>')
+    grasp = _picture(out, f"{stem}_grasp.jpg", "grasp on the top view") + _picture(
+        out, f"{stem}_lift.jpg", "after the grasp"
+    )
+    if grasp:
+        parts.append(f'<div class="grasp">{grasp}</div>')
+    if record.get("grasp_detail"):
+        parts.append(f'<div class="detail">grasp: {_text(record["grasp_detail"])}</div>')
+    if (out / "videos" / f"{stem}.gif").is_file():
+        parts.append(f'<div class="detail"><a href="../videos/{_attr(stem)}.gif">clip</a></div>')
+    parts.append("</article>")
+    return "".join(parts)
+
+
+def _picture(out: Path, name: str, alt: str) -> str:
+    if not (out / PICTURES_FOLDER / name).is_file():
+        return ""
+    relative = PICTURES_FOLDER.removeprefix(f"{REPORT_FOLDER}/")
+    return f'<img loading="lazy" alt="{_attr(alt)}" src="{relative}/{_attr(name)}">'
+
+
+def _run_section(summary: dict[str, Any]) -> str:
+    meta = summary["meta"]
+    packs = meta.get("object_packs") or []
+    pack_rows = "".join(
+        f"<tr><td>{_text(str(pack.get('name', '?')))}</td><td>{_text(str(pack.get('license', '?')))}</td>"
+        f"<td>{_text(str(pack.get('attribution', '')))}</td></tr>"
+        for pack in packs
+    )
+    packs_html = (
+        f'<table class="plain"><tr><th>Pack</th><th>Licence</th><th>Attribution</th></tr>{pack_rows}</table>'
+        if packs
+        else "<p>The built-in catalog only (no object packs).</p>"
+    )
+    shown = {key: meta[key] for key in ("config", "execution", "versions", "machine", "git_commit") if key in meta}
+    return (
+        '<section id="run" data-tab="run"><h2>Run</h2><h3>Object packs</h3>'
+        f"{packs_html}<h3>Config, execution and versions</h3>"
+        f'<pre class="config">{_text(json.dumps(shown, indent=2))}</pre></section>'
+    )
+
+
+def markdown_html(markdown: str) -> str:
+    """The markdown tables.py writes (headings, paragraphs, pipe tables; **bold** and `code`) as HTML."""
+    blocks, table = [], []
+
+    def flush_table() -> None:
+        if table:
+            head, rows = table[0], table[2:]
+            cells = "".join(f"<th>{_inline(c)}</th>" for c in head)
+            body = "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in row) + "</tr>" for row in rows)
+            blocks.append(f'<div class="tablewrap"><table><tr>{cells}</tr>{body}</table></div>')
+            table.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            table.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+            continue
+        flush_table()
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            tag = "h2" if level == 1 else "h3"
+            if level > 1:  # the page has its own title: table.md's "# hifics-bench results" is left out
+                blocks.append(f"<{tag}>{_inline(line.lstrip('#').strip())}</{tag}>")
+        elif line.strip():
+            blocks.append(f"<p>{_inline(line)}</p>")
+    flush_table()
+    return "\n".join(blocks)
+
+
+def _inline(text: str) -> str:
+    escaped = html.escape(text, quote=False)
+    escaped = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", escaped)
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
+
+
+def _text(text: str) -> str:
+    return html.escape(text, quote=False)
+
+
+def _attr(text: str) -> str:
+    return html.escape(text, quote=True)
+
+
+def _asset(name: str) -> str:
+    return resources.files("hifics_sim.bench").joinpath("report_assets", name).read_text()
