@@ -51,7 +51,7 @@ DEFINITIONS = {
     "ga": "grasping accuracy: 100 if the target is lifted and held, else 0; mean over episodes",
     "miou": "mean IoU over every query asked (each grounding round is one sample, and each view with 5 views)",
     "by_attribute_count": "mIoU of the asked queries grouped by their attribute count A (the noun counts as one); "
-    f"A >= {MAX_ATTRIBUTE_BIN} is binned into '{MAX_ATTRIBUTE_BIN}'",
+    f"A >= {MAX_ATTRIBUTE_BIN} is binned into '{MAX_ATTRIBUTE_BIN}'; miou_ci by the bootstrap over episodes, as miou's",
     "precision": "P@X: fraction of the asked queries' IoUs >= X/100",
     "overall": "mean over all episodes of the grounder (not a mean of cell means), every object split together",
     "agents": "results are keyed by grounder; with more than one grasp planner (--grasp-planner) by 'grounder + "
@@ -153,12 +153,17 @@ def summarize_grounder(records: Sequence[dict[str, Any]], *identity: object) -> 
     """Every figure of one grounder's (sorted) records; ``identity`` (grounder, split) seeds their intervals."""
     levels = sorted({r["level"] for r in records})
     categories = [c for c in CATEGORIES if any(r["category"] == c for r in records)]
-    samples = [sample for record in records for sample in iou_samples(record)]
+    per_episode = [iou_samples(record) for record in records]
+    samples = [sample for episode in per_episode for sample in episode]
     by_count: dict[str, dict[str, Any]] = {}
     for bin_ in range(1, MAX_ATTRIBUTE_BIN + 1):
-        group = [iou for iou, count in samples if min(count, MAX_ATTRIBUTE_BIN) == bin_]
+        binned = [[iou for iou, count in episode if min(count, MAX_ATTRIBUTE_BIN) == bin_] for episode in per_episode]
+        group = [iou for episode in binned for iou in episode]
         if group:
-            by_count[str(bin_)] = {"miou": mean_iou(group), "n": len(group)}
+            interval = bootstrap_ratio_interval(
+                [sum(e) for e in binned], [len(e) for e in binned], figure_seed(*identity, "by_attribute_count", bin_)
+            )
+            by_count[str(bin_)] = {"miou": mean_iou(group), "miou_ci": list(interval), "n": len(group)}
     ious = [iou for iou, _ in samples]
     precision = precision_at(ious, DEFAULT_THRESHOLDS) if ious else {}
     timing_keys = sorted({key for r in records for key in r["timings"]})
