@@ -68,4 +68,3 @@ def __getattr__(name: str):
         warnings.warn("grasping.GraspSampler is deprecated; use GraspPlanner", DeprecationWarning, stacklevel=2)
         return GraspPlanner
     raise AttributeError(f"module 'grasping' has no attribute {name!r}")
-

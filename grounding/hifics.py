@@ -567,7 +567,6 @@ class HiFiCSGrounder(ProbabilityMapGrounder):
             return probabilities_at_image_size(logits, [rgb.shape[:2] for rgb in rgbs])
 
 
-
 def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int, int]]) -> list[np.ndarray]:
     """Per-pixel probabilities (H, W) float32 from model logits (B, 1, S, S), each resized to its (H, W)."""
     probabilities = []

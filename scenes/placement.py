@@ -78,7 +78,10 @@ def _overlap_matrix(
     """
     count, other_count = len(corners), len(others_corners)
     test_axes = np.concatenate(
-        [np.broadcast_to(axes[:, None], (count, other_count, 2, 2)), np.broadcast_to(others_axes[None], (count, other_count, 2, 2))],
+        [
+            np.broadcast_to(axes[:, None], (count, other_count, 2, 2)),
+            np.broadcast_to(others_axes[None], (count, other_count, 2, 2)),
+        ],
         axis=2,
     )  # (F, P, 4 axes, 2)
     own = np.einsum("fkc,fpac->fpak", corners, test_axes)  # (F, P, 4 axes, 4 corners)

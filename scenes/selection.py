@@ -26,20 +26,20 @@ def choose_instances(
     objects: str = "seen",
 ) -> tuple[list[ObjectAsset], int]:
     """``level`` distinct variants of each category (grouped by category in ``CATEGORIES`` order)
-    and the index of the target among them.
+        and the index of the target among them.
 
-    The target's category is drawn uniformly unless given. Within a category the variants are
-    chosen to differ pairwise in name, colour, shape or size (volume ratio >= ``SIZE_RATIO``)
-    whenever the catalog allows. At levels >= 2, with probability ``NAME_SHARING_PROBABILITY``
-    the distractors share the target's name, as many as its category has variants of that name
-(e.g. a red and a green apple, or three apples at level 3). The target's
-    group is drawn so that the target has a unique description without its position whenever the
-    catalog allows, so (names being category-specific) ``query_ladder`` cannot fail on it whatever
-    the placement.
+        The target's category is drawn uniformly unless given. Within a category the variants are
+        chosen to differ pairwise in name, colour, shape or size (volume ratio >= ``SIZE_RATIO``)
+        whenever the catalog allows. At levels >= 2, with probability ``NAME_SHARING_PROBABILITY``
+        the distractors share the target's name, as many as its category has variants of that name
+    (e.g. a red and a green apple, or three apples at level 3). The target's
+        group is drawn so that the target has a unique description without its position whenever the
+        catalog allows, so (names being category-specific) ``query_ladder`` cannot fail on it whatever
+        the placement.
 
-    ``objects`` is the object split (``assets.SPLITS``) the target comes from. A ``"seen"`` scene
-    holds seen objects only, as training data does; in a ``"novel-instance"`` or ``"novel-class"``
-    scene the target is of that split and the distractors come from every split.
+        ``objects`` is the object split (``assets.SPLITS``) the target comes from. A ``"seen"`` scene
+        holds seen objects only, as training data does; in a ``"novel-instance"`` or ``"novel-class"``
+        scene the target is of that split and the distractors come from every split.
     """
     if objects not in SPLITS:
         raise ValueError(f"objects must be one of {SPLITS}, got {objects!r}")

@@ -206,7 +206,9 @@ def test_summary_and_tables_from_known_records():
 
 def test_condition_sets_are_scored_against_nominal_on_the_same_scenes():
     labels = ("nominal", "lighting=dark")
-    config = BenchConfig(grounders=("oracle",), objects=("seen",), levels=(1,), categories=("fruit",), conditions=labels)
+    config = BenchConfig(
+        grounders=("oracle",), objects=("seen",), levels=(1,), categories=("fruit",), conditions=labels
+    )
     records = []
     for index in range(20):
         nominal = record(1, "fruit", index, 100.0, 100.0, [1.0], [1])
@@ -400,9 +402,9 @@ def test_a_grounder_that_fails_to_load_in_the_worker_fails_each_episode_with_its
     try:
         for index in range(2):
             episode = Episode("no_such_module:Grounder", "seen", 1, "fruit", index, episode_seed(0, 1, "fruit", index))
-            record, clip, details = server.run(episode)
+            record, files, details = server.run(episode)
             assert record["error"].startswith("grounder 'no_such_module:Grounder' failed to load: ValueError: cannot")
-            assert record["error_type"] == "ValueError" and record["failure"] == "error" and clip is None
+            assert record["error_type"] == "ValueError" and record["failure"] == "error" and files == {}
             assert details.startswith("Traceback (most recent call last)") and "ModuleNotFoundError" in details
     finally:
         server.close()

@@ -56,7 +56,9 @@ def test_conditions_are_json_hashable_and_ordered():
     assert len({dark, Conditions(lighting="dark"), NOMINAL}) == 2
     assert sorted([dark, NOMINAL]) == [dark, NOMINAL]  # "dark" < "default"
     assert dark.label == "lighting=dark" and NOMINAL.label == "nominal"
-    assert NOMINAL.updated({"clutter": "dense"}).updated({"lighting": "dark"}) == Conditions(lighting="dark", clutter="dense")
+    assert NOMINAL.updated({"clutter": "dense"}).updated({"lighting": "dark"}) == Conditions(
+        lighting="dark", clutter="dense"
+    )
 
 
 def test_defaults_render_as_without_conditions_and_nothing_leaks(env):
@@ -78,7 +80,10 @@ def test_the_same_seed_gives_the_same_draw_and_images(env):
     json.dumps(info["condition_draw"])
     assert draw_conditions(Conditions(**EVERYTHING), 5) != draw_conditions(Conditions(**EVERYTHING), 6)
     # Each condition draws from its own stream: the lighting does not depend on the background.
-    assert draw_conditions(Conditions(lighting="dark"), 5).lighting == draw_conditions(Conditions(**EVERYTHING), 5).lighting
+    assert (
+        draw_conditions(Conditions(lighting="dark"), 5).lighting
+        == draw_conditions(Conditions(**EVERYTHING), 5).lighting
+    )
 
 
 def test_lighting_bands_order_mean_luminance(env):

@@ -141,10 +141,16 @@ def test_same_seed_same_observation_and_info():
         ({"mask": np.zeros((120, 161), np.uint8), "grasp": NO_GRASP}, r"mask'\] must have shape"),
         ({"mask": np.full((120, 160), 2, np.uint8), "grasp": NO_GRASP}, "0 or 1"),
         ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.zeros(7, np.float32)}, r"shape \(8,\)"),
-        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([np.nan, 0, 0.1, 1, 0, 0, 0, 0.05])}, "x must be finite"),
+        (
+            {"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([np.nan, 0, 0.1, 1, 0, 0, 0, 0.05])},
+            "x must be finite",
+        ),
         ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([0.5, 0, 0.1, 1, 0, 0, 0, 0.09])}, "width"),
         ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([1.5, 0, 0.1, 1, 0, 0, 0, 0.05])}, "field x"),
-        ({"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([0.5, 0, 0, 1, 0, 0, 0, 0], dtype=np.int64)}, "float"),
+        (
+            {"mask": np.zeros((120, 160), np.uint8), "grasp": np.array([0.5, 0, 0, 1, 0, 0, 0, 0], dtype=np.int64)},
+            "float",
+        ),
     ],
 )
 def test_malformed_actions_raise_value_error(env, action, match):
@@ -254,8 +260,12 @@ def test_render_returns_overview_image():
 
 def test_async_vector_env():
     envs = gym.make_vec(
-        "HiFiCS-Grasp-v0", num_envs=2, vectorization_mode="async",
-        vector_kwargs={"context": "spawn"}, level=1, image_size=SMALL,
+        "HiFiCS-Grasp-v0",
+        num_envs=2,
+        vectorization_mode="async",
+        vector_kwargs={"context": "spawn"},
+        level=1,
+        image_size=SMALL,
     )
     try:
         obs, info = envs.reset(seed=[0, 1])

@@ -14,7 +14,6 @@ import pytest
 from matplotlib.container import BarContainer
 from PIL import Image
 
-from grounding.oracle import OracleGrounder
 from hifics_sim.bench import BenchConfig, Execution, build_summary, run_benchmark
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.episode_files import failed
@@ -82,7 +81,9 @@ def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_i
     assert Image.open(next(pictures.glob("*_lift.jpg"))).size == (320, 240)
     # --video failures: clips of the failed episodes only, linked from their cards
     clips = sorted(path.name for path in (out / "videos").iterdir())
-    failed_stems = {f"test_report_WholeImageGrounder_seen_L1_{c}_{i}.gif" for c in ("fruit", "soda_can") for i in (0, 1)}
+    failed_stems = {
+        f"test_report_WholeImageGrounder_seen_L1_{c}_{i}.gif" for c in ("fruit", "soda_can") for i in (0, 1)
+    }
     assert failed_stems <= set(clips)
     assert all(name.startswith("test_report_") or "oracle" in name for name in clips)
     assert 'href="../videos/test_report_WholeImageGrounder_seen_L1_fruit_0.gif"' in page
@@ -144,7 +145,9 @@ def test_the_page_loads_in_chromium_without_errors_and_its_filters_narrow_the_ca
     assert len(cards(dom)) == len(records) and f'data-shown="{len(records)}"' in dom
     dom, _ = dump("tab=episodes&grounder=oracle&category=fruit")
     shown = [card for card in re.findall(r"<article [^>]*>", dom) if " hidden" not in card]
-    assert len(shown) == 2 and all('data-grounder="oracle"' in card and 'data-category="fruit"' in card for card in shown)
+    assert len(shown) == 2 and all(
+        'data-grounder="oracle"' in card and 'data-category="fruit"' in card for card in shown
+    )
     assert 'data-shown="2"' in dom
     screenshot = tmp_path / "report.png"
     subprocess.run(

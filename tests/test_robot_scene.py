@@ -78,8 +78,13 @@ def test_projection_lands_on_rendered_marker():
     spec = build_scene_spec()
     marker = np.array([0.55, 0.12, 0.06])
     spec.worldbody.add_geom(
-        name="marker", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.008, 0, 0], pos=marker.tolist(),
-        rgba=[1, 0, 0, 1], contype=0, conaffinity=0,
+        name="marker",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.008, 0, 0],
+        pos=marker.tolist(),
+        rgba=[1, 0, 0, 1],
+        contype=0,
+        conaffinity=0,
     )
     model = spec.compile()
     data = mujoco.MjData(model)

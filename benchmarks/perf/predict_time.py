@@ -108,7 +108,9 @@ def main() -> None:
     }
     print(f"{args.grounder}, {figures['calls']} calls, torch threads {figures['torch_threads']}")
     print(f"  predict: median {figures['median_predict_ms']:.1f} ms, p90 {figures['p90_predict_ms']:.1f} ms")
-    print(f"  process CPU time per predict, all threads together: median {figures['median_predict_process_cpu_ms']:.1f} ms")
+    print(
+        f"  process CPU time per predict, all threads together: median {figures['median_predict_process_cpu_ms']:.1f} ms"
+    )
     for name, ms in step_ms.items():
         print(f"  {name:<20} {ms:6.1f} ms")
     print(f"  {'sum of the steps':<20} {figures['sum_of_step_medians_ms']:6.1f} ms")

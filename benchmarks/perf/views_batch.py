@@ -37,7 +37,7 @@ def main() -> None:
             obs, _ = env.reset(seed=held_out_seed(3, k))
             rgbs, query = list(obs["rgb"]), obs["query"]
             grounder.predict_batch(rgbs[:1], [query])  # warm-up
-            for order in ((0, 1) if k % 2 == 0 else (1, 0)):
+            for order in (0, 1) if k % 2 == 0 else (1, 0):
                 start = time.perf_counter()
                 if order == 0:
                     one_by_one = [grounder.predict(rgb, query) for rgb in rgbs]

@@ -96,4 +96,3 @@ class CLIPSeg(ProbabilityMapGrounder):
                 for p, rgb in zip(probabilities, rgbs, strict=True)
             ]
         return [p.cpu().numpy() for p in resized]
-

@@ -473,6 +473,11 @@ def console_summary(summary: dict) -> list[str]:
     """Per grounder: Ov-SA and Ov-GA with their intervals, per split, errors, and the episodes per cell
     that the targets ask for at the measured spread."""
     lines = []
+    conditions = summary["meta"]["config"].get("conditions", [])
+    if len(conditions) > 1:
+        lines.append(
+            f"(each line pools the {len(conditions)} condition sets; per set: the Robustness table in table.md)"
+        )
     for name, section in grounder_sections(summary).items():
         overall = section["overall"]
         by_type = ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())

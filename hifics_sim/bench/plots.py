@@ -48,7 +48,7 @@ def _bars(figures: list[dict[str, Any] | None], metric: str, scale: float = 1.0)
     heights = np.array([np.nan if f is None or f[metric] is None else scale * f[metric] for f in figures], dtype=float)
     bounds = np.array(
         [(np.nan, np.nan) if f is None or f[metric] is None else f[f"{metric}_ci"] for f in figures], dtype=float
-    )
+    ).reshape(-1, 2)
     # clipped at 0: a percentile interval's ends can miss the mean by float rounding
     return heights, np.clip(np.stack([heights - scale * bounds[:, 0], scale * bounds[:, 1] - heights]), 0, None)
 
@@ -154,6 +154,8 @@ def plot_iou_by_count(summary: dict[str, Any]) -> Figure:
         }
         _reference_lines(axis, references_miou, (-0.5, len(present) - 0.5))
         axis.set_xticks(x, [f"A={a}" + ("+" if a == counts[-1] else "") for a in present])
+        if not present:
+            axis.text(0.5, 0.5, "no query was scored", ha="center", va="center", transform=axis.transAxes)
         axis.set_ylim(0, 118)
         axis.set_title(f"{split} objects", fontsize=10)
         axis.grid(axis="y", alpha=0.3)
