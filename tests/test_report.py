@@ -230,4 +230,4 @@ def test_the_failure_table_counts_reasons_per_cell():
     assert failure_table(summary, "oracle") is None
     table = failure_table(summary, "mine")
     assert "| Objects | Level | Category | Episodes | missed | SA < 100 |" in table
-    assert "| seen | 1 | Fruit | 4 | 4 | 4 |" in table
+    assert "| seen | 1 | Fruit | 4 | 4 | 4 |" in table and "| **all** |  |  | **4** | **4** | **4** |" in table

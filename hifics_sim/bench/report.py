@@ -205,11 +205,13 @@ def episode_card(out: Path, record: dict[str, Any]) -> str:
         picture = _picture(out, f"{stem}_r{index}.jpg", f"round {index}")
         iou_text = ", ".join(f"{value:.2f}" for value in ious)
         rounds.append(
-            f'<li class="{"right" if right else ""}">{_text(query["text"])} '
-            f'<span class="iou">A={query["count"]} · IoU {iou_text}</span>{picture}</li>'
+            f'<li class="{"right" if right else ""}"><span><b>{index}.</b> {_text(query["text"])} '
+            f'<span class="iou">A={query["count"]} · IoU {iou_text}</span></span>{picture}</li>'
         )
     if rounds:
-        parts.append(f'<ol start="0">{"".join(rounds)}</ol>')
+        # One view: the rounds side by side; five: one wide strip of views per round, stacked.
+        layout = "rounds-across" if record.get("views", 1) == 1 else "rounds-down"
+        parts.append(f'<ol class="{layout}">{"".join(rounds)}</ol>')
     grasp = _picture(out, f"{stem}_grasp.jpg", "grasp on the top view") + _picture(
         out, f"{stem}_lift.jpg", "after the grasp"
     )

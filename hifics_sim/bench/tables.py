@@ -195,10 +195,15 @@ def failure_table(summary: dict[str, Any], name: str) -> str | None:
         counts = [str(row["reasons"].get(reason, 0)) for reason in reasons]
         cells = [row["split"], str(row["level"]), CATEGORY_HEADINGS[row["category"]], str(row["episodes"])]
         lines.append(_row([*cells, *counts, str(row["grounding_missed"])]))
+    totals = [str(sum(row["reasons"].get(reason, 0) for row in rows)) for reason in reasons]
+    missed = str(sum(row["grounding_missed"] for row in rows))
+    episodes = grounder_sections(summary)[name]["overall"]["episodes"]
+    lines.append(_row(["**all**", "", "", f"**{episodes}**", *(f"**{t}**" for t in totals), f"**{missed}**"]))
     caption = (
         f"**Failures of `{name}`.** Per (object split, level, category) with a failed episode: how many episodes "
         "ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
-        "were not grounded on the minimal query (SA < 100); cells without failures are left out."
+        "were not grounded on the minimal query (SA < 100); cells without failures are left out; **all**: every episode "
+        "of the grounder."
     )
     return "\n".join([caption, "", *lines])
 
