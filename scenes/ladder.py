@@ -32,14 +32,15 @@ from itertools import combinations
 import numpy as np
 
 from scenes.attributes import MODIFIER_KEYS, NON_EXTREME_VALUES, NOUN_KEYS
-from scenes.language import choose_phrasing, render_query
+from scenes.language import PHRASINGS, choose_phrasing, render_query
 from scenes.scene import Query, Scene
 
 NOUN_PREFERENCE: tuple[str, ...] = ("name", "category")
 MODIFIER_PREFERENCE: tuple[str, ...] = ("color", "size", "position", "shape")
 MAX_ADDITIONS = 3
-# Mixed into the scene seed so that the text draws are independent of the sampler's draws.
-_TEXT_STREAM = 0x7E47
+# Mixed into the scene seed so that the text draws are independent of the sampler's draws; the
+# novel phrasing draws from a stream of its own.
+_TEXT_STREAMS = {"seen": 0x7E47, "novel": 0x7E48}
 
 
 class AmbiguousTargetError(ValueError):
@@ -63,9 +64,12 @@ def minimal_query_attributes(attrs: Sequence[Mapping[str, str]], target: int) ->
     return None
 
 
-def query_ladder(scene: Scene, seed: int | None = None) -> list[Query]:
+def query_ladder(scene: Scene, seed: int | None = None, phrasing: str = "seen") -> list[Query]:
     """The MRQ of ``scene.target`` and up to ``MAX_ADDITIONS`` richer queries; text drawn from ``seed``
-    (default ``scene.seed``). Raises ``AmbiguousTargetError`` if the target has no unique query."""
+    (default ``scene.seed``) in the ``phrasing`` vocabulary (``scenes.language.PHRASINGS``).
+    Raises ``AmbiguousTargetError`` if the target has no unique query."""
+    if phrasing not in PHRASINGS:
+        raise ValueError(f"phrasing must be one of {PHRASINGS}, got {phrasing!r}")
     attrs = [obj.attributes for obj in scene.objects]
     minimal = minimal_query_attributes(attrs, scene.target)
     if minimal is None:
@@ -83,9 +87,10 @@ def query_ladder(scene: Scene, seed: int | None = None) -> list[Query]:
     text_seed = scene.seed if seed is None else seed
     if text_seed < 0:
         raise ValueError(f"seed must be a non-negative int, got {text_seed}")
-    rng = np.random.default_rng([text_seed, _TEXT_STREAM])
-    phrasing = choose_phrasing(asset.nouns if noun == "name" else asset.category_nouns, rng)
-    return [Query(text=render_query(step, phrasing), attributes=step, count=len(step)) for step in steps]
+    rng = np.random.default_rng([text_seed, _TEXT_STREAMS[phrasing]])
+    nouns = asset.nouns if noun == "name" else asset.category_nouns
+    wording = choose_phrasing(nouns, rng, values={k: v for k, v in steps[-1].items() if k != noun}, phrasing=phrasing)
+    return [Query(text=render_query(step, wording), attributes=step, count=len(step)) for step in steps]
 
 
 def _usable_modifiers(attrs: Sequence[Mapping[str, str]], target: int, noun: str) -> list[str]:

@@ -17,7 +17,16 @@ import assets
 from assets.object_asset import CATEGORIES
 from scenes.attributes import assign_attributes
 from scenes.ladder import AmbiguousTargetError, minimal_query_attributes, query_ladder
-from scenes.language import POSITION_PHRASES, TEMPLATES, Phrasing, render_query
+from scenes.language import (
+    FRAMES,
+    PHRASINGS,
+    VALUE_WORDS,
+    Phrasing,
+    choose_phrasing,
+    frame_of,
+    render_query,
+    value_words,
+)
 from scenes.scene import Scene, SceneObject
 from scenes.selection import choose_instances
 
@@ -85,13 +94,13 @@ def preference_key(query: dict[str, str]) -> tuple:
     return len(query), noun_rank, tuple(sorted(MODIFIER_RANK[k] for k in query if k not in NOUNS))
 
 
-def check_ladder(scene: Scene) -> list | None:
+def check_ladder(scene: Scene, phrasing: str = "seen") -> list | None:
     """Assert every documented property of the scene's ladder; None when the target is ambiguous."""
     all_attrs = [obj.attributes for obj in scene.objects]
     target_attrs = all_attrs[scene.target]
     candidates = referring_sets(all_attrs, scene.target)
     try:
-        ladder = query_ladder(scene)
+        ladder = query_ladder(scene, phrasing=phrasing)
     except AmbiguousTargetError:
         assert candidates == [], f"ladder raised but {candidates[0]} is unique"
         return None
@@ -111,6 +120,8 @@ def check_ladder(scene: Scene) -> list | None:
         assert noun in step.attributes
     asset = scene.objects[scene.target].asset
     nouns = asset.nouns if noun == "name" else asset.category_nouns
+    assert len({step.text for step in ladder}) == len(ladder), "two steps read the same"
+    assert frame_of(ladder[0].text) in FRAMES[phrasing]
     for step in ladder:
         assert step.count == len(step.attributes)
         assert all(target_attrs[k] == v for k, v in step.attributes.items())
@@ -119,7 +130,8 @@ def check_ladder(scene: Scene) -> list | None:
         assert any(n in step.text for n in nouns)
         for key, value in step.attributes.items():
             if key not in NOUNS:
-                assert value in step.text, f"{key}={value!r} missing from {step.text!r}"
+                said = value_words(key, value, phrasing)
+                assert any(word in step.text for word in said), f"{key}={value!r} missing from {step.text!r}"
     return ladder
 
 
@@ -199,12 +211,13 @@ def ladder_or_none(scene: Scene):
 
 
 @pytest.mark.parametrize("level", LEVELS)
-def test_ladder_minimal_unique_and_stepwise(catalog, level):
+@pytest.mark.parametrize("phrasing", PHRASINGS)
+def test_ladder_minimal_unique_and_stepwise(catalog, level, phrasing):
     counts, lengths, ambiguous = Counter(), Counter(), 0
     for seed in SEEDS:
         scene, xy = synthetic_scene(catalog, level, seed)
         check_attribute_truth(scene, xy)
-        ladder = check_ladder(scene)
+        ladder = check_ladder(scene, phrasing)
         if ladder is None:
             ambiguous += 1
             continue
@@ -262,16 +275,16 @@ def test_determinism(catalog):
     assert len(varied) > 10
 
 
-def test_templates_and_noun_synonyms_all_used(catalog):
-    templates, nouns_seen = set(), {}
+def test_frames_and_noun_synonyms_all_used(catalog):
+    frames, nouns_seen = set(), {}
     for seed in range(300):
         scene, _ = synthetic_scene(catalog, 1, seed)
         text = query_ladder(scene)[0].text
-        templates.update(t for t in TEMPLATES if text.startswith(t.split("{}")[0]))
+        frames.add(frame_of(text))
         asset = scene.objects[scene.target].asset
         noun = max((n for n in asset.nouns if f" {n}" in text), key=len)
         nouns_seen.setdefault(asset.variant, Counter())[noun] += 1
-    assert len(TEMPLATES) >= 10 and templates == set(TEMPLATES)
+    assert len(FRAMES["seen"]) >= 40 and frames == set(FRAMES["seen"])
     for variant, seen in nouns_seen.items():
         asset = next(a for a in catalog if a.variant == variant)
         if len(asset.nouns) > 1 and seen.total() >= 12:
@@ -350,7 +363,11 @@ def test_render_query_word_order_and_errors():
     phrasing = Phrasing(template="Grab the {}.", noun="apple")
     attrs = {"name": "apple", "position": "left", "shape": "round", "color": "red", "size": "smaller"}
     assert render_query(attrs, phrasing) == "Grab the smaller red round apple on the left."
-    assert all(phrase.split()[-1] in POSITION_PHRASES for phrase in POSITION_PHRASES.values())
+    relative = Phrasing(template="Grab the {}.", noun="apple", style="relative")
+    assert render_query(attrs, relative) == "Grab the smaller apple that is red, round and on the left."
+    appositive = Phrasing(template="Give me the {}.", noun="apple", style="appositive")
+    assert render_query({"name": "apple", "color": "red"}, appositive) == "Give me the red one, the apple."
+    assert render_query({"name": "apple"}, appositive) == "Give me the apple."
     with pytest.raises(ValueError, match="exactly one"):
         render_query({"name": "apple", "category": "fruit"}, phrasing)
     with pytest.raises(ValueError, match="position"):
@@ -367,3 +384,26 @@ def test_scene_records_validate():
         SceneObject(asset, (0.5, np.nan, 0.0), (1.0, 0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="target"):
         Scene(objects=[obj], target=1, level=1, seed=0)
+
+
+def test_odd_wordings_avoided():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        orange = choose_phrasing(("orange",), rng, values={"color": "orange", "shape": "round"})
+        assert render_query({"name": "orange", "color": "orange"}, orange).count("orange") == 2
+        assert "orange-colored" in render_query({"name": "orange", "color": "orange"}, orange)
+        pear = choose_phrasing(("pear",), rng, values={"shape": "pear-shaped"})
+        assert "pear-shaped" not in render_query({"name": "pear", "shape": "pear-shaped"}, pear)
+        jam = choose_phrasing(("jam jar", "jar of jam", "jam"), rng, values={"size": "larger"})
+        assert jam.noun != "jam"
+    with pytest.raises(ValueError, match="phrasing"):
+        choose_phrasing(("apple",), rng, phrasing="poetic")
+
+
+def test_novel_vocabulary_apart_from_seen():
+    assert not set(FRAMES["seen"]) & set(FRAMES["novel"])
+    assert len(FRAMES["seen"]) + len(FRAMES["novel"]) >= 40
+    assert all(frame_of(frame.replace("{}", "red apple")) == frame for split in PHRASINGS for frame in FRAMES[split])
+    for key, table in VALUE_WORDS["novel"].items():
+        for value, words in table.items():
+            assert not set(words) & set(value_words(key, value, "seen")), (key, value)

@@ -24,7 +24,7 @@ from grounding.proposals import ObjectProposer, ProposalConfig, fit_plane_ransac
 from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG
 from hifics_sim.world import TabletopWorld
 from scenes import sample_scene
-from scenes.language import TEMPLATES
+from scenes.language import FRAMES
 from scenes.placement import yaw_quaternion
 
 TINY_ARCH = "proposals-test-tiny"
@@ -210,7 +210,8 @@ def test_clip_zeroshot_inputs():
     crop = square_crop(rgb, mask, 32)
     assert crop.shape == (32, 32, 3) and 0.25 < (crop[..., 0] > 200).mean() < 0.4
     assert tuple(crop[16, 0]) == (100, 100, 100) and tuple(crop[0, -1]) == (90, 90, 90)
-    for template in TEMPLATES:
+    # The request-then-noun-phrase frames; frames that say more after it ("... for me.") keep that.
+    for template in (f for f in FRAMES["seen"] if f.rstrip(".?!").endswith("the {}") and f.count("the") == 1):
         assert noun_phrase(template.format("small red apple on the left")) == "small red apple on the left"
     assert noun_phrase("red apple") == "red apple"
     with pytest.raises(ValueError, match="query must be a non-empty string"):

@@ -88,7 +88,7 @@ def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
     where the object lies, so position words cannot be matched, and keeping them teaches the text tower to
     ignore "left" and "right" (the two queries' cosine goes from 0.982 to 1.000), which the decoder reads.
     """
-    from scenes.language import TEMPLATES, Phrasing, render_query
+    from scenes.language import FRAMES, Phrasing, render_query
 
     attrs = view.attributes
     noun_key = "name" if rng.random() < 0.75 else "category"
@@ -99,7 +99,9 @@ def query_caption(view: ObjectView, rng: np.random.Generator) -> str:
     # lets the other nouns ("coca cola", "battery") drift.
     nouns = (view.nouns if noun_key == "name" else view.category_nouns) or (attrs[noun_key],)
     noun = nouns[int(rng.integers(len(nouns)))]
-    phrasing = Phrasing(template=TEMPLATES[int(rng.integers(len(TEMPLATES)))], noun=noun)
+    # Seen frames only: the novel ones are kept out of everything a model trains on.
+    frames = FRAMES["seen"]
+    phrasing = Phrasing(template=frames[int(rng.integers(len(frames)))], noun=noun)
     return render_query(chosen, phrasing)
 
 
