@@ -22,12 +22,17 @@ from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneCon
 from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
 from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
 from hifics_sim.world import SavedScene, TabletopWorld
-from scenes import LEVELS, Scene, sample_scene
+from scenes import LEVELS, Query, Scene, query_ladder, sample_scene
+from scenes.absent import absent_query
+from scenes.language import PHRASINGS
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 # The grasp action that says "no grasp": the env scores it as a failure with reason ``no_grasp``.
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
-RESET_OPTIONS = ("level", "target_category", "objects", "conditions")  # the keys reset(options=...) reads
+# The keys reset(options=...) reads.
+RESET_OPTIONS = ("level", "target_category", "objects", "conditions", "phrasing", "target")
+TARGETS = ("present", "absent")  # reset(options={"target": ...}): whether the query's object is in the scene
+POSITION_FRAMES = ("robot",)  # the frame position words are said in: as a person behind the robot sees the table
 
 
 @dataclass(eq=False)
@@ -121,7 +126,26 @@ class HiFiCSGraspEnv(gym.Env):
     failed attempt, ``no_grasp`` (the env cannot tell why: ``RGSAgent.last_plan.failure`` says
     whether the planner had too few target points, ``no_points``, or found no feasible grasp).
 
-    **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
+    **Language.** ``phrasing`` (``reset(options={"phrasing": ...})`` for one episode) picks the
+    vocabulary of the request frames and attribute words (``scenes.language``): ``"seen"``, the one
+    training exports are written in, or ``"novel"``: frames and synonyms no exported training or
+    validation query uses. The scene of a seed is the same either way; only the words differ.
+    Position words are in the robot's frame (``position_frame="robot"``): left and right as a
+    person standing behind the robot sees the table (+y is left), front nearest the robot base; in
+    the top view left is image-left and front image-bottom, while from the side views the same
+    word lands elsewhere in the image (the grounder gets each view's ``camera_pose``).
+
+    **Absent targets.** ``reset(options={"target": "absent"})`` asks for an object that is not in
+    the scene (``scenes.absent``: a present object with its colour, size or name changed so that
+    the words match nothing), on the same scene as the seed's present-target episode; the ladder
+    is that one query, ``info["target_present"]`` is False and ``info["target_mask"]`` is empty.
+    The correct answer is an empty mask (every view): the episode then ends with no grasp and
+    ``info["no_target_correct"]`` True. Any other mask makes it False and the grasp step runs as
+    usual; ``info["false_grasp"]`` says whether a grasp was sent. SA and GA stay None: absent
+    targets are scored apart (no-target accuracy, false-grasp rate).
+
+    **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]);
+    an absent target: 1 for the empty mask, else 0.
 
     ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
     ``queries`` (the queries asked so far: text, count, attributes), ``ladder`` (every query of the
@@ -131,8 +155,9 @@ class HiFiCSGraspEnv(gym.Env):
     ``target_split``, ``failure``, ``grasp_detail`` (the executor's account of the grasp),
     ``timings``, ``conditions`` (name -> value), ``condition_draw`` (the parameters drawn for this
     seed; with ``camera_jitter="uncalibrated"`` the true camera pose is
-    ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the target's ground-truth
-    mask — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
+    ``camera_pose @ condition_draw["camera_offset"]``), ``phrasing``, ``position_frame``,
+    ``target_present``, ``no_target_correct`` and ``false_grasp`` (None for a present target or
+    before the answer), and ``target_mask``: the target's ground-truth mask (empty for an absent target) — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
     claims to ground from the image must not read it.
 
     ``close()`` frees the renderers and the world: ``reset``, ``step`` and ``render`` then raise
@@ -153,7 +178,13 @@ class HiFiCSGraspEnv(gym.Env):
         shadows: bool = False,
         object_packs: Sequence[str | Path] | None = None,
         reuse_scenes: bool = True,
+        phrasing: str = "seen",
+        position_frame: str = "robot",
     ) -> None:
+        if phrasing not in PHRASINGS:
+            raise ValueError(f"phrasing must be one of {PHRASINGS}, got {phrasing!r}")
+        if position_frame not in POSITION_FRAMES:
+            raise ValueError(f"position_frame must be one of {POSITION_FRAMES}, got {position_frame!r}")
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
         if objects not in SPLITS:
@@ -173,6 +204,8 @@ class HiFiCSGraspEnv(gym.Env):
         self.conditions = Conditions.from_mapping(conditions)
         self.level = int(level)
         self.objects = objects
+        self.phrasing = phrasing
+        self.position_frame = position_frame
         self.views = int(views)
         self.width, self.height = int(image_size[0]), int(image_size[1])
         self.iou_threshold = float(iou_threshold)
@@ -193,6 +226,10 @@ class HiFiCSGraspEnv(gym.Env):
         self.scene: Scene | None = None
         self._frames: list[CameraFrame] = []
         self._target_masks: np.ndarray | None = None
+        # The episode's queries and the masks they refer to: the scene's ladder and target masks, or
+        # for an absent target its one query and empty masks.
+        self._ladder: list[Query] = []
+        self._episode_masks: np.ndarray | None = None
         self._episode: dict[str, Any] = {}
         self._terminated = True
         self.reuse_scenes = bool(reuse_scenes)
@@ -208,7 +245,9 @@ class HiFiCSGraspEnv(gym.Env):
         Args:
             seed: the episode's seed: the same seed gives the same scene, queries and images.
             options: per-episode overrides: ``level``, ``target_category``, ``objects`` (the target's
-                object split) and ``conditions`` (``{name: value}``).
+                object split), ``conditions`` (``{name: value}``), ``phrasing`` (``"seen"`` or
+                ``"novel"``) and ``target`` (``"present"``, or ``"absent"``: a query for an object
+                that is not in the scene, whose correct answer is an empty mask).
 
         Returns:
             ``(observation, info)``: see the class docstring.
@@ -239,6 +278,12 @@ class HiFiCSGraspEnv(gym.Env):
         if objects not in SPLITS:
             raise ValueError(f"options['objects'] must be one of {SPLITS}, got {objects!r}")
         conditions = self.conditions.updated(options.get("conditions"))
+        phrasing = options.get("phrasing", self.phrasing)
+        if phrasing not in PHRASINGS:
+            raise ValueError(f"options['phrasing'] must be one of {PHRASINGS}, got {phrasing!r}")
+        target = options.get("target", "present")
+        if target not in TARGETS:
+            raise ValueError(f"options['target'] must be one of {TARGETS}, got {target!r}")
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
 
         start = time.perf_counter()
@@ -253,6 +298,7 @@ class HiFiCSGraspEnv(gym.Env):
             draw = self._build_scene(level, scene_seed, category, objects, conditions)
             if self.reuse_scenes:
                 self._saved = self._save_scene(key)
+        self._ladder, self._episode_masks = self._episode_queries(phrasing, target)
         self._episode = {
             "round": 0,
             "phase": 0,
@@ -265,6 +311,10 @@ class HiFiCSGraspEnv(gym.Env):
             "timings": Timings(reset_s=time.perf_counter() - start),
             "conditions": conditions.as_dict(),
             "condition_draw": draw,
+            "phrasing": phrasing,
+            "target_present": target == "present",
+            "no_target_correct": None,
+            "false_grasp": None,
         }
         self._terminated = False
         return self._observation(), self._info()
@@ -286,10 +336,22 @@ class HiFiCSGraspEnv(gym.Env):
         self.world.apply_conditions(draw)
         self._frames = self._render_views()
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
-        for query in self.scene.ladder or []:
+        return draw
+
+    def _episode_queries(self, phrasing: str, target: str) -> tuple[list[Query], np.ndarray]:
+        """The episode's ladder and the masks its queries refer to (see ``_ladder``). The scene is the
+        same whatever the phrasing and target: only the words change, drawn from the scene's seed."""
+        scene = self.scene
+        if target == "absent":
+            ladder = [absent_query(scene, self.world.assets, phrasing)]
+            masks = np.zeros_like(self._target_masks)
+        else:
+            ladder = list(scene.ladder or []) if phrasing == "seen" else query_ladder(scene, phrasing=phrasing)
+            masks = self._target_masks
+        for query in ladder:
             if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
                 raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
-        return draw
+        return ladder, masks
 
     def _save_scene(self, key: tuple) -> _SavedEpisodeScene:
         # Read-only: the episode hands out copies only; a write into these would change the next replay.
@@ -326,12 +388,14 @@ class HiFiCSGraspEnv(gym.Env):
         start = time.perf_counter()
         masks = mask if self.views > 1 else mask[None]
         round_index = episode["round"]
-        ious = [mask_iou(masks[v], self._target_masks[v]) for v in range(self.views)]
+        ious = [mask_iou(masks[v], self._episode_masks[v]) for v in range(self.views)]
         episode["iou"].append(ious if self.views > 1 else ious[0])
+        if not episode["target_present"]:
+            return self._absent_ground_step(masks, start)
         for view, iou in enumerate(ious):
             if episode["correct_round"][view] is None and iou >= self.iou_threshold:
                 episode["correct_round"][view] = round_index
-        ladder = self.scene.ladder or []
+        ladder = self._ladder
         all_correct = all(r is not None for r in episode["correct_round"])
         reward = 0.0
         if all_correct or round_index + 1 >= len(ladder):
@@ -344,6 +408,21 @@ class HiFiCSGraspEnv(gym.Env):
             episode["round"] = round_index + 1
         episode["timings"].ground_s += time.perf_counter() - start
         return self._observation(), reward, False, False, self._info()
+
+    def _absent_ground_step(self, masks: np.ndarray, start: float):
+        """An absent target's one round: an empty mask (every view) is the correct answer and ends the
+        episode without a grasp; any other mask goes on to the grasp step, as a present target's would."""
+        episode = self._episode
+        correct = not any(np.any(m) for m in masks)
+        episode["no_target_correct"] = correct
+        episode["grasp_query_round"] = 0
+        episode["timings"].ground_s += time.perf_counter() - start
+        if correct:
+            episode["false_grasp"] = False
+            self._terminated = True
+            return self._observation(), 1.0, True, False, self._info()
+        episode["phase"] = 1
+        return self._observation(), 0.0, False, False, self._info()
 
     def _grasp_step(self, grasp: np.ndarray):
         episode = self._episode
@@ -358,11 +437,15 @@ class HiFiCSGraspEnv(gym.Env):
         else:
             outcome = self.executor.execute(grasp[:3], grasp[3:7], float(grasp[7]), target_body, others)
             success, reason, detail = outcome.success, outcome.reason, outcome.detail
-        episode["ga"] = 100.0 if success else 0.0
         episode["failure"] = reason
         episode["grasp_detail"] = detail
         episode["timings"].grasp_s = time.perf_counter() - start
         self._terminated = True
+        if not episode["target_present"]:
+            # Scored apart from GA: whatever it lifts, a grasp sent for an absent object is a false one.
+            episode["false_grasp"] = bool(np.any(grasp[3:7]))
+            return self._observation(), 0.0, True, False, self._info()
+        episode["ga"] = 100.0 if success else 0.0
         return self._observation(), episode["ga"] / 100.0, True, False, self._info()
 
     # -- observation --------------------------------------------------------------------------
@@ -392,7 +475,7 @@ class HiFiCSGraspEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         frames = self._frames
         episode = self._episode
-        ladder = self.scene.ladder or []
+        ladder = self._ladder
         query_round = episode["round"] if episode["phase"] == 0 else episode["grasp_query_round"]
 
         def pick(values: list[np.ndarray]) -> np.ndarray:
@@ -412,7 +495,7 @@ class HiFiCSGraspEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         scene, episode = self.scene, self._episode
         target = scene.objects[scene.target]
-        ladder = scene.ladder or []
+        ladder = self._ladder
         asked = ladder[: len(episode["iou"])] if episode["iou"] else ladder[:1]
         return {
             "sa": episode["sa"],
@@ -433,7 +516,12 @@ class HiFiCSGraspEnv(gym.Env):
             "timings": replace(episode["timings"]),
             "conditions": dict(episode["conditions"]),
             "condition_draw": episode["condition_draw"].as_dict(),
-            "target_mask": self._target_masks[0].copy() if self.views == 1 else self._target_masks.copy(),
+            "target_mask": self._episode_masks[0].copy() if self.views == 1 else self._episode_masks.copy(),
+            "phrasing": episode["phrasing"],
+            "position_frame": self.position_frame,
+            "target_present": episode["target_present"],
+            "no_target_correct": episode["no_target_correct"],
+            "false_grasp": episode["false_grasp"],
         }
 
     # -- rendering / cleanup ------------------------------------------------------------------

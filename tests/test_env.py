@@ -9,6 +9,7 @@ import hifics_sim  # noqa: F401  (registers the env)
 from grounding import load_grounder
 from hifics_sim.agent import RGSAgent
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
+from scenes.language import FRAMES, frame_of
 
 SMALL = (160, 120)
 
@@ -289,13 +290,17 @@ def test_bad_reset_options(env):
         env.reset(seed=0, options={"objects": "unseen"})
     with pytest.raises(ValueError, match=r"unknown reset options \['levels'\]; known: 'level', 'target_category'"):
         env.reset(seed=0, options={"levels": 1})
+    with pytest.raises(ValueError, match=r"options\['phrasing'\] must be one of \('seen', 'novel'\), got 'odd'"):
+        env.reset(seed=0, options={"phrasing": "odd"})
+    with pytest.raises(ValueError, match=r"options\['target'\] must be one of \('present', 'absent'\)"):
+        env.reset(seed=0, options={"target": "missing"})
     obs, info = env.reset(seed=0, options={"level": 1, "target_category": "spray bottle"})
     assert info["level"] == 1 and info["target_category"] == "spray bottle"
 
 
 @pytest.mark.parametrize("options", ["x", ["level", 1], 0])
 def test_reset_options_that_are_not_a_dict_raise_type_error(env, options):
-    known = "'level', 'target_category', 'objects', 'conditions'"
+    known = "'level', 'target_category', 'objects', 'conditions', 'phrasing', 'target'"
     message = rf"must be a dict \(or None\), got {type(options).__name__}; accepted keys: {known}"
     with pytest.raises(TypeError, match=message):
         env.reset(seed=0, options=options)
@@ -348,3 +353,37 @@ def test_resets_do_not_leak_memory():
     # close() frees the GL contexts (wrist and overview renderers) and drops the world
     assert renderer._renderer is None and environment._overview is None and environment.world is None
     assert grown < 50, f"RSS grew {grown:.1f} MB over 200 resets"
+
+
+def test_novel_phrasing_words_the_same_scene_anew(env):
+    obs, info = env.reset(seed=4)
+    novel_obs, novel = env.reset(seed=4, options={"phrasing": "novel"})
+    assert (info["phrasing"], novel["phrasing"]) == ("seen", "novel") and info["position_frame"] == "robot"
+    assert np.array_equal(obs["rgb"], novel_obs["rgb"]) and novel["target_variant"] == info["target_variant"]
+    assert [q["attributes"] for q in novel["ladder"]] == [q["attributes"] for q in info["ladder"]]
+    assert frame_of(novel_obs["query"]) in FRAMES["novel"] and frame_of(obs["query"]) in FRAMES["seen"]
+    with pytest.raises(ValueError, match="phrasing must be one of"):
+        HiFiCSGraspEnv(phrasing="odd")
+
+
+def test_absent_target_empty_mask_ends_the_episode(env):
+    obs, info = env.reset(seed=5, options={"target": "absent"})
+    assert info["target_present"] is False and not info["target_mask"].any() and len(info["ladder"]) == 1
+    assert info["no_target_correct"] is None
+    obs, reward, terminated, _, info = env.step(ground_action(info["target_mask"]))
+    assert terminated and reward == 1.0 and info["no_target_correct"] is True and info["false_grasp"] is False
+    assert info["sa"] is None and info["ga"] is None and info["failure"] is None
+
+
+def test_absent_target_any_mask_is_wrong_and_the_grasp_runs(env):
+    obs, info = env.reset(seed=5, options={"target": "absent"})
+    full = np.ones_like(info["target_mask"])
+    obs, reward, terminated, _, info = env.step(ground_action(full))
+    assert not terminated and reward == 0.0 and obs["phase"] == 1 and info["no_target_correct"] is False
+    obs, reward, terminated, _, info = env.step({"mask": full.astype(np.uint8), "grasp": NO_GRASP.copy()})
+    assert terminated and reward == 0.0 and info["false_grasp"] is False and info["failure"] == "no_grasp"
+    # The oracle answers absent targets right: its mask is the (empty) target mask.
+    agent = RGSAgent(load_grounder("oracle"))
+    obs, info = env.reset(seed=6, options={"target": "absent"})
+    obs, reward, terminated, _, info = env.step(agent.act(obs, info))
+    assert terminated and info["no_target_correct"] is True
