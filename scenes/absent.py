@@ -51,9 +51,7 @@ def absent_query(scene: Scene, catalog: Sequence[ObjectAsset], phrasing: str = "
     return Query(text=render_query(attributes, wording), attributes=attributes, count=len(attributes))
 
 
-def absent_candidates(
-    scene: Scene, catalog: Sequence[ObjectAsset]
-) -> dict[str, list[tuple[dict[str, str], str]]]:
+def absent_candidates(scene: Scene, catalog: Sequence[ObjectAsset]) -> dict[str, list[tuple[dict[str, str], str]]]:
     """Per kind, every (attributes, noun) that refers to no object of ``scene``, in a fixed order."""
     target = scene.objects[scene.target]
     own = target.attributes

@@ -5,12 +5,11 @@ from __future__ import annotations
 from collections import Counter
 
 import pytest
+from test_ladder import synthetic_scene
 
 import assets
 from scenes.absent import ABSENT_KINDS, absent_query
 from scenes.language import PHRASINGS, frame_of
-
-from test_ladder import synthetic_scene  # noqa: I001  (tests/ is on the path: conftest's rootdir)
 
 
 @pytest.fixture(scope="module")
