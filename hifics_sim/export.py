@@ -24,7 +24,9 @@ objects only (``scenes.sample_scene(..., objects="seen")``): a novel object neve
 training image, not even as a distractor. The test split comes once per object split: ``test``
 (seen scenes), ``test_novel-instance`` and ``test_novel-class`` (a target of that split among
 distractors of every split, every object of the scene asked about). Every object of a scene is asked
-about with every query of its ladder (templates and synonyms drawn per object). A scene folder
+about with every query of its ladder (frames and synonyms drawn per object, from the ``seen``
+phrasing only: a ``novel`` frame or synonym, ``scenes.language``, never occurs in an exported query,
+so ``hifics-bench --phrasing novel`` tests wordings no model trained on the export has read). A scene folder
 is complete once its ``scene.json`` exists; a rerun skips complete scenes (resumable), whatever
 the layout, and rewrites the index of the layout asked for.
 
@@ -141,8 +143,9 @@ def _write_scene(world, scene, folder: Path, views: int = 1, arm_q: dict | None 
     ladders = {}
     for index in range(len(scene.objects)):
         try:
-            # A distinct text seed per object: templates and synonyms vary across the data set.
-            ladder = query_ladder(dataclasses.replace(scene, target=index), seed=scene.seed * 100 + index)
+            # A distinct text seed per object: frames and synonyms vary across the data set.
+            target = dataclasses.replace(scene, target=index)
+            ladder = query_ladder(target, seed=scene.seed * 100 + index, phrasing="seen")
         except AmbiguousTargetError:
             ladder = []
         ladders[index] = [{"text": q.text, "attributes": dict(q.attributes), "count": q.count} for q in ladder]

@@ -13,6 +13,7 @@ from grounding import dataset, load_grounder
 from grounding.training import train, train_cli
 from hifics_sim.cli import main as cli_main
 from hifics_sim.export import EXPORT_FILE, SPLIT_SEED_BASE, ExportError, export_dataset, split_sizes
+from scenes.language import FRAMES, frame_of
 
 TINY_CFG = {
     "embed_dim": 32,
@@ -36,6 +37,8 @@ def test_export_four_scenes_then_train_and_predict(tmp_path):
             scene = json.loads(scene_file.read_text())
             assert {get_asset(obj["variant"]).split for obj in scene["objects"]} == {"seen"}, scene_file
         assert {r.split for r in records[split]} == {"seen"}
+        # ... and no novel request frame in a query.
+        assert {frame_of(r.text) for r in records[split]} <= set(FRAMES["seen"])
     for split in SPLITS[1:]:
         novel = dataset.read_split(data, f"test_{split}")
         assert {r.seed for r in novel} == {SPLIT_SEED_BASE["test"]}
