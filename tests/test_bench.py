@@ -115,7 +115,7 @@ def test_episode_seeds_are_shared_by_grounders_and_stable():
     config = BenchConfig(grounders=("oracle", "other"), episodes_per_cell=2)
     episodes = plan_episodes(config)
     assert len(episodes) == 2 * 3 * 3 * 5 * 2  # grounders x object splits x levels x categories x episodes
-    by_grounder = {g: {e.key[3:]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
+    by_grounder = {g: {e.key[3:7]: e.seed for e in episodes if e.grounder == g} for g in config.grounders}
     assert by_grounder["oracle"] == by_grounder["other"]
     assert {e.conditions for e in episodes} == {"nominal"}
     # every (level, category, index) its own seed, shared by the splits (whose scenes differ all the same)

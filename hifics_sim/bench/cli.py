@@ -47,6 +47,7 @@ from hifics_sim.bench.summary import grounder_sections
 from hifics_sim.bench.worker import STOPPED_ERROR
 from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
+from scenes.language import PHRASINGS
 
 
 def _positive_int(text: str) -> int:
@@ -67,6 +68,16 @@ def _positive_float(text: str) -> float:
     value = float(text)
     if not value > 0:
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
     return value
 
 
@@ -122,6 +133,25 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SPLIT",
         help="object splits, each its own set of cells: seen (objects training data holds), novel-instance "
         "(unseen variants of seen names), novel-class (names no seen object has); default: all three",
+    )
+    parser.add_argument(
+        "--phrasing",
+        nargs="+",
+        choices=PHRASINGS,
+        default=["seen"],
+        dest="phrasings",
+        metavar="PHRASING",
+        help="request vocabularies, each its own set of cells on the same scenes: seen (the frames and synonyms "
+        "training exports are written in), novel (frames and synonyms no exported query uses); default: seen",
+    )
+    parser.add_argument(
+        "--absent-share",
+        type=_share,
+        default=0.0,
+        metavar="F",
+        help="also run, on the first F x episodes-per-cell scenes of each cell (rounded up), a request for an "
+        "object that is not there (the right answer: an empty mask), scored apart as no-target accuracy and "
+        "false-grasp rate; F in [0, 1] (default 0: the paper's tables only)",
     )
     parser.add_argument(
         "--conditions",
@@ -343,6 +373,8 @@ def _defaults_from_run(config_path: Path) -> dict:
         "grounders": list(config.grounders),
         "grasp_planners": list(config.grasp_planners),
         "objects": list(config.objects),
+        "phrasings": list(config.phrasings),
+        "absent_share": config.absent_share,
         "levels": list(config.levels),
         "categories": list(config.categories),
         "episodes_per_cell": config.episodes_per_cell,
@@ -411,6 +443,8 @@ def config_from_args(
     return BenchConfig(
         grounders=grounders,
         objects=args.objects,
+        phrasings=args.phrasings,
+        absent_share=args.absent_share,
         levels=args.levels,
         categories=args.categories,
         episodes_per_cell=protocol.episodes_per_cell if args.episodes_per_cell is None else args.episodes_per_cell,

@@ -1,7 +1,9 @@
 """What a benchmark run is: its config, the episodes it consists of, and their seeds.
 
 A cell is (level, target category), per object split (``seen``, ``novel-instance``,
-``novel-class``: where the target comes from). Every grounder gets the same episodes: an
+``novel-class``: where the target comes from) and per phrasing (``seen``, ``novel``: the words of
+the requests, ``scenes.language``). With ``absent_share`` > 0 some of a cell's scenes also get an
+absent-target episode (a request for an object that is not there), scored apart from SA and GA. Every grounder gets the same episodes: an
 episode's scene depends only on the run seed, the split, the level, the category and the
 episode's index in its cell, so grounders are compared on identical scenes.
 """
@@ -9,6 +11,7 @@ episode's index in its cell, so grounders are compared on identical scenes.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
 from typing import Any
@@ -19,6 +22,7 @@ from assets import CATEGORIES, SPLITS
 from assets.catalog import catalog_version
 from grasping.planners import DEFAULT_PLANNER
 from scenes import LEVELS
+from scenes.language import PHRASINGS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
 DEFAULT_GROUNDERS: tuple[str, ...] = ("oracle", "hifics-sim")
@@ -87,9 +91,14 @@ class BenchConfig:
     grounder_args: tuple[tuple[str, str, str], ...] = ()
     # Where the grounders run ("cpu" or "cuda"; ``--device auto`` is resolved before it is recorded).
     device: str = "cpu"
+    # The request vocabularies (``scenes.language.PHRASINGS``), each a set of cells over the same scenes.
+    phrasings: tuple[str, ...] = ("seen",)
+    # Absent-target episodes per cell, as a share of episodes_per_cell (rounded up), on the cell's first scenes.
+    absent_share: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("grounders", "objects", "levels", "categories", "image_size", "conditions", "grasp_planners"):
+        names = ("grounders", "objects", "levels", "categories", "image_size", "conditions", "grasp_planners", "phrasings")
+        for name in names:
             object.__setattr__(self, name, tuple(getattr(self, name)))
         object.__setattr__(self, "object_packs", tuple(tuple(pack) for pack in self.object_packs))
         object.__setattr__(self, "grounder_args", tuple(sorted(tuple(arg) for arg in self.grounder_args)))
@@ -135,6 +144,12 @@ class BenchConfig:
         keys = [arg[:2] for arg in self.grounder_args]
         if len(set(keys)) != len(keys):
             raise ValueError(f"grounder_args give one key twice: {sorted(k for k in keys if keys.count(k) > 1)}")
+        if not self.phrasings or any(phrasing not in PHRASINGS for phrasing in self.phrasings):
+            raise ValueError(f"phrasings must be one or more of {PHRASINGS}, got {self.phrasings!r}")
+        _check_unique("phrasings", self.phrasings)
+        share = self.absent_share
+        if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
+            raise ValueError(f"absent_share must be a number in [0, 1], got {share!r}")
         if not (self.device in ("cpu", "cuda") or (isinstance(self.device, str) and self.device.startswith("cuda:"))):
             raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
@@ -158,7 +173,8 @@ class BenchConfig:
         names = {f.name for f in fields(cls)}
         if not isinstance(data, dict):
             raise ValueError(f"a benchmark config must be a JSON object, got {data!r}")
-        # Keys added after version 2: a run made before them ran without grounder arguments, on the CPU.
+        # Keys added after version 2: a run made before them ran without grounder arguments, on the CPU,
+        # with the seen phrasing and no absent targets.
         data = {**{key: value for key, value in ADDED_IN_VERSION_3.items() if key not in data}, **data}
         if set(data) != names:
             missing, extra = sorted(names - set(data)), sorted(set(data) - names)
@@ -169,7 +185,7 @@ class BenchConfig:
         return cls(**data)
 
 
-ADDED_IN_VERSION_3: dict[str, Any] = {"grounder_args": [], "device": "cpu"}
+ADDED_IN_VERSION_3: dict[str, Any] = {"grounder_args": [], "device": "cpu", "phrasings": ["seen"], "absent_share": 0.0}
 
 
 def config_differences(old: BenchConfig, new: BenchConfig) -> list[str]:
@@ -196,10 +212,15 @@ class Episode:
     seed: int
     conditions: str = NOMINAL_LABEL
     planner: str = DEFAULT_PLANNER
+    phrasing: str = "seen"
+    target: str = "present"  # or "absent": a request for an object that is not in the scene
 
     @property
-    def key(self) -> tuple[str, str, str, str, int, str, int]:
-        return (self.grounder, self.planner, self.conditions, self.split, self.level, self.category, self.index)
+    def key(self) -> tuple[str, str, str, str, int, str, int, str, str]:
+        return (
+            self.grounder, self.planner, self.conditions, self.split, self.level, self.category, self.index,
+            self.phrasing, self.target,
+        )  # fmt: skip
 
     @property
     def scene_key(self) -> tuple[int, str, int, str, str]:
@@ -222,11 +243,14 @@ def scene_groups(episodes: Iterable[Episode]) -> list[list[Episode]]:
     return list(groups.values())
 
 
-def record_key(record: dict[str, Any]) -> tuple[str, str, str, str, int, str, int]:
+def record_key(record: dict[str, Any]) -> tuple[str, str, str, str, int, str, int, str, str]:
     conditions = record.get("conditions", NOMINAL_LABEL)  # records made before conditions existed
     planner = record.get("planner", DEFAULT_PLANNER)  # and before the planner axis
+    phrasing = record.get("phrasing", "seen")  # and before the language axis
+    target = "present" if record.get("target_present", True) else "absent"
     return (
-        record["grounder"], planner, conditions, record["split"], record["level"], record["category"], record["index"]
+        record["grounder"], planner, conditions, record["split"], record["level"], record["category"], record["index"],
+        phrasing, target,
     )  # fmt: skip
 
 
@@ -262,8 +286,10 @@ def plan_episodes(config: BenchConfig) -> list[Episode]:
 
     The splits share seeds; their scenes differ all the same, as ``scenes.sample_scene`` draws each
     split from a stream of its own. The condition sets share scenes (all but ``clutter``), so each
-    one's difference from nominal is paired.
+    one's difference from nominal is paired; so do the phrasings and the absent-target episodes
+    (the first ``absent_episodes_per_cell`` indices of a cell), which change only the request.
     """
+    absent = absent_episodes_per_cell(config)
     return [
         Episode(
             grounder,
@@ -274,15 +300,24 @@ def plan_episodes(config: BenchConfig) -> list[Episode]:
             episode_seed(config.seed, level, category, index),
             conditions,
             planner,
+            phrasing,
+            target,
         )
         for grounder in config.grounders
         for planner in config.grasp_planners
         for index in range(config.episodes_per_cell)
+        for target in ("present", "absent")[: 2 if index < absent else 1]
         for conditions in config.conditions
+        for phrasing in config.phrasings
         for split in config.objects
         for level in config.levels
         for category in config.categories
     ]
+
+
+def absent_episodes_per_cell(config: BenchConfig) -> int:
+    """How many of a cell's scenes also get an absent-target episode: ``absent_share`` of them, rounded up."""
+    return math.ceil(config.absent_share * config.episodes_per_cell - 1e-9)
 
 
 def _suite(*changes: dict[str, str]) -> tuple[str, ...]:

@@ -26,6 +26,7 @@ from typing import Any
 
 from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.errors import BenchError, OutputWriteError
+from hifics_sim.bench.language import episode_suffix
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
@@ -379,6 +380,7 @@ def episode_label(record: dict[str, Any]) -> str:
         f"{record['grounder']}{'' if planner == DEFAULT_PLANNER else ' + ' + planner} {record['split']} level "
         f"{record['level']} {record['category']} #{record['index']} seed {record['seed']}"
         + ("" if conditions == NOMINAL_LABEL else f" [{conditions}]")
+        + (f" ({suffix})" if (suffix := episode_suffix(record)) else "")
     )
 
 
@@ -391,7 +393,8 @@ def clip_name(record: dict[str, Any]) -> str:
     conditions = record.get("conditions", NOMINAL_LABEL)
     if conditions != NOMINAL_LABEL:
         grounder += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", conditions)
-    return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}.gif"
+    suffix = episode_suffix(record)  # a novel-phrasing or absent-target episode on the same scene
+    return f"{grounder}_{record['split']}_L{record['level']}_{category}_{record['index']}{'_' * bool(suffix)}{suffix}.gif"
 
 
 def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys, on_result, skip_reason) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_pack
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
+from hifics_sim.bench.language import LANGUAGE_DEFINITIONS, no_target_figures, phrasing_of, present_records
 from hifics_sim.bench.plan import (
     GA_HALF_WIDTH_TARGET,
     NOMINAL_LABEL,
@@ -70,7 +71,7 @@ DEFINITIONS = {
     "by_conditions": "with more than one condition set (--conditions, --suite robustness): per set, the scores over "
     "its episodes and vs_nominal, its paired difference from nominal (the set minus nominal on the same scenes: "
     "paired bootstrap interval, sign-flip p-value); the other figures pool every set",
-    "comparisons": "every pair of grounders (a, b) in config order, on the episodes both have (same object split, "
+    "comparisons": "every pair of grounders (a, b) in config order, on the episodes both have (same object split, phrasing, "
     "level, category, seed and conditions; errored episodes count with their SA = GA = 0): diff = mean of "
     f"a - b (percentage points), ci its {CONFIDENCE:.0%} paired-bootstrap interval (episodes resampled as pairs), "
     "p the two-sided sign-flip permutation p-value of 'no difference'; overall and per object split",
@@ -81,6 +82,7 @@ DEFINITIONS = {
     "--max-errors errors in a row), 'unknown' for records older than error_type; tracebacks are in errors.log",
     "deterministic": "per grounder: whether its first episode's first round, predicted twice on the same input, "
     "gave the same masks (false: its scores may not reproduce); null when that episode did not get that far",
+    **LANGUAGE_DEFINITIONS,
 }
 VERSIONED_PACKAGES = ("hifics-sim", "mujoco", "mink", "gymnasium", "numpy", "torch", "open_clip_torch", "ray")
 
@@ -93,7 +95,7 @@ def sort_records(records: Iterable[dict[str, Any]], config: BenchConfig) -> list
     conditions_rank = {label: i for i, label in enumerate(config.conditions)}
 
     def rank(record: dict[str, Any]) -> tuple:
-        grounder, planner, conditions, split, level, category, index = record_key(record)
+        grounder, planner, conditions, split, level, category, index, phrasing, target = record_key(record)
         return (
             grounder_rank[grounder],
             planner_rank[planner],
@@ -102,6 +104,8 @@ def sort_records(records: Iterable[dict[str, Any]], config: BenchConfig) -> list
             level,
             CATEGORIES.index(category),
             index,
+            phrasing,
+            target,
         )
 
     return sorted(records, key=rank)
@@ -195,7 +199,9 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
     ordered = sort_records(records, config)
     summary: dict[str, Any] = {"meta": {**meta, "definitions": DEFINITIONS}}
     cells = len(config.objects) * len(config.levels) * len(config.categories)
-    mine = {agent: [r for r in ordered if record_agent(r, config) == agent] for agent in config.agents}
+    everything = {agent: [r for r in ordered if record_agent(r, config) == agent] for agent in config.agents}
+    # SA and GA come from present targets only; absent ones are scored apart (``no_target``).
+    mine = {grounder: present_records(part) for grounder, part in everything.items()}
     mine = {grounder: part for grounder, part in mine.items() if part}
     for grounder, part in mine.items():
         by_split = {split: [r for r in part if r["split"] == split] for split in config.objects}
@@ -208,6 +214,15 @@ def build_summary(records: Iterable[dict[str, Any]], config: BenchConfig, meta: 
         summary[grounder]["deterministic"] = all(checks) if checks else None
         if len(config.conditions) > 1:
             summary[grounder]["by_conditions"] = conditions_figures(part, grounder, config.conditions)
+        if len(config.phrasings) > 1:
+            by_phrasing = {phrasing: [r for r in part if phrasing_of(r) == phrasing] for phrasing in config.phrasings}
+            summary[grounder]["by_phrasing"] = {
+                phrasing: summarize_grounder(rows, grounder, "phrasing", phrasing)
+                for phrasing, rows in by_phrasing.items()
+                if rows
+            }
+        if (no_target := no_target_figures(everything[grounder], config.phrasings)) is not None:
+            summary[grounder]["no_target"] = no_target
     names = list(mine)
     summary[COMPARISONS] = [
         compare_records(mine[a], mine[b], a, b, config.objects) for i, a in enumerate(names) for b in names[i + 1 :]
@@ -237,8 +252,8 @@ def sample_size(records: Sequence[dict[str, Any]], cells: int) -> dict[str, Any]
 
 def conditions_figures(records: Sequence[dict[str, Any]], grounder: str, labels: Sequence[str]) -> dict[str, Any]:
     """Per condition set: its scores, and (but for nominal) the paired difference from nominal on the
-    same scenes (split, level, category, seed): what the condition costs."""
-    nominal = {pair_key(r)[:4]: r for r in records if conditions_label(r) == NOMINAL_LABEL}
+    same scenes (split, level, category, seed) and requests (phrasing): what the condition costs."""
+    nominal = {pair_key(r)[:5]: r for r in records if conditions_label(r) == NOMINAL_LABEL}
     figures = {}
     for label in labels:
         rows = [r for r in records if conditions_label(r) == label]
@@ -246,7 +261,7 @@ def conditions_figures(records: Sequence[dict[str, Any]], grounder: str, labels:
             continue
         figures[label] = {"overall": scores(rows, grounder, "conditions", label)}
         if label != NOMINAL_LABEL and nominal:
-            pairs = [(r, nominal[key]) for r in rows if (key := pair_key(r)[:4]) in nominal]
+            pairs = [(r, nominal[key]) for r in rows if (key := pair_key(r)[:5]) in nominal]
             figures[label]["vs_nominal"] = paired_figures(pairs, grounder, label, "vs nominal")
     return figures
 
@@ -259,9 +274,12 @@ def conditions_label(record: dict[str, Any]) -> str:
     return conditions if isinstance(conditions, str) else json.dumps(conditions, sort_keys=True)
 
 
-def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str]:
-    """What makes two grounders' episodes the same scene: split, level, category, seed and conditions."""
-    return (record["split"], record["level"], record["category"], record["seed"], conditions_label(record))
+def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str, str]:
+    """What makes two grounders' episodes the same: scene (split, level, category, seed), phrasing and conditions."""
+    return (
+        record["split"], record["level"], record["category"], record["seed"], phrasing_of(record),
+        conditions_label(record),
+    )  # fmt: skip
 
 
 def compare_records(

@@ -190,6 +190,10 @@ def table_markdown(summary: dict[str, Any]) -> str:
     parts.append(split_table(summary))
     if any("by_conditions" in section for section in grounder_sections(summary).values()):
         parts.append(robustness_table(summary))
+    if any("by_phrasing" in section for section in grounder_sections(summary).values()):
+        parts.append(phrasing_table(summary))
+    if any("no_target" in section for section in grounder_sections(summary).values()):
+        parts.append(no_target_table(summary))
     if summary[COMPARISONS]:
         parts.append(comparison_table(summary[COMPARISONS]))
     for split in summary["meta"]["config"]["objects"]:
@@ -222,3 +226,42 @@ def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:
         if section["overall"]["errors"]
     ]
     return ["", *notes] if notes else []
+
+
+def phrasing_table(summary: dict[str, Any]) -> str:
+    """Rows grounder; per phrasing of the requests Ov-SA, Ov-GA and mIoU (percent, ± half the interval)."""
+    phrasings = summary["meta"]["config"]["phrasings"]
+    header = ["Method"] + [f"{phrasing} {figure}" for phrasing in phrasings for figure in ("Ov-SA", "Ov-GA", "mIoU")]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for name, section in grounder_sections(summary).items():
+        cells = [f"`{name}`"]
+        for phrasing in phrasings:
+            part = section.get("by_phrasing", {}).get(phrasing, {}).get("overall")
+            cells += [_with_half_width(part, "sa"), _with_half_width(part, "ga"), _with_half_width(part, "miou", 100)]
+        lines.append(_row(cells))
+    caption = (
+        "**Phrasing.** Ov-SA, Ov-GA and mIoU in percent per phrasing of the requests, on the same scenes: `seen` "
+        "frames and synonyms are those training exports are written in, `novel` ones occur in no exported "
+        "training or validation query. ± is half the width of the 95 % interval."
+    )
+    return "\n".join([caption, "", *lines])
+
+
+def no_target_table(summary: dict[str, Any]) -> str:
+    """Rows grounder (x phrasing): the absent-target episodes' no-target accuracy and false-grasp rate."""
+    header = ["Method", "Phrasing", "Episodes", "No-target accuracy", "False-grasp rate"]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for name, section in grounder_sections(summary).items():
+        if "no_target" not in section:
+            continue
+        figures = section["no_target"]
+        for phrasing, part in [("all", figures), *figures.get("by_phrasing", {}).items()]:
+            cells = [f"`{name}`", phrasing, str(part["episodes"])]
+            cells += [_with_half_width(part, "no_target_accuracy"), _with_half_width(part, "false_grasp_rate")]
+            lines.append(_row(cells))
+    caption = (
+        "**Absent targets.** Requests for an object that is not in the scene (on the same scenes; left out of "
+        "every other table): no-target accuracy, the percentage answered with an empty mask, and the false-grasp "
+        "rate, the percentage in which a grasp was sent. ± is half the width of the Wilson 95 % interval."
+    )
+    return "\n".join([caption, "", *lines])

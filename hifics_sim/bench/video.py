@@ -67,7 +67,11 @@ class EpisodeVideo:
 
     def finish(self, info: dict) -> bytes:
         """The clip as GIF bytes, ending on a one-second card with the episode's scores."""
-        outcome = f"SA {info['sa']:.0f}  GA {info['ga']:.0f}" + (f"  ({info['failure']})" if info["failure"] else "")
+        if info["target_present"]:
+            outcome = f"SA {info['sa']:.0f}  GA {info['ga']:.0f}"
+        else:  # scored apart: was the empty mask given?
+            outcome = f"absent target: {'empty mask' if info['no_target_correct'] else 'a mask, wrongly'}"
+        outcome += f"  ({info['failure']})" if info["failure"] else ""
         self._caption = f"{info['target_category']}, level {info['level']}, seed {info['seed']}: {outcome}"
         last = self._overview(self._env.world.data, "result")
         self._frames.extend([self._compose(last)] * FPS)

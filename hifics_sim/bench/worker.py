@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from hifics_sim.bench.language import absent_target_fields
 from hifics_sim.bench.plan import Episode, conditions_of
 
 ERROR_FAILURE = "error"
@@ -115,6 +116,8 @@ def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
         "index": episode.index,
         "seed": episode.seed,
         "views": views,
+        "phrasing": episode.phrasing,
+        "target_present": episode.target == "present",
     }
 
 
@@ -237,6 +240,8 @@ class EpisodeServer:
                 "target_category": episode.category,
                 "objects": episode.split,
                 "conditions": conditions_of(episode.conditions),
+                "phrasing": episode.phrasing,
+                "target": episode.target,
             }
             obs, info = env.reset(seed=episode.seed, options=options)
             done = False
@@ -280,6 +285,7 @@ class EpisodeServer:
             "error": None,
             "error_type": None,
             "timings": timings,
+            **absent_target_fields(info),
         }
         if deterministic is not None:
             record["deterministic"] = deterministic
