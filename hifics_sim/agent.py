@@ -55,7 +55,9 @@ class RGSAgent:
         if getattr(self.grounder, "uses_target_mask", False):
             target = info["target_mask"]
             kwargs["target_mask"] = target if view is None else target[view]
-        mask = self.grounder.predict(rgb, obs["query"], depth=depth, camera=camera, **kwargs)
+        # Camera-frame position words give each view its own query (``view_queries``).
+        query = obs["view_queries"][view] if view is not None and "view_queries" in obs else obs["query"]
+        mask = self.grounder.predict(rgb, query, depth=depth, camera=camera, **kwargs)
         return check_mask(mask, rgb.shape[:2], f"mask returned by {type(self.grounder).__name__}.predict")
 
     def _ground_views(self, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
@@ -67,9 +69,8 @@ class RGSAgent:
         kwargs = {}
         if getattr(self.grounder, "uses_target_mask", False):
             kwargs["target_masks"] = list(info["target_mask"])
-        masks = self.grounder.predict_batch(
-            list(obs["rgb"]), [obs["query"]] * views, list(obs["depth"]), cameras, **kwargs
-        )
+        queries = list(obs["view_queries"]) if "view_queries" in obs else [obs["query"]] * views
+        masks = self.grounder.predict_batch(list(obs["rgb"]), queries, list(obs["depth"]), cameras, **kwargs)
         if len(masks) != views:
             raise ValueError(
                 f"{type(self.grounder).__name__}.predict_batch returned {len(masks)} masks for {views} views"

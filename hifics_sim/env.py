@@ -24,6 +24,8 @@ from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
 from hifics_sim.world import SavedScene, TabletopWorld
 from scenes import LEVELS, Query, Scene, query_ladder, sample_scene
 from scenes.absent import absent_query
+from scenes.attributes import POSITION_FRAMES
+from scenes.ladder import camera_frame_ladder
 from scenes.language import PHRASINGS
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
@@ -32,7 +34,6 @@ NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
 # The keys reset(options=...) reads.
 RESET_OPTIONS = ("level", "target_category", "objects", "conditions", "phrasing", "target")
 TARGETS = ("present", "absent")  # reset(options={"target": ...}): whether the query's object is in the scene
-POSITION_FRAMES = ("robot",)  # the frame position words are said in: as a person behind the robot sees the table
 
 
 @dataclass(eq=False)
@@ -130,10 +131,16 @@ class HiFiCSGraspEnv(gym.Env):
     vocabulary of the request frames and attribute words (``scenes.language``): ``"seen"``, the one
     training exports are written in, or ``"novel"``: frames and synonyms no exported training or
     validation query uses. The scene of a seed is the same either way; only the words differ.
-    Position words are in the robot's frame (``position_frame="robot"``): left and right as a
-    person standing behind the robot sees the table (+y is left), front nearest the robot base; in
-    the top view left is image-left and front image-bottom, while from the side views the same
-    word lands elsewhere in the image (the grounder gets each view's ``camera_pose``).
+    Position words are in the robot's frame by default (``position_frame="robot"``): left and
+    right as a person standing behind the robot sees the table (+y is left), front nearest the
+    robot base; in the top view left is image-left and front image-bottom, while from the other
+    views the same word lands elsewhere in the image (the grounder gets each view's
+    ``camera_pose``). With ``position_frame="camera"`` they name the sides of each view's own
+    image (``scenes.attributes.camera_frame_xy``: left = image-left, front = image-bottom), so
+    each view has its own ladder, minimal for that view: with ``views=5`` the observation gains
+    ``view_queries`` (each view's query this round; a view whose ladder has run out keeps its
+    last one, and a mask after that no longer counts) and ``info["view_ladders"]`` (each view's
+    ladder, as ``info["ladder"]``); ``query`` and ``info["ladder"]`` are the top view's.
 
     **Absent targets.** ``reset(options={"target": "absent"})`` asks for an object that is not in
     the scene (``scenes.absent``: a present object with its colour, size or name changed so that
@@ -210,7 +217,7 @@ class HiFiCSGraspEnv(gym.Env):
         self.width, self.height = int(image_size[0]), int(image_size[1])
         self.iou_threshold = float(iou_threshold)
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.width, self.height, self.views)
+        self.observation_space = observation_space(self.width, self.height, self.views, self._view_queries)
         self.action_space = action_space(self.width, self.height, self.views)
 
         # Asset packs (None: $HIFICS_OBJECT_PACKS) join the catalog; their objects are parked like the rest.
@@ -228,7 +235,7 @@ class HiFiCSGraspEnv(gym.Env):
         self._target_masks: np.ndarray | None = None
         # The episode's queries and the masks they refer to: the scene's ladder and target masks, or
         # for an absent target its one query and empty masks.
-        self._ladder: list[Query] = []
+        self._ladders: list[list[Query]] = []  # per view (the same ladder for every view but in the camera frame)
         self._episode_masks: np.ndarray | None = None
         self._episode: dict[str, Any] = {}
         self._terminated = True
@@ -298,7 +305,7 @@ class HiFiCSGraspEnv(gym.Env):
             draw = self._build_scene(level, scene_seed, category, objects, conditions)
             if self.reuse_scenes:
                 self._saved = self._save_scene(key)
-        self._ladder, self._episode_masks = self._episode_queries(phrasing, target)
+        self._ladders, self._episode_masks = self._episode_queries(phrasing, target)
         self._episode = {
             "round": 0,
             "phase": 0,
@@ -338,20 +345,24 @@ class HiFiCSGraspEnv(gym.Env):
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
         return draw
 
-    def _episode_queries(self, phrasing: str, target: str) -> tuple[list[Query], np.ndarray]:
-        """The episode's ladder and the masks its queries refer to (see ``_ladder``). The scene is the
-        same whatever the phrasing and target: only the words change, drawn from the scene's seed."""
+    def _episode_queries(self, phrasing: str, target: str) -> tuple[list[list[Query]], np.ndarray]:
+        """The episode's ladder per view and the masks its queries refer to. The scene is the same
+        whatever the phrasing and target: only the words change, drawn from the scene's seed."""
         scene = self.scene
         if target == "absent":
-            ladder = [absent_query(scene, self.world.assets, phrasing)]
+            # Said without a position word, so the same in every frame.
+            ladders = [[absent_query(scene, self.world.assets, phrasing)]] * self.views
             masks = np.zeros_like(self._target_masks)
+        elif self.position_frame == "camera":
+            ladders = [camera_frame_ladder(scene, frame.camera_pose, phrasing) for frame in self._frames]
+            masks = self._target_masks
         else:
             ladder = list(scene.ladder or []) if phrasing == "seen" else query_ladder(scene, phrasing=phrasing)
-            masks = self._target_masks
-        for query in ladder:
+            ladders, masks = [ladder] * self.views, self._target_masks
+        for query in (q for ladder in ladders for q in ladder):
             if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
                 raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
-        return ladder, masks
+        return ladders, masks
 
     def _save_scene(self, key: tuple) -> _SavedEpisodeScene:
         # Read-only: the episode hands out copies only; a write into these would change the next replay.
@@ -393,12 +404,13 @@ class HiFiCSGraspEnv(gym.Env):
         if not episode["target_present"]:
             return self._absent_ground_step(masks, start)
         for view, iou in enumerate(ious):
-            if episode["correct_round"][view] is None and iou >= self.iou_threshold:
+            # A view whose ladder has run out (camera frame: ladders differ by view) scores no more.
+            asked = round_index < len(self._ladders[view])
+            if episode["correct_round"][view] is None and iou >= self.iou_threshold and asked:
                 episode["correct_round"][view] = round_index
-        ladder = self._ladder
         all_correct = all(r is not None for r in episode["correct_round"])
         reward = 0.0
-        if all_correct or round_index + 1 >= len(ladder):
+        if all_correct or round_index + 1 >= max(len(ladder) for ladder in self._ladders):
             episode["sa"] = float(np.mean([segmentation_accuracy(r) for r in episode["correct_round"]]))
             top_round = episode["correct_round"][0]
             episode["grasp_query_round"] = top_round if top_round is not None else round_index
@@ -475,34 +487,43 @@ class HiFiCSGraspEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         frames = self._frames
         episode = self._episode
-        ladder = self._ladder
         query_round = episode["round"] if episode["phase"] == 0 else episode["grasp_query_round"]
+        # A view whose ladder has run out keeps its last query.
+        queries = [ladder[min(query_round, len(ladder) - 1)].text for ladder in self._ladders]
 
         def pick(values: list[np.ndarray]) -> np.ndarray:
             # Fresh arrays every call: users keep observations, and must not see them change.
             return values[0].copy() if self.views == 1 else np.stack(values)
 
-        return {
+        observation = {
             "rgb": pick([f.rgb for f in frames]),
             "depth": pick([f.depth for f in frames]),
-            "query": ladder[query_round].text,
+            "query": queries[0],
             "intrinsics": pick([f.intrinsics for f in frames]),
             "camera_pose": pick([f.camera_pose for f in frames]),
             "phase": int(episode["phase"]),
             "round": int(query_round),
         }
+        if self._view_queries:
+            observation["view_queries"] = tuple(queries)
+        return observation
+
+    @property
+    def _view_queries(self) -> bool:
+        """Whether views are asked different queries (five views, camera-frame position words)."""
+        return self.views > 1 and self.position_frame == "camera"
 
     def _info(self) -> dict[str, Any]:
         scene, episode = self.scene, self._episode
         target = scene.objects[scene.target]
-        ladder = self._ladder
+        ladder = self._ladders[0]
         asked = ladder[: len(episode["iou"])] if episode["iou"] else ladder[:1]
         return {
             "sa": episode["sa"],
             "ga": episode["ga"],
             "iou": list(episode["iou"]),
-            "queries": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in asked],
-            "ladder": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in ladder],
+            "queries": [_query_dict(q) for q in asked],
+            "ladder": [_query_dict(q) for q in ladder],
             "minimal_count": ladder[0].count if ladder else None,
             "correct_round": list(episode["correct_round"]) if self.views > 1 else episode["correct_round"][0],
             "level": scene.level,
@@ -522,6 +543,11 @@ class HiFiCSGraspEnv(gym.Env):
             "target_present": episode["target_present"],
             "no_target_correct": episode["no_target_correct"],
             "false_grasp": episode["false_grasp"],
+            **(
+                {"view_ladders": [[_query_dict(q) for q in ladder] for ladder in self._ladders]}
+                if self._view_queries
+                else {}
+            ),
         }
 
     # -- rendering / cleanup ------------------------------------------------------------------
@@ -547,3 +573,7 @@ class HiFiCSGraspEnv(gym.Env):
         if getattr(self, "world", None) is not None:
             self.world.close()
             self.world = None
+
+
+def _query_dict(query: Query) -> dict[str, Any]:
+    return {"text": query.text, "count": query.count, "attributes": dict(query.attributes)}

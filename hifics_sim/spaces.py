@@ -31,18 +31,21 @@ def _image_shape(views: int, *shape: int) -> tuple[int, ...]:
     return shape if views == 1 else (views, *shape)
 
 
-def observation_space(width: int, height: int, views: int) -> spaces.Dict:
-    return spaces.Dict(
-        {
-            "rgb": spaces.Box(0, 255, _image_shape(views, height, width, 3), np.uint8),
-            "depth": spaces.Box(0.0, np.inf, _image_shape(views, height, width), np.float32),
-            "query": spaces.Text(max_length=QUERY_MAX_LENGTH, min_length=1, charset=QUERY_CHARSET),
-            "intrinsics": spaces.Box(-np.inf, np.inf, _image_shape(views, 3, 3), np.float64),
-            "camera_pose": spaces.Box(-np.inf, np.inf, _image_shape(views, 4, 4), np.float64),
-            "phase": spaces.Discrete(2),
-            "round": spaces.Discrete(MAX_ROUNDS),
-        }
-    )
+def observation_space(width: int, height: int, views: int, view_queries: bool = False) -> spaces.Dict:
+    """The env's observation space; ``view_queries``: each view has its own query (camera-frame positions)."""
+    query = spaces.Text(max_length=QUERY_MAX_LENGTH, min_length=1, charset=QUERY_CHARSET)
+    entries = {
+        "rgb": spaces.Box(0, 255, _image_shape(views, height, width, 3), np.uint8),
+        "depth": spaces.Box(0.0, np.inf, _image_shape(views, height, width), np.float32),
+        "query": query,
+        "intrinsics": spaces.Box(-np.inf, np.inf, _image_shape(views, 3, 3), np.float64),
+        "camera_pose": spaces.Box(-np.inf, np.inf, _image_shape(views, 4, 4), np.float64),
+        "phase": spaces.Discrete(2),
+        "round": spaces.Discrete(MAX_ROUNDS),
+    }
+    if view_queries:
+        entries["view_queries"] = spaces.Tuple([query] * views)
+    return spaces.Dict(entries)
 
 
 def action_space(width: int, height: int, views: int) -> spaces.Dict:
@@ -67,7 +70,9 @@ def validate_action(action: object, space: spaces.Dict) -> tuple[np.ndarray, np.
     missing = {"mask", "grasp"} - set(action)
     extra = set(action) - {"mask", "grasp"}
     if missing or extra:
-        raise ValueError(f"action must have exactly the keys 'mask' and 'grasp' (missing {sorted(missing)}, extra {sorted(extra)})")
+        raise ValueError(
+            f"action must have exactly the keys 'mask' and 'grasp' (missing {sorted(missing)}, extra {sorted(extra)})"
+        )
 
     mask = check_mask(action["mask"], space["mask"].shape, "action['mask']")
 

@@ -23,6 +23,10 @@ gaps, so a value can be shared: with three apples, two can be "smaller" or "on t
   groups between them get none. With no gap along either axis no instance has a position.
   A single instance has neither size nor position.
 
+  That is the ``robot`` frame (``POSITION_FRAMES``). In the ``camera`` frame the same rules run
+  on ``camera_frame_xy``: left and right along a view's image rows, front and back along its
+  columns (front at the image bottom), both as laid on the table, so the words differ by view.
+
 Every value but "middle" names one side of a split, so it also holds relative to any subset of
 the category that contains the object (e.g. the two apples among three fruit): each instance
 with another value lies on the other side. ``scenes.ladder`` relies on that.
@@ -42,6 +46,7 @@ NOUN_KEYS: tuple[str, ...] = ("name", "category")  # a query names the object by
 MODIFIER_KEYS: tuple[str, ...] = ("color", "size", "position", "shape")
 # Relative values that name no side of a split, so need not hold within a subset (module docstring).
 NON_EXTREME_VALUES = frozenset({"middle"})
+POSITION_FRAMES: tuple[str, ...] = ("robot", "camera")  # whose left and front position words name
 
 
 def assign_attributes(assets: Sequence[ObjectAsset], positions_xy: np.ndarray) -> list[dict[str, str]]:
@@ -63,6 +68,21 @@ def assign_attributes(assets: Sequence[ObjectAsset], positions_xy: np.ndarray) -
             if position is not None:
                 attributes[index]["position"] = position
     return attributes
+
+
+def camera_frame_xy(positions_xy: np.ndarray, camera_pose: np.ndarray) -> np.ndarray:
+    """World x/y positions (N, 2) re-expressed for a view (``camera_pose``: world-from-camera, OpenCV
+    axes) so that ``assign_attributes``' rules name the image's sides: the new y grows toward
+    image-left and the new x toward image-top, each the camera's axis laid flat on the table.
+    The top view's camera looks straight down with image-left at +y, so its frame is the robot's."""
+    rotation = np.asarray(camera_pose, dtype=np.float64)[:3, :3]
+    axes = []
+    for axis in (-rotation[:, 1], -rotation[:, 0]):  # image-up, image-left
+        flat = axis[:2]
+        if np.linalg.norm(flat) < 1e-6:
+            raise ValueError(f"camera_pose's image axes must not be vertical, got rotation {rotation.tolist()}")
+        axes.append(flat / np.linalg.norm(flat))
+    return np.asarray(positions_xy, dtype=np.float64) @ np.column_stack(axes)
 
 
 def volume_proxy(asset: ObjectAsset) -> float:

@@ -26,12 +26,13 @@ modifier of the target not yet in it, in preference order, at most ``MAX_ADDITIO
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 
 import numpy as np
 
-from scenes.attributes import MODIFIER_KEYS, NON_EXTREME_VALUES, NOUN_KEYS
+from scenes.attributes import MODIFIER_KEYS, NON_EXTREME_VALUES, NOUN_KEYS, assign_attributes, camera_frame_xy
 from scenes.language import PHRASINGS, choose_phrasing, render_query
 from scenes.scene import Query, Scene
 
@@ -91,6 +92,18 @@ def query_ladder(scene: Scene, seed: int | None = None, phrasing: str = "seen") 
     nouns = asset.nouns if noun == "name" else asset.category_nouns
     wording = choose_phrasing(nouns, rng, values={k: v for k, v in steps[-1].items() if k != noun}, phrasing=phrasing)
     return [Query(text=render_query(step, wording), attributes=step, count=len(step)) for step in steps]
+
+
+def camera_frame_ladder(scene: Scene, camera_pose: np.ndarray, phrasing: str = "seen") -> list[Query]:
+    """``query_ladder`` with position words in one view's image (``scenes.attributes.camera_frame_xy``):
+    the objects' positions are reassigned in that frame, so the ladder is minimal for the view."""
+    assets = [obj.asset for obj in scene.objects]
+    xy = camera_frame_xy(np.array([obj.position[:2] for obj in scene.objects]), camera_pose)
+    objects = [
+        dataclasses.replace(obj, attributes=attrs)
+        for obj, attrs in zip(scene.objects, assign_attributes(assets, xy), strict=True)
+    ]
+    return query_ladder(dataclasses.replace(scene, objects=objects, ladder=None), phrasing=phrasing)
 
 
 def _usable_modifiers(attrs: Sequence[Mapping[str, str]], target: int, noun: str) -> list[str]:

@@ -387,3 +387,25 @@ def test_absent_target_any_mask_is_wrong_and_the_grasp_runs(env):
     obs, info = env.reset(seed=6, options={"target": "absent"})
     obs, reward, terminated, _, info = env.step(agent.act(obs, info))
     assert terminated and info["no_target_correct"] is True
+
+
+def test_camera_frame_position_words_per_view():
+    robot = HiFiCSGraspEnv(level=3, views=5, image_size=SMALL)
+    camera = HiFiCSGraspEnv(level=3, views=5, image_size=SMALL, position_frame="camera")
+    agent = RGSAgent(load_grounder("oracle"))
+    differing = 0
+    for seed in range(4):
+        robot_obs, robot_info = robot.reset(seed=seed)
+        obs, info = camera.reset(seed=seed)
+        assert "view_queries" not in robot_obs and camera.observation_space.contains(obs)
+        assert info["position_frame"] == "camera" and len(obs["view_queries"]) == 5
+        # The top camera looks straight down with image-left at the robot's left: the same ladder.
+        assert info["view_ladders"][0] == robot_info["ladder"] == info["ladder"]
+        differing += len({tuple(q["text"] for q in ladder) for ladder in info["view_ladders"]}) > 1
+        done = False
+        while not done:
+            obs, _, done, _, info = camera.step(agent.act(obs, info))
+        assert info["sa"] == 100.0
+    assert differing, "some view should word a position otherwise"
+    robot.close()
+    camera.close()

@@ -15,7 +15,7 @@ import pytest
 
 import assets
 from assets.object_asset import CATEGORIES
-from scenes.attributes import assign_attributes
+from scenes.attributes import assign_attributes, camera_frame_xy
 from scenes.ladder import AmbiguousTargetError, minimal_query_attributes, query_ladder
 from scenes.language import (
     FRAMES,
@@ -407,3 +407,15 @@ def test_novel_vocabulary_apart_from_seen():
     for key, table in VALUE_WORDS["novel"].items():
         for value, words in table.items():
             assert not set(words) & set(value_words(key, value, "seen")), (key, value)
+
+
+def test_camera_frame_positions():
+    xy = np.array([[0.4, 0.2], [0.6, -0.1]])
+    down = np.eye(4)  # the top view: image right = world -y, image down = world -x
+    down[:3, :3] = np.column_stack([[0, -1, 0], [-1, 0, 0], [0, 0, -1]])
+    assert np.allclose(camera_frame_xy(xy, down), xy)  # the robot's own frame
+    mirrored = np.eye(4)  # the left view: image right = world +y, image up = world -x
+    mirrored[:3, :3] = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])
+    assert np.allclose(camera_frame_xy(xy, mirrored), -xy)
+    with pytest.raises(ValueError, match="vertical"):
+        camera_frame_xy(xy, np.eye(4)[[2, 1, 0, 3]])
