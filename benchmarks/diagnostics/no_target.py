@@ -2,9 +2,10 @@
 
 Runs ``run_benchmark`` (the code path ``hifics-bench --absent-share`` runs) with ``absent_share=1`` (every scene
 also gets a request for an object that is not there) in both phrasings, for the oracle (its target mask is empty
-for an absent target, so it should say "not there" every time) and ``AlwaysMaskGrounder`` (a square in the
-image's centre, whatever the query: it never does). Prints each grounder's no-target accuracy and false-grasp
-rate, overall and per phrasing, and its SA/GA on the present targets of the same scenes.
+for an absent target, so it should say "not there" every time) and ``AlwaysMaskGrounder`` (every object
+standing on the table, whatever the query: it never does, and its grasps are false ones). Prints each
+grounder's no-target accuracy and false-grasp rate, overall and per phrasing, and its SA/GA on the present
+targets of the same scenes.
 
     python -m benchmarks.diagnostics.no_target                      # 1 episode per cell, levels 1-3, 1 view
     python -m benchmarks.diagnostics.no_target --episodes-per-cell 2 --out /tmp/no_target
@@ -25,13 +26,13 @@ ALWAYS_MASK = "benchmarks.diagnostics.no_target:AlwaysMaskGrounder"
 
 
 class AlwaysMaskGrounder:
-    """Never says "not there": a 16 x 16 square in the image's centre for every query."""
+    """Never says "not there": whatever the query, every pixel that stands above the table (depth at
+    least 2 cm nearer than the image's median, the table's), so the planner grasps some object."""
 
     def predict(self, rgb, query, depth=None, camera=None):
-        mask = np.zeros(rgb.shape[:2], bool)
-        h, w = mask.shape
-        mask[h // 2 - 8 : h // 2 + 8, w // 2 - 8 : w // 2 + 8] = True
-        return mask
+        if depth is None:
+            raise ValueError("AlwaysMaskGrounder needs the depth image")
+        return (depth > 0) & (depth < np.median(depth[depth > 0]) - 0.02)
 
 
 def main() -> None:
