@@ -7,7 +7,7 @@ import pytest
 from test_bench import SMALL, record
 
 from hifics_sim.bench import BenchConfig, Execution, build_summary, plan_episodes, run_benchmark
-from hifics_sim.bench.cli import build_parser, config_from_args
+from hifics_sim.bench.cli import build_parser, config_from_args, console_summary
 from hifics_sim.bench.plan import record_key
 from hifics_sim.bench.tables import table_markdown
 
@@ -67,6 +67,7 @@ def test_absent_records_are_scored_apart_from_sa_and_ga():
     assert no_target["by_phrasing"]["seen"]["no_target_accuracy"] == 100.0
     table = table_markdown(summary)
     assert "**Phrasing.**" in table and "**Absent targets.**" in table
+    assert "  absent targets: no-target accuracy 50.0  false-grasp rate 50.0  episodes 2" in console_summary(summary)
     # A run without the axis has neither table.
     plain = BenchConfig(grounders=("oracle",), objects=("seen",), levels=(1,), categories=("fruit",),
                         episodes_per_cell=2)  # fmt: skip

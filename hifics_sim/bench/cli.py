@@ -484,6 +484,12 @@ def console_summary(summary: dict) -> list[str]:
                 f"for GA +-{GA_HALF_WIDTH_TARGET:g}: {needed['ga']}"
                 f" (at SA std {section['sample_size']['sa_std']:.1f}, GA std {section['sample_size']['ga_std']:.1f})"
             )
+        if "no_target" in section:
+            no_target = section["no_target"]
+            lines.append(
+                f"  absent targets: no-target accuracy {no_target['no_target_accuracy']:.1f}  false-grasp rate "
+                f"{no_target['false_grasp_rate']:.1f}  episodes {no_target['episodes']}"
+            )
     return lines
 
 
