@@ -18,14 +18,13 @@ from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
 from hifics_sim.conditions import ConditionDraw, Conditions, draw_conditions
 from hifics_sim.rendering import CameraFrame, CameraRenderer
+from hifics_sim.requests import TARGETS, episode_ladders, target_masks
 from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig
-from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
+from hifics_sim.spaces import action_space, observation_space, validate_action
 from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
 from hifics_sim.world import SavedScene, TabletopWorld
-from scenes import LEVELS, Query, Scene, query_ladder, sample_scene
-from scenes.absent import absent_query
+from scenes import LEVELS, Query, Scene, sample_scene
 from scenes.attributes import POSITION_FRAMES
-from scenes.ladder import camera_frame_ladder
 from scenes.language import PHRASINGS
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
@@ -33,7 +32,6 @@ SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
 # The keys reset(options=...) reads.
 RESET_OPTIONS = ("level", "target_category", "objects", "conditions", "phrasing", "target")
-TARGETS = ("present", "absent")  # reset(options={"target": ...}): whether the query's object is in the scene
 
 
 @dataclass(eq=False)
@@ -127,29 +125,18 @@ class HiFiCSGraspEnv(gym.Env):
     failed attempt, ``no_grasp`` (the env cannot tell why: ``RGSAgent.last_plan.failure`` says
     whether the planner had too few target points, ``no_points``, or found no feasible grasp).
 
-    **Language.** ``phrasing`` (``reset(options={"phrasing": ...})`` for one episode) picks the
-    vocabulary of the request frames and attribute words (``scenes.language``): ``"seen"``, the one
-    training exports are written in, or ``"novel"``: frames and synonyms no exported training or
-    validation query uses. The scene of a seed is the same either way; only the words differ.
-    Position words are in the robot's frame by default (``position_frame="robot"``): left and
-    right as a person standing behind the robot sees the table (+y is left), front nearest the
-    robot base; in the top view left is image-left and front image-bottom, while from the other
-    views the same word lands elsewhere in the image (the grounder gets each view's
-    ``camera_pose``). With ``position_frame="camera"`` they name the sides of each view's own
-    image (``scenes.attributes.camera_frame_xy``: left = image-left, front = image-bottom), so
-    each view has its own ladder, minimal for that view: with ``views=5`` the observation gains
-    ``view_queries`` (each view's query this round; a view whose ladder has run out keeps its
-    last one, and a mask after that no longer counts) and ``info["view_ladders"]`` (each view's
-    ladder, as ``info["ladder"]``); ``query`` and ``info["ladder"]`` are the top view's.
-
-    **Absent targets.** ``reset(options={"target": "absent"})`` asks for an object that is not in
-    the scene (``scenes.absent``: a present object with its colour, size or name changed so that
-    the words match nothing), on the same scene as the seed's present-target episode; the ladder
-    is that one query, ``info["target_present"]`` is False and ``info["target_mask"]`` is empty.
-    The correct answer is an empty mask (every view): the episode then ends with no grasp and
-    ``info["no_target_correct"]`` True. Any other mask makes it False and the grasp step runs as
-    usual; ``info["false_grasp"]`` says whether a grasp was sent. SA and GA stay None: absent
-    targets are scored apart (no-target accuracy, false-grasp rate).
+    **Language.** ``phrasing`` (``"seen"``, ``"novel"``; ``reset(options={"phrasing": ...})`` for one
+    episode) picks the words of the requests, ``position_frame`` (``"robot"``, ``"camera"``) whose
+    left and front their position words name, and ``reset(options={"target": "absent"})`` asks for
+    an object that is not in the scene (``hifics_sim.requests``). In the camera frame each view has
+    its own ladder: with ``views=5`` the observation gains ``view_queries`` (each view's query this
+    round; a view whose ladder has run out keeps its last one, and its masks no longer count) and
+    ``info["view_ladders"]`` (each view's ladder, as ``info["ladder"]``); ``query`` and
+    ``info["ladder"]`` are the top view's. For an absent target ``info["target_present"]`` is False
+    and ``info["target_mask"]`` empty; the correct answer is an empty mask (every view), which ends
+    the episode with no grasp and ``info["no_target_correct"]`` True. Any other mask makes it False
+    and the grasp step runs as usual; ``info["false_grasp"]`` says whether a grasp was sent. SA and
+    GA stay None: absent targets are scored apart (no-target accuracy, false-grasp rate).
 
     **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]);
     an absent target: 1 for the empty mask, else 0.
@@ -164,7 +151,8 @@ class HiFiCSGraspEnv(gym.Env):
     seed; with ``camera_jitter="uncalibrated"`` the true camera pose is
     ``camera_pose @ condition_draw["camera_offset"]``), ``phrasing``, ``position_frame``,
     ``target_present``, ``no_target_correct`` and ``false_grasp`` (None for a present target or
-    before the answer), and ``target_mask``: the target's ground-truth mask (empty for an absent target) — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
+    before the answer), and ``target_mask``: the target's ground-truth mask (empty for an absent
+    target) — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
     claims to ground from the image must not read it.
 
     ``close()`` frees the renderers and the world: ``reset``, ``step`` and ``render`` then raise
@@ -305,7 +293,11 @@ class HiFiCSGraspEnv(gym.Env):
             draw = self._build_scene(level, scene_seed, category, objects, conditions)
             if self.reuse_scenes:
                 self._saved = self._save_scene(key)
-        self._ladders, self._episode_masks = self._episode_queries(phrasing, target)
+        # The scene is the same whatever the phrasing and target: only the words change.
+        self._ladders = episode_ladders(
+            self.scene, self._frames, self.world.assets, phrasing, target, self.position_frame
+        )
+        self._episode_masks = target_masks(self._target_masks, target)
         self._episode = {
             "round": 0,
             "phase": 0,
@@ -344,25 +336,6 @@ class HiFiCSGraspEnv(gym.Env):
         self._frames = self._render_views()
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
         return draw
-
-    def _episode_queries(self, phrasing: str, target: str) -> tuple[list[list[Query]], np.ndarray]:
-        """The episode's ladder per view and the masks its queries refer to. The scene is the same
-        whatever the phrasing and target: only the words change, drawn from the scene's seed."""
-        scene = self.scene
-        if target == "absent":
-            # Said without a position word, so the same in every frame.
-            ladders = [[absent_query(scene, self.world.assets, phrasing)]] * self.views
-            masks = np.zeros_like(self._target_masks)
-        elif self.position_frame == "camera":
-            ladders = [camera_frame_ladder(scene, frame.camera_pose, phrasing) for frame in self._frames]
-            masks = self._target_masks
-        else:
-            ladder = list(scene.ladder or []) if phrasing == "seen" else query_ladder(scene, phrasing=phrasing)
-            ladders, masks = [ladder] * self.views, self._target_masks
-        for query in (q for ladder in ladders for q in ladder):
-            if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
-                raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
-        return ladders, masks
 
     def _save_scene(self, key: tuple) -> _SavedEpisodeScene:
         # Read-only: the episode hands out copies only; a write into these would change the next replay.
