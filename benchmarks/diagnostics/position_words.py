@@ -9,7 +9,10 @@ view it prints:
 - ``minimal_has_position``: SA over the episodes whose (view's) minimal query holds a position word, and
   their number: where the word alone decides;
 - ``ladder_has_position``: SA over the episodes whose ladder says a position at some step;
-- ``position_query_correct``: the share of asked queries holding a position word whose mask was right.
+- ``position_query_correct``: the share of asked queries holding a position word whose mask was right
+  (asked only after the shorter queries failed, so the hard cases);
+- ``every_position_query_correct``: every query of the view's ladder that holds a position word, each asked of
+  that view directly (``predict``, the same grounder): the share whose mask was right.
 
     python -m benchmarks.diagnostics.position_words                         # hifics-sim, levels 2 3, 20 each
     python -m benchmarks.diagnostics.position_words --grounder oracle --episodes 5
@@ -27,6 +30,7 @@ from tqdm import tqdm
 from benchmarks.heldout import DEFAULT_GROUNDER, SEEDS_PER_LEVEL, held_out_seed
 from grounding import load_grounder
 from grounding.evaluate import add_grounder_args_option
+from grounding.metrics import mask_iou
 from hifics_sim.agent import RGSAgent
 from hifics_sim.env import HiFiCSGraspEnv, segmentation_accuracy
 from hifics_sim.views import VIEW_NAMES
@@ -37,16 +41,34 @@ def _figures(values: list[float]) -> dict:
     return {"episodes": len(values), "sa": round(float(np.mean(values)), 1) if values else None}
 
 
+def _share(outcomes: list[bool]) -> dict:
+    return {"queries": len(outcomes), "share": round(float(np.mean(outcomes)), 3) if outcomes else None}
+
+
+def _correct(grounder, obs: dict, info: dict, view: int, query: str, iou_threshold: float) -> bool:
+    camera = {"intrinsics": obs["intrinsics"][view], "pose": obs["camera_pose"][view]}
+    extra = {"target_mask": info["target_mask"][view]} if getattr(grounder, "uses_target_mask", False) else {}
+    mask = grounder.predict(obs["rgb"][view], query, depth=obs["depth"][view], camera=camera, **extra)
+    return mask_iou(np.asarray(mask, bool), info["target_mask"][view]) >= iou_threshold
+
+
 def run_frame(grounder, frame: str, levels: list[int], episodes: int, image_size: tuple[int, int]) -> dict:
     env = HiFiCSGraspEnv(level=levels[0], views=5, image_size=image_size, position_frame=frame)
     agent = RGSAgent(grounder)
     minimal = {name: [] for name in VIEW_NAMES}
     anywhere = {name: [] for name in VIEW_NAMES}
     correct = {name: [] for name in VIEW_NAMES}
+    direct = {name: [] for name in VIEW_NAMES}
     for level in levels:
         for k in tqdm(range(episodes), desc=f"{frame} L{level}", unit="episode"):
             obs, info = env.reset(seed=held_out_seed(level, k), options={"level": level})
             ladders = info.get("view_ladders") or [info["ladder"]] * len(VIEW_NAMES)
+            for view, name in enumerate(VIEW_NAMES):
+                direct[name] += [
+                    _correct(grounder, obs, info, view, query["text"], env.iou_threshold)
+                    for query in ladders[view]
+                    if "position" in query["attributes"]
+                ]
             while obs["phase"] == 0:
                 obs, _, _, _, info = env.step(agent.act(obs, info))
             for view, name in enumerate(VIEW_NAMES):
@@ -64,10 +86,8 @@ def run_frame(grounder, frame: str, levels: list[int], episodes: int, image_size
         name: {
             "minimal_has_position": _figures(minimal[name]),
             "ladder_has_position": _figures(anywhere[name]),
-            "position_query_correct": {
-                "queries": len(correct[name]),
-                "share": round(float(np.mean(correct[name])), 3) if correct[name] else None,
-            },
+            "position_query_correct": _share(correct[name]),
+            "every_position_query_correct": _share(direct[name]),
         }
         for name in VIEW_NAMES
     }
