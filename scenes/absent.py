@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from assets.object_asset import ObjectAsset
-from scenes.language import PHRASINGS, choose_phrasing, render_query
+from scenes.language import MASS_NOUNS, PHRASINGS, choose_phrasing, render_query
 from scenes.scene import Query, Scene, SceneObject
 
 ABSENT_KINDS: tuple[str, ...] = ("color", "size", "name")
@@ -62,8 +62,14 @@ def absent_candidates(scene: Scene, catalog: Sequence[ObjectAsset]) -> dict[str,
         for color in colors:
             if not any(obj.attributes["color"] == color for obj in referents):
                 found["color"].append(({"name": own["name"], "color": color}, noun))
-        if "size" in own and not any(obj.attributes.get("size") == _OTHER_SIZE[own["size"]] for obj in referents):
-            found["size"].append(({"name": own["name"], "size": _OTHER_SIZE[own["size"]]}, noun))
+        other_size = _OTHER_SIZE.get(own.get("size"))
+        # A size word on a mass noun reads oddly ("the larger jam"): its countable nouns carry it.
+        if (
+            other_size
+            and noun not in MASS_NOUNS
+            and not any(obj.attributes.get("size") == other_size for obj in referents)
+        ):
+            found["size"].append(({"name": own["name"], "size": other_size}, noun))
     present_names = {obj.attributes["name"] for obj in scene.objects}
     by_name = {asset.name: asset for asset in sorted(catalog, key=lambda a: a.variant)}
     for name in sorted(set(by_name) - present_names):
