@@ -23,7 +23,8 @@ def test_smaller_and_larger_mark_different_look_alikes(seed):
         obs, info = env.reset(seed=seed)
     finally:
         env.close()
-    word = next(w for w in OPPOSITE if w in obs["query"].split())
+    # The size value, not the word: the query may say it with a synonym ("bigger", "small").
+    word = info["ladder"][0]["attributes"]["size"]
     noun = info["target_name"]
     grounder = load_grounder("hifics-sim", num_threads=1)
     right = grounder.predict(obs["rgb"], f"Pick the {word} {noun}.")
