@@ -18,16 +18,20 @@ from grasping.executor import GraspExecutor
 from grounding.metrics import mask_iou
 from hifics_sim.conditions import ConditionDraw, Conditions, draw_conditions
 from hifics_sim.rendering import CameraFrame, CameraRenderer
+from hifics_sim.requests import TARGETS, episode_ladders, target_masks
 from hifics_sim.robot import ARM_JOINTS, OVERVIEW_CAMERA, CameraConfig, SceneConfig
-from hifics_sim.spaces import QUERY_CHARSET, action_space, observation_space, validate_action
+from hifics_sim.spaces import action_space, observation_space, validate_action
 from hifics_sim.views import VIEW_NAMES, oblique_arm_configurations
 from hifics_sim.world import SavedScene, TabletopWorld
-from scenes import LEVELS, Scene, sample_scene
+from scenes import LEVELS, Query, Scene, sample_scene
+from scenes.attributes import POSITION_FRAMES
+from scenes.language import PHRASINGS
 
 SA_STEP = 25.0  # points lost per attribute beyond the minimal query
 # The grasp action that says "no grasp": the env scores it as a failure with reason ``no_grasp``.
 NO_GRASP = np.array([0.5, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
-RESET_OPTIONS = ("level", "target_category", "objects", "conditions")  # the keys reset(options=...) reads
+# The keys reset(options=...) reads.
+RESET_OPTIONS = ("level", "target_category", "objects", "conditions", "phrasing", "target")
 
 
 @dataclass(eq=False)
@@ -121,7 +125,21 @@ class HiFiCSGraspEnv(gym.Env):
     failed attempt, ``no_grasp`` (the env cannot tell why: ``RGSAgent.last_plan.failure`` says
     whether the planner had too few target points, ``no_points``, or found no feasible grasp).
 
-    **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]).
+    **Language.** ``phrasing`` (``"seen"``, ``"novel"``; ``reset(options={"phrasing": ...})`` for one
+    episode) picks the words of the requests, ``position_frame`` (``"robot"``, ``"camera"``) whose
+    left and front their position words name, and ``reset(options={"target": "absent"})`` asks for
+    an object that is not in the scene (``hifics_sim.requests``). In the camera frame each view has
+    its own ladder: with ``views=5`` the observation gains ``view_queries`` (each view's query this
+    round; a view whose ladder has run out keeps its last one, and its masks no longer count) and
+    ``info["view_ladders"]`` (each view's ladder, as ``info["ladder"]``); ``query`` and
+    ``info["ladder"]`` are the top view's. For an absent target ``info["target_present"]`` is False
+    and ``info["target_mask"]`` empty; the correct answer is an empty mask (every view), which ends
+    the episode with no grasp and ``info["no_target_correct"]`` True. Any other mask makes it False
+    and the grasp step runs as usual; ``info["false_grasp"]`` says whether a grasp was sent. SA and
+    GA stay None: absent targets are scored apart (no-target accuracy, false-grasp rate).
+
+    **Reward.** SA/100 on the step that ends grounding, GA/100 on the final step (return in [0, 2]);
+    an absent target: 1 for the empty mask, else 0.
 
     ``info`` carries ``sa``, ``ga``, ``iou`` (per round; per round and view with 5 views),
     ``queries`` (the queries asked so far: text, count, attributes), ``ladder`` (every query of the
@@ -131,8 +149,10 @@ class HiFiCSGraspEnv(gym.Env):
     ``target_split``, ``failure``, ``grasp_detail`` (the executor's account of the grasp),
     ``timings``, ``conditions`` (name -> value), ``condition_draw`` (the parameters drawn for this
     seed; with ``camera_jitter="uncalibrated"`` the true camera pose is
-    ``camera_pose @ condition_draw["camera_offset"]``) and ``target_mask``: the target's ground-truth
-    mask — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
+    ``camera_pose @ condition_draw["camera_offset"]``), ``phrasing``, ``position_frame``,
+    ``target_present``, ``no_target_correct`` and ``false_grasp`` (None for a present target or
+    before the answer), and ``target_mask``: the target's ground-truth mask (empty for an absent
+    target) — PRIVILEGED information for the oracle grounder and for scoring scripts; an agent that
     claims to ground from the image must not read it.
 
     ``close()`` frees the renderers and the world: ``reset``, ``step`` and ``render`` then raise
@@ -153,7 +173,13 @@ class HiFiCSGraspEnv(gym.Env):
         shadows: bool = False,
         object_packs: Sequence[str | Path] | None = None,
         reuse_scenes: bool = True,
+        phrasing: str = "seen",
+        position_frame: str = "robot",
     ) -> None:
+        if phrasing not in PHRASINGS:
+            raise ValueError(f"phrasing must be one of {PHRASINGS}, got {phrasing!r}")
+        if position_frame not in POSITION_FRAMES:
+            raise ValueError(f"position_frame must be one of {POSITION_FRAMES}, got {position_frame!r}")
         if level not in LEVELS:
             raise ValueError(f"level must be one of {LEVELS}, got {level!r}")
         if objects not in SPLITS:
@@ -173,11 +199,13 @@ class HiFiCSGraspEnv(gym.Env):
         self.conditions = Conditions.from_mapping(conditions)
         self.level = int(level)
         self.objects = objects
+        self.phrasing = phrasing
+        self.position_frame = position_frame
         self.views = int(views)
         self.width, self.height = int(image_size[0]), int(image_size[1])
         self.iou_threshold = float(iou_threshold)
         self.render_mode = render_mode
-        self.observation_space = observation_space(self.width, self.height, self.views)
+        self.observation_space = observation_space(self.width, self.height, self.views, self._view_queries)
         self.action_space = action_space(self.width, self.height, self.views)
 
         # Asset packs (None: $HIFICS_OBJECT_PACKS) join the catalog; their objects are parked like the rest.
@@ -193,6 +221,10 @@ class HiFiCSGraspEnv(gym.Env):
         self.scene: Scene | None = None
         self._frames: list[CameraFrame] = []
         self._target_masks: np.ndarray | None = None
+        # The episode's queries and the masks they refer to: the scene's ladder and target masks, or
+        # for an absent target its one query and empty masks.
+        self._ladders: list[list[Query]] = []  # per view (the same ladder for every view but in the camera frame)
+        self._episode_masks: np.ndarray | None = None
         self._episode: dict[str, Any] = {}
         self._terminated = True
         self.reuse_scenes = bool(reuse_scenes)
@@ -208,7 +240,9 @@ class HiFiCSGraspEnv(gym.Env):
         Args:
             seed: the episode's seed: the same seed gives the same scene, queries and images.
             options: per-episode overrides: ``level``, ``target_category``, ``objects`` (the target's
-                object split) and ``conditions`` (``{name: value}``).
+                object split), ``conditions`` (``{name: value}``), ``phrasing`` (``"seen"`` or
+                ``"novel"``) and ``target`` (``"present"``, or ``"absent"``: a query for an object
+                that is not in the scene, whose correct answer is an empty mask).
 
         Returns:
             ``(observation, info)``: see the class docstring.
@@ -239,6 +273,12 @@ class HiFiCSGraspEnv(gym.Env):
         if objects not in SPLITS:
             raise ValueError(f"options['objects'] must be one of {SPLITS}, got {objects!r}")
         conditions = self.conditions.updated(options.get("conditions"))
+        phrasing = options.get("phrasing", self.phrasing)
+        if phrasing not in PHRASINGS:
+            raise ValueError(f"options['phrasing'] must be one of {PHRASINGS}, got {phrasing!r}")
+        target = options.get("target", "present")
+        if target not in TARGETS:
+            raise ValueError(f"options['target'] must be one of {TARGETS}, got {target!r}")
         scene_seed = int(seed) if seed is not None else int(self.np_random.integers(2**31 - 1))
 
         start = time.perf_counter()
@@ -253,6 +293,11 @@ class HiFiCSGraspEnv(gym.Env):
             draw = self._build_scene(level, scene_seed, category, objects, conditions)
             if self.reuse_scenes:
                 self._saved = self._save_scene(key)
+        # The scene is the same whatever the phrasing and target: only the words change.
+        self._ladders = episode_ladders(
+            self.scene, self._frames, self.world.assets, phrasing, target, self.position_frame
+        )
+        self._episode_masks = target_masks(self._target_masks, target)
         self._episode = {
             "round": 0,
             "phase": 0,
@@ -265,6 +310,10 @@ class HiFiCSGraspEnv(gym.Env):
             "timings": Timings(reset_s=time.perf_counter() - start),
             "conditions": conditions.as_dict(),
             "condition_draw": draw,
+            "phrasing": phrasing,
+            "target_present": target == "present",
+            "no_target_correct": None,
+            "false_grasp": None,
         }
         self._terminated = False
         return self._observation(), self._info()
@@ -286,9 +335,6 @@ class HiFiCSGraspEnv(gym.Env):
         self.world.apply_conditions(draw)
         self._frames = self._render_views()
         self._target_masks = np.stack([frame.segmentation == self.scene.target for frame in self._frames])
-        for query in self.scene.ladder or []:
-            if any(ch not in QUERY_CHARSET for ch in query.text) or len(query.text) > 200:
-                raise RuntimeError(f"query text {query.text!r} falls outside the observation space's charset")
         return draw
 
     def _save_scene(self, key: tuple) -> _SavedEpisodeScene:
@@ -326,15 +372,18 @@ class HiFiCSGraspEnv(gym.Env):
         start = time.perf_counter()
         masks = mask if self.views > 1 else mask[None]
         round_index = episode["round"]
-        ious = [mask_iou(masks[v], self._target_masks[v]) for v in range(self.views)]
+        ious = [mask_iou(masks[v], self._episode_masks[v]) for v in range(self.views)]
         episode["iou"].append(ious if self.views > 1 else ious[0])
+        if not episode["target_present"]:
+            return self._absent_ground_step(masks, start)
         for view, iou in enumerate(ious):
-            if episode["correct_round"][view] is None and iou >= self.iou_threshold:
+            # A view whose ladder has run out (camera frame: ladders differ by view) scores no more.
+            asked = round_index < len(self._ladders[view])
+            if episode["correct_round"][view] is None and iou >= self.iou_threshold and asked:
                 episode["correct_round"][view] = round_index
-        ladder = self.scene.ladder or []
         all_correct = all(r is not None for r in episode["correct_round"])
         reward = 0.0
-        if all_correct or round_index + 1 >= len(ladder):
+        if all_correct or round_index + 1 >= max(len(ladder) for ladder in self._ladders):
             episode["sa"] = float(np.mean([segmentation_accuracy(r) for r in episode["correct_round"]]))
             top_round = episode["correct_round"][0]
             episode["grasp_query_round"] = top_round if top_round is not None else round_index
@@ -344,6 +393,21 @@ class HiFiCSGraspEnv(gym.Env):
             episode["round"] = round_index + 1
         episode["timings"].ground_s += time.perf_counter() - start
         return self._observation(), reward, False, False, self._info()
+
+    def _absent_ground_step(self, masks: np.ndarray, start: float):
+        """An absent target's one round: an empty mask (every view) is the correct answer and ends the
+        episode without a grasp; any other mask goes on to the grasp step, as a present target's would."""
+        episode = self._episode
+        correct = not any(np.any(m) for m in masks)
+        episode["no_target_correct"] = correct
+        episode["grasp_query_round"] = 0
+        episode["timings"].ground_s += time.perf_counter() - start
+        if correct:
+            episode["false_grasp"] = False
+            self._terminated = True
+            return self._observation(), 1.0, True, False, self._info()
+        episode["phase"] = 1
+        return self._observation(), 0.0, False, False, self._info()
 
     def _grasp_step(self, grasp: np.ndarray):
         episode = self._episode
@@ -358,11 +422,15 @@ class HiFiCSGraspEnv(gym.Env):
         else:
             outcome = self.executor.execute(grasp[:3], grasp[3:7], float(grasp[7]), target_body, others)
             success, reason, detail = outcome.success, outcome.reason, outcome.detail
-        episode["ga"] = 100.0 if success else 0.0
         episode["failure"] = reason
         episode["grasp_detail"] = detail
         episode["timings"].grasp_s = time.perf_counter() - start
         self._terminated = True
+        if not episode["target_present"]:
+            # Scored apart from GA: whatever it lifts, a grasp sent for an absent object is a false one.
+            episode["false_grasp"] = bool(np.any(grasp[3:7]))
+            return self._observation(), 0.0, True, False, self._info()
+        episode["ga"] = 100.0 if success else 0.0
         return self._observation(), episode["ga"] / 100.0, True, False, self._info()
 
     # -- observation --------------------------------------------------------------------------
@@ -392,34 +460,43 @@ class HiFiCSGraspEnv(gym.Env):
     def _observation(self) -> dict[str, Any]:
         frames = self._frames
         episode = self._episode
-        ladder = self.scene.ladder or []
         query_round = episode["round"] if episode["phase"] == 0 else episode["grasp_query_round"]
+        # A view whose ladder has run out keeps its last query.
+        queries = [ladder[min(query_round, len(ladder) - 1)].text for ladder in self._ladders]
 
         def pick(values: list[np.ndarray]) -> np.ndarray:
             # Fresh arrays every call: users keep observations, and must not see them change.
             return values[0].copy() if self.views == 1 else np.stack(values)
 
-        return {
+        observation = {
             "rgb": pick([f.rgb for f in frames]),
             "depth": pick([f.depth for f in frames]),
-            "query": ladder[query_round].text,
+            "query": queries[0],
             "intrinsics": pick([f.intrinsics for f in frames]),
             "camera_pose": pick([f.camera_pose for f in frames]),
             "phase": int(episode["phase"]),
             "round": int(query_round),
         }
+        if self._view_queries:
+            observation["view_queries"] = tuple(queries)
+        return observation
+
+    @property
+    def _view_queries(self) -> bool:
+        """Whether views are asked different queries (five views, camera-frame position words)."""
+        return self.views > 1 and self.position_frame == "camera"
 
     def _info(self) -> dict[str, Any]:
         scene, episode = self.scene, self._episode
         target = scene.objects[scene.target]
-        ladder = scene.ladder or []
+        ladder = self._ladders[0]
         asked = ladder[: len(episode["iou"])] if episode["iou"] else ladder[:1]
         return {
             "sa": episode["sa"],
             "ga": episode["ga"],
             "iou": list(episode["iou"]),
-            "queries": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in asked],
-            "ladder": [{"text": q.text, "count": q.count, "attributes": dict(q.attributes)} for q in ladder],
+            "queries": [_query_dict(q) for q in asked],
+            "ladder": [_query_dict(q) for q in ladder],
             "minimal_count": ladder[0].count if ladder else None,
             "correct_round": list(episode["correct_round"]) if self.views > 1 else episode["correct_round"][0],
             "level": scene.level,
@@ -433,7 +510,17 @@ class HiFiCSGraspEnv(gym.Env):
             "timings": replace(episode["timings"]),
             "conditions": dict(episode["conditions"]),
             "condition_draw": episode["condition_draw"].as_dict(),
-            "target_mask": self._target_masks[0].copy() if self.views == 1 else self._target_masks.copy(),
+            "target_mask": self._episode_masks[0].copy() if self.views == 1 else self._episode_masks.copy(),
+            "phrasing": episode["phrasing"],
+            "position_frame": self.position_frame,
+            "target_present": episode["target_present"],
+            "no_target_correct": episode["no_target_correct"],
+            "false_grasp": episode["false_grasp"],
+            **(
+                {"view_ladders": [[_query_dict(q) for q in ladder] for ladder in self._ladders]}
+                if self._view_queries
+                else {}
+            ),
         }
 
     # -- rendering / cleanup ------------------------------------------------------------------
@@ -459,3 +546,7 @@ class HiFiCSGraspEnv(gym.Env):
         if getattr(self, "world", None) is not None:
             self.world.close()
             self.world = None
+
+
+def _query_dict(query: Query) -> dict[str, Any]:
+    return {"text": query.text, "count": query.count, "attributes": dict(query.attributes)}

@@ -15,6 +15,7 @@ import mujoco
 import numpy as np
 
 from hifics_sim.bench.episode_files import PICTURES_FOLDER
+from hifics_sim.bench.language import is_absent
 from hifics_sim.figures import label, outline_mask, tint_mask
 from hifics_sim.rendering import CameraRenderer
 from hifics_sim.robot import OVERVIEW_CAMERA
@@ -115,7 +116,9 @@ class EpisodePictures:
             image = cv2.resize(image, PICTURE_SIZE, interpolation=cv2.INTER_AREA)
             files[f"{PICTURES_FOLDER}/{stem}_grasp.jpg"] = _jpeg(image)
         lift = overview.render(data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
-        files[f"{PICTURES_FOLDER}/{stem}_lift.jpg"] = _jpeg(
-            label(lift, f"after the grasp: GA {record['ga']:.0f}", scale=0.5)
-        )
+        if is_absent(record):
+            caption = "absent target: " + ("no grasp (right)" if record.get("no_target_correct") else "a false grasp")
+        else:
+            caption = f"after the grasp: GA {record['ga']:.0f}"
+        files[f"{PICTURES_FOLDER}/{stem}_lift.jpg"] = _jpeg(label(lift, caption, scale=0.5))
         return files

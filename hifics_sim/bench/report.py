@@ -19,6 +19,7 @@ from typing import Any
 
 from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem, failed
+from hifics_sim.bench.language import DEFAULT_PHRASING, is_absent, phrasing_of
 from hifics_sim.bench.plan import NOMINAL_LABEL, record_key
 from hifics_sim.bench.tables import table_markdown
 
@@ -32,15 +33,22 @@ FACETS = (
     ("level", "Level"),
     ("category", "Category"),
     ("conditions", "Conditions"),
+    ("phrasing", "Phrasing"),
+    ("target", "Target"),
     ("outcome", "Outcome"),
 )
 
 
 def outcome(record: dict[str, Any]) -> str:
     """What became of an episode, as the browser's outcome filter names it: ``error``, the grasp's failure
-    reason, ``grounding missed`` (lifted, but the minimal query's mask was not right) or ``success``."""
+    reason, ``grounding missed`` (lifted, but the minimal query's mask was not right) or ``success``; for an
+    absent target ``no target: right`` (an empty mask), ``no target: false grasp`` or ``no target: masked``."""
     if record["error"] is not None:
         return "error"
+    if is_absent(record):
+        if record.get("no_target_correct") is True:
+            return "no target: right"
+        return "no target: false grasp" if record.get("false_grasp") else "no target: masked"
     if record["failure"] is not None:
         return record["failure"]
     return "grounding missed" if record["sa"] < 100 else "success"
@@ -55,6 +63,8 @@ def facets(record: dict[str, Any]) -> dict[str, str]:
         "level": str(record["level"]),
         "category": record["category"],
         "conditions": record.get("conditions", NOMINAL_LABEL),
+        "phrasing": phrasing_of(record),
+        "target": "absent" if is_absent(record) else "present",
         "outcome": outcome(record),
     }
 
@@ -182,13 +192,25 @@ def episode_card(out: Path, record: dict[str, Any]) -> str:
     """One episode's card: what it was, its query ladder with each round's IoU (and picture), the grasp."""
     values = facets(record)
     stem = episode_stem(record)
-    state = "failed" if record["error"] is not None or record["ga"] < 100 else "partial" if failed(record) else "ok"
+    state = (
+        "partial"
+        if failed(record) and not is_absent(record) and record["ga"] == 100
+        else "failed"
+        if failed(record)
+        else "ok"
+    )
     data = " ".join(f'data-{facet}="{_attr(value)}"' for facet, value in values.items())
     title = f"{values['grounder']} · {record['split']} · level {record['level']} · {record['category']}"
     facts = (
         f"#{record['index']} · seed {record['seed']} · target {record['target_name'] or '?'}"
-        f"{'' if values['conditions'] == NOMINAL_LABEL else ' · ' + values['conditions']} · "
-        f'SA {record["sa"]:.0f} · GA {record["ga"]:.0f} · <span class="outcome">{_text(values["outcome"])}</span>'
+        f"{'' if values['conditions'] == NOMINAL_LABEL else ' · ' + values['conditions']}"
+        f"{'' if values['phrasing'] == DEFAULT_PHRASING else ' · ' + values['phrasing'] + ' phrasing'} · "
+        + (
+            "asked for an object that is not there"
+            if is_absent(record)
+            else f"SA {record['sa']:.0f} · GA {record['ga']:.0f}"
+        )
+        + f' · <span class="outcome">{_text(values["outcome"])}</span>'
     )
     parts = [
         f'<article class="card {state}" data-episode="{_attr(episode_key(record))}" {data}>',

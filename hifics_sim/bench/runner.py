@@ -27,6 +27,7 @@ from typing import Any
 from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.episode_files import SAVE_EPISODES
 from hifics_sim.bench.errors import BenchError, OutputWriteError
+from hifics_sim.bench.language import episode_suffix
 from hifics_sim.bench.plan import (
     DEFAULT_GROUNDERS,
     NOMINAL_LABEL,
@@ -412,6 +413,7 @@ def episode_label(record: dict[str, Any]) -> str:
         f"{record['grounder']}{'' if planner == DEFAULT_PLANNER else ' + ' + planner} {record['split']} level "
         f"{record['level']} {record['category']} #{record['index']} seed {record['seed']}"
         + ("" if conditions == NOMINAL_LABEL else f" [{conditions}]")
+        + (f" ({suffix})" if (suffix := episode_suffix(record)) else "")
     )
 
 
