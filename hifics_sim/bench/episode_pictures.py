@@ -117,7 +117,10 @@ class EpisodePictures:
             files[f"{PICTURES_FOLDER}/{stem}_grasp.jpg"] = _jpeg(image)
         lift = overview.render(data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
         if is_absent(record):
-            caption = "absent target: " + ("no grasp (right)" if record.get("no_target_correct") else "a false grasp")
+            right, grasped = record.get("no_target_correct"), record.get("false_grasp")
+            caption = "absent target: " + (
+                "no grasp (right)" if right else "a false grasp" if grasped else "no grasp sent"
+            )
         else:
             caption = f"after the grasp: GA {record['ga']:.0f}"
         files[f"{PICTURES_FOLDER}/{stem}_lift.jpg"] = _jpeg(label(lift, caption, scale=0.5))

@@ -201,16 +201,21 @@ def episode_card(out: Path, record: dict[str, Any]) -> str:
     )
     data = " ".join(f'data-{facet}="{_attr(value)}"' for facet, value in values.items())
     title = f"{values['grounder']} · {record['split']} · level {record['level']} · {record['category']}"
-    facts = (
-        f"#{record['index']} · seed {record['seed']} · target {record['target_name'] or '?'}"
-        f"{'' if values['conditions'] == NOMINAL_LABEL else ' · ' + values['conditions']}"
-        f"{'' if values['phrasing'] == DEFAULT_PHRASING else ' · ' + values['phrasing'] + ' phrasing'} · "
-        + (
-            "asked for an object that is not there"
-            if is_absent(record)
-            else f"SA {record['sa']:.0f} · GA {record['ga']:.0f}"
-        )
-        + f' · <span class="outcome">{_text(values["outcome"])}</span>'
+    which = (
+        f"request made from the {record['target_name'] or '?'}"
+        if is_absent(record)
+        else f"target {record['target_name'] or '?'}"
+    )
+    scores = (
+        "asked for an object that is not there"
+        if is_absent(record)
+        else f"SA {record['sa']:.0f} · GA {record['ga']:.0f}"
+    )
+    facts = " · ".join(
+        [f"#{record['index']}", f"seed {record['seed']}", _text(which)]
+        + ([] if values["conditions"] == NOMINAL_LABEL else [_text(values["conditions"])])
+        + ([] if values["phrasing"] == DEFAULT_PHRASING else [f"{values['phrasing']} phrasing"])
+        + [scores, f'<span class="outcome">{_text(values["outcome"])}</span>']
     )
     parts = [
         f'<article class="card {state}" data-episode="{_attr(episode_key(record))}" {data}>',
