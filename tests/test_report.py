@@ -19,7 +19,7 @@ from hifics_sim.bench.cli import main
 from hifics_sim.bench.episode_files import failed
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
-from hifics_sim.bench.report import REPORT_FILE, episode_key
+from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, outcome
 from hifics_sim.bench.tables import failure_table
 from hifics_sim.bench.worker import EpisodeServer
 
@@ -181,6 +181,8 @@ def record(grounder, category, index, sa, ga, ious, counts, failure=None, condit
         "error": None,
         "error_type": None,
         "timings": {"episode_s": 1.0},
+        "correct_round": 0 if sa == 100 else None,
+        "target_name": "apple",
     }
     return values if conditions is None else {**values, "conditions": conditions}
 
@@ -231,3 +233,14 @@ def test_the_failure_table_counts_reasons_per_cell():
     table = failure_table(summary, "mine")
     assert "| Objects | Level | Category | Episodes | missed | SA < 100 |" in table
     assert "| seen | 1 | Fruit | 4 | 4 | 4 |" in table and "| **all** |  |  | **4** | **4** | **4** |" in table
+
+
+def test_an_absent_target_episode_fails_only_with_a_mask_and_says_how_it_ended():
+    absent = {**record("mine", "fruit", 0, 0.0, 0.0, [0.0], [1]), "target_present": False}
+    right = {**absent, "no_target_correct": True, "false_grasp": False}
+    grasped = {**absent, "no_target_correct": False, "false_grasp": True}
+    assert not failed(right) and outcome(right) == "no target: right"
+    assert failed(grasped) and outcome(grasped) == "no target: false grasp"
+    assert facets(grasped)["target"] == "absent" and facets(right)["phrasing"] == "seen"
+    card = episode_card(Path("/nonexistent"), grasped)
+    assert "request made from the apple" in card and "SA 0" not in card and 'class="card failed"' in card
