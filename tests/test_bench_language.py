@@ -95,3 +95,26 @@ def test_oracle_says_not_there_and_an_always_mask_grounder_never_does(tmp_path):
     always = summary["test_bench_language:AlwaysMaskGrounder"]["no_target"]
     assert always["no_target_accuracy"] == 0.0 and always["episodes"] == 1
     assert summary["oracle"]["overall"]["episodes"] == 1 and summary["oracle"]["overall"]["sa"] == 100.0
+
+
+def test_position_frame_is_a_run_setting_recorded_and_given_to_every_worker(tmp_path):
+    args = build_parser().parse_args(["--position-frame", "camera", "--views", "5"])
+    config = config_from_args(args, ("oracle",))
+    assert config.position_frame == "camera" and config.to_json()["position_frame"] == "camera"
+    old = {key: value for key, value in config.to_json().items() if key != "position_frame"}
+    assert BenchConfig.from_json(old).position_frame == "robot"  # a run made before the option
+    with pytest.raises(ValueError, match="position_frame must be one of"):
+        BenchConfig(grounders=("oracle",), position_frame="table")
+    config = BenchConfig(
+        grounders=("oracle",),
+        objects=("seen",),
+        levels=(2,),
+        categories=("fruit",),
+        episodes_per_cell=1,
+        views=5,
+        image_size=SMALL,
+        position_frame="camera",
+    )
+    run_benchmark(config, tmp_path, Execution(workers=1, save_episodes="none"), progress=False)
+    [line] = (tmp_path / "results.jsonl").read_text().splitlines()
+    assert json.loads(line)["position_frame"] == "camera" and json.loads(line)["error"] is None

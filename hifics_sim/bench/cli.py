@@ -51,6 +51,7 @@ from hifics_sim.bench.summary import grounder_sections
 from hifics_sim.bench.worker import STOPPED_ERROR
 from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
+from scenes.attributes import POSITION_FRAMES
 from scenes.language import PHRASINGS
 
 
@@ -151,6 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PHRASING",
         help="request vocabularies, each its own set of cells on the same scenes: seen (the frames and synonyms "
         "training exports are written in), novel (frames and synonyms no exported query uses); default: seen",
+    )
+    parser.add_argument(
+        "--position-frame",
+        choices=POSITION_FRAMES,
+        default="robot",
+        help="the frame of position words: robot (left/right/front/back as the robot sees the table, the same in "
+        "every view; default) or camera (as each view's image shows it: the query can differ by view)",
     )
     parser.add_argument(
         "--absent-share",
@@ -418,6 +426,7 @@ def _defaults_from_run(config_path: Path) -> dict:
         "objects": list(config.objects),
         "phrasings": list(config.phrasings),
         "absent_share": config.absent_share,
+        "position_frame": config.position_frame,
         "levels": list(config.levels),
         "categories": list(config.categories),
         "episodes_per_cell": config.episodes_per_cell,
@@ -488,6 +497,7 @@ def config_from_args(
         objects=args.objects,
         phrasings=args.phrasings,
         absent_share=args.absent_share,
+        position_frame=args.position_frame,
         levels=args.levels,
         categories=args.categories,
         episodes_per_cell=protocol.episodes_per_cell if args.episodes_per_cell is None else args.episodes_per_cell,

@@ -22,6 +22,7 @@ from assets import CATEGORIES, SPLITS
 from assets.catalog import catalog_version
 from grasping.planners import DEFAULT_PLANNER
 from scenes import LEVELS
+from scenes.attributes import POSITION_FRAMES
 from scenes.language import PHRASINGS
 
 # The grounders a run without --grounder uses, those of them that are registered and load here.
@@ -95,6 +96,8 @@ class BenchConfig:
     phrasings: tuple[str, ...] = ("seen",)
     # Absent-target episodes per cell, as a share of episodes_per_cell (rounded up), on the cell's first scenes.
     absent_share: float = 0.0
+    # The frame of position words (``scenes.attributes.POSITION_FRAMES``): "robot", or "camera" (each view's image).
+    position_frame: str = "robot"
 
     def __post_init__(self) -> None:
         names = (
@@ -159,6 +162,8 @@ class BenchConfig:
         share = self.absent_share
         if isinstance(share, bool) or not isinstance(share, (int, float)) or not 0.0 <= share <= 1.0:
             raise ValueError(f"absent_share must be a number in [0, 1], got {share!r}")
+        if self.position_frame not in POSITION_FRAMES:
+            raise ValueError(f"position_frame must be one of {POSITION_FRAMES}, got {self.position_frame!r}")
         if not (self.device in ("cpu", "cuda") or (isinstance(self.device, str) and self.device.startswith("cuda:"))):
             raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
 
@@ -194,7 +199,13 @@ class BenchConfig:
         return cls(**data)
 
 
-ADDED_IN_VERSION_3: dict[str, Any] = {"grounder_args": [], "device": "cpu", "phrasings": ["seen"], "absent_share": 0.0}
+ADDED_IN_VERSION_3: dict[str, Any] = {
+    "grounder_args": [],
+    "device": "cpu",
+    "phrasings": ["seen"],
+    "absent_share": 0.0,
+    "position_frame": "robot",
+}
 
 
 def config_differences(old: BenchConfig, new: BenchConfig) -> list[str]:

@@ -427,6 +427,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         "object_packs": tuple(folder for folder, _ in config.object_packs),
         "grounder_args": config.grounder_args,
         "device": config.device,
+        "position_frame": config.position_frame,
         "reuse_scenes": execution.reuse_scenes,
         "save_episodes": execution.save_episodes,
         "clips_of_failures_only": execution.video == VIDEO_FAILURES,

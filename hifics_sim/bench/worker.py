@@ -130,7 +130,8 @@ class EpisodeServer:
     (``HiFiCSGraspEnv(reuse_scenes=...)``); the records are the same either way.
     ``served`` maps a grounder to the ``ServerHandle`` of the process that serves it
     (``hifics_sim.bench.server``): such a grounder is asked there, not loaded here.
-    ``save_episodes`` says whose pictures the report gets (``episode_pictures.SAVE_EPISODES``);
+    ``position_frame`` is the env's (the frame of position words); ``save_episodes`` says whose pictures
+    the report gets (``episode_files.SAVE_EPISODES``);
     ``clips_of_failures_only``: a clip recorded for an episode that did not fail is dropped.
     """
 
@@ -146,11 +147,13 @@ class EpisodeServer:
         served: dict[str, Any] | None = None,
         save_episodes: str = "none",
         clips_of_failures_only: bool = False,
+        position_frame: str = "robot",
     ) -> None:
         from hifics_sim.bench.episode_files import SAVE_EPISODES
 
         if save_episodes not in SAVE_EPISODES:
             raise ValueError(f"save_episodes must be one of {SAVE_EPISODES}, got {save_episodes!r}")
+        self.position_frame = position_frame
         self.save_episodes = save_episodes
         self.clips_of_failures_only = clips_of_failures_only
         self.views = views
@@ -219,7 +222,11 @@ class EpisodeServer:
 
         if self._env is None:
             self._env = HiFiCSGraspEnv(
-                level=1, views=self.views, image_size=self.image_size, object_packs=list(self.object_packs)
+                level=1,
+                views=self.views,
+                image_size=self.image_size,
+                object_packs=list(self.object_packs),
+                position_frame=self.position_frame,
             )
         if grounder in self.served:
             from hifics_sim.bench.server import ServedGrounder
