@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -80,7 +81,8 @@ class CameraRenderer:
     """Renders named cameras of one model; reuses a single GL context for every modality.
 
     ``quality="fast"`` (default) turns off shadows, reflections and multisampling — ~10x faster on
-    a software (llvmpipe) renderer; ``"high"`` turns them on for figures.
+    a software (llvmpipe) renderer; ``"high"`` turns them on for figures. ``fuse_passes`` (default on):
+    depth and segmentation come from one pass (``_depth_and_segmentation``), the same images as two.
     """
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int, quality: Quality = "fast") -> None:
@@ -118,6 +120,10 @@ class CameraRenderer:
         self._option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
         self._option.sitegroup[:] = [0, 0, 0, 0, 0, 0]
         self.set_geom_objects(geom_object_index(model))
+        # Depth and segmentation from one pass (``_depth_and_segmentation``) where the Renderer exposes
+        # the context it reads from; the separate passes otherwise, or once the first check fails.
+        self.fuse_passes = all(hasattr(self._renderer, name) for name in ("_mjr_context", "_gl_context"))
+        self._fusion_checked = False
 
     @property
     def shadows(self) -> bool:
@@ -151,24 +157,13 @@ class CameraRenderer:
             raise ValueError(f"unknown camera {camera!r}")
         renderer = self._renderer
         renderer.update_scene(data, camera=camera_id, scene_option=self._option)
-        rgb_image = depth_image = seg_image = None
         # mujoco.Renderer.render returns a new array each call: no copies needed.
-        if rgb:
-            rgb_image = renderer.render()
-        if depth:
-            renderer.enable_depth_rendering()
-            depth_image = renderer.render()
-            renderer.disable_depth_rendering()
-            far = self.model.vis.map.zfar * self.model.stat.extent
-            depth_image[depth_image >= 0.999 * far] = 0.0
-        if segmentation:
-            renderer.enable_segmentation_rendering()
-            ids = renderer.render()
-            renderer.disable_segmentation_rendering()
-            geom_ids, obj_types = ids[..., 0], ids[..., 1]
-            is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)  # int: enum compares per element
-            # One gather through a table whose last entry (-1) serves every non-geom pixel.
-            seg_image = self._segmentation_table[np.where(is_geom, geom_ids, self.model.ngeom)]
+        rgb_image = renderer.render() if rgb else None
+        if depth and segmentation and self.fuse_passes:
+            depth_image, seg_image = self._depth_and_segmentation()
+        else:
+            depth_image = self._depth() if depth else None
+            seg_image = self._segmentation() if segmentation else None
         return CameraFrame(
             rgb=rgb_image,
             depth=depth_image,
@@ -176,6 +171,72 @@ class CameraRenderer:
             intrinsics=self.intrinsics(camera),
             camera_pose=camera_pose(data, camera_id),
         )
+
+    def _depth(self) -> np.ndarray:
+        """Planar depth in metres from the Renderer's depth pass (its own reverse-Z linearisation), 0 at the far plane."""
+        renderer = self._renderer
+        renderer.enable_depth_rendering()
+        try:
+            depth_image = renderer.render()
+        finally:
+            renderer.disable_depth_rendering()
+        far = self.model.vis.map.zfar * self.model.stat.extent
+        depth_image[depth_image >= 0.999 * far] = 0.0
+        return depth_image
+
+    def _segmentation(self) -> np.ndarray:
+        """Scene-object index per pixel from the Renderer's segmentation pass."""
+        renderer = self._renderer
+        renderer.enable_segmentation_rendering()
+        try:
+            ids = renderer.render()
+        finally:
+            renderer.disable_segmentation_rendering()
+        geom_ids, obj_types = ids[..., 0], ids[..., 1]
+        is_geom = (obj_types == int(mujoco.mjtObj.mjOBJ_GEOM)) & (geom_ids >= 0)  # int: enum compares per element
+        # One gather through a table whose last entry (-1) serves every non-geom pixel.
+        return self._segmentation_table[np.where(is_geom, geom_ids, self.model.ngeom)]
+
+    def _depth_and_segmentation(self) -> tuple[np.ndarray, np.ndarray]:
+        """Depth and segmentation from one pass: the Renderer's depth pass draws with the segmentation
+        flags (ID colours), so its colour buffer, read before anything else draws, holds the segmentation
+        pass's image. The depth stays the Renderer's own (its linearisation changed between MuJoCo
+        versions); only the colour read-back and the ID decoding below are this class's, and the first
+        fused render of each renderer is checked against the separate pass (``fuse_passes`` turns off,
+        with a warning, if they ever differ).
+        """
+        depth_image = self._depth()
+        renderer = self._renderer
+        ids = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        mujoco.mjr_readPixels(ids, None, mujoco.MjrRect(0, 0, self.width, self.height), renderer._mjr_context)
+        if renderer._gl_context is not None:  # EGL, OSMesa and GLFW read bottom-up, as the Renderer knows
+            ids = ids[::-1]
+        seg_image = self._segment_table()[_decode_segids(ids)]
+        if not self._fusion_checked:
+            self._fusion_checked = True
+            separate = self._segmentation()
+            if not np.array_equal(separate, seg_image):
+                warnings.warn(
+                    "segmentation read from the depth pass differs from mujoco.Renderer's segmentation pass; "
+                    "rendering them separately from now on",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                self.fuse_passes = False
+                return depth_image, separate
+        return depth_image, seg_image
+
+    def _segment_table(self) -> np.ndarray:
+        """Scene-object index per segmentation ID of the current scene: ID k + 1 is ``scene.geoms[k]``
+        (mujoco.Renderer's mapping), 0 and every non-geom entry -1."""
+        scene = self._renderer.scene
+        table = np.full(scene.ngeom + 1, -1, dtype=np.int32)
+        geom = int(mujoco.mjtObj.mjOBJ_GEOM)
+        for k in range(scene.ngeom):
+            visual = scene.geoms[k]
+            if visual.segid != -1 and visual.objtype == geom and visual.objid >= 0:
+                table[visual.segid + 1] = self._segmentation_table[visual.objid]
+        return table
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -187,6 +248,12 @@ class CameraRenderer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _decode_segids(ids: np.ndarray) -> np.ndarray:
+    """Segmentation IDs from an ID-colour image (H, W, 3) uint8: R + 256 G + 65536 B, as mujoco.Renderer decodes."""
+    ids = ids.astype(np.int32)
+    return ids[..., 0] + (ids[..., 1] << 8) + (ids[..., 2] << 16)
 
 
 # -- sensor models (the ``depth_noise`` and ``rgb_noise`` conditions, hifics_sim.conditions) ----------
@@ -251,9 +318,7 @@ def d455_depth(
     return noisy
 
 
-def _d455_dropout(
-    depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _d455_dropout(depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel: the probability that its return is lost (edges, grazing, dark) and whether the
     right imager cannot see it (occlusion)."""
     valid = depth > 0
@@ -292,7 +357,9 @@ def _d455_dropout(
     squared = normal_z * normal_z
     squared += dz_du * dz_du
     squared += dz_dv * dz_dv
-    squared *= _squared_ray_lengths(float(fx), float(fy), float(intrinsics[0, 2]), float(intrinsics[1, 2]), height, width)
+    squared *= _squared_ray_lengths(
+        float(fx), float(fy), float(intrinsics[0, 2]), float(intrinsics[1, 2]), height, width
+    )
     np.sqrt(squared, out=squared)
     cosine = np.divide(depth, squared, out=np.ones_like(depth), where=squared > 0)
     start, end = D455_GRAZING_COS
