@@ -398,11 +398,15 @@ class HiFiCS(nn.Module):
         return self.decoder(activations.float(), text.float(), self.grid, guide, states)
 
     def forward(self, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
+        return self.decode_texts(self.encode_image(images), images, texts)
+
+    def decode_texts(self, activations: torch.Tensor, images: torch.Tensor, texts: Sequence[str]) -> torch.Tensor:
+        """``forward`` from the images' ``encode_image`` activations: the text tower, then the decoder."""
         if self.config.text_tokens:
             text, states = self._encode_text_and_states(texts)
         else:
             text, states = self.encode_text(texts), None
-        return self.decode(self.encode_image(images), text, images, states)
+        return self.decode(activations, text, images, states)
 
     def backbone_fingerprint(self) -> str:
         """A digest of the frozen backbone's weights and of what is extracted (keys training runs)."""
@@ -519,6 +523,9 @@ class HiFiCSGrounder(ProbabilityMapGrounder):
     mass (``grounding.regions.most_probable_region``): a referring query names one object, so stray
     blobs on look-alikes are dropped. Off by default, which is the paper's plain thresholded mask.
 
+    A call with the images of the call before and other queries (a query ladder's next round) reuses
+    that call's image-tower activations (``_encoded_images``): the same masks, a round without the ViT.
+
     ``num_threads`` sets torch's intra-op threads (process-wide); None keeps torch's choice, capped at
     the CPUs this process may use. On a CPU shared with other busy processes, 1 is often fastest for
     small models (thread hand-offs stall when a sibling thread is descheduled).
@@ -537,6 +544,7 @@ class HiFiCSGrounder(ProbabilityMapGrounder):
         self.model = model.eval()
         self.threshold = threshold
         self.single_region = single_region
+        self._last_images: _EncodedImages | None = None
 
     @classmethod
     def from_checkpoint(
@@ -563,9 +571,38 @@ class HiFiCSGrounder(ProbabilityMapGrounder):
         if not rgbs:
             return []
         with torch.inference_mode():
-            logits = self.model(self.model.preprocess(rgbs), queries)
+            images, activations = self._encoded_images(rgbs, queries)
+            logits = self.model.decode_texts(activations, images, queries)
             return probabilities_at_image_size(logits, [rgb.shape[:2] for rgb in rgbs])
 
+    def _encoded_images(self, rgbs: Sequence[np.ndarray], queries: Sequence[str]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The model input and image-tower activations of ``rgbs``: the last call's when it had the same
+        images with other queries (a query ladder's next round: the same views, a richer query; the frozen
+        tower gives the same activations, so the masks are the same), else computed now. A call identical
+        to the last is computed again, so that a determinism check (hifics-bench's) still runs the whole model.
+        """
+        last = self._last_images
+        if (
+            last is not None
+            and last.queries != list(queries)
+            and len(last.rgbs) == len(rgbs)
+            and all(np.array_equal(a, b) for a, b in zip(last.rgbs, rgbs, strict=True))
+        ):
+            return last.images, last.activations
+        images = self.model.preprocess(rgbs)
+        activations = self.model.encode_image(images)
+        self._last_images = _EncodedImages([np.array(rgb) for rgb in rgbs], list(queries), images, activations)
+        return images, activations
+
+
+@dataclass(frozen=True)
+class _EncodedImages:
+    """One ``predict_proba_batch`` call's images (copies), queries, model input and image-tower activations."""
+
+    rgbs: list[np.ndarray]
+    queries: list[str]
+    images: torch.Tensor
+    activations: torch.Tensor
 
 
 def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int, int]]) -> list[np.ndarray]:

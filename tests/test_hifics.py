@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from grounding import dataset, evaluate, load_grounder
-from grounding.hifics import HiFiCS, HiFiCSGrounder
+from grounding.hifics import HiFiCS, HiFiCSGrounder, probabilities_at_image_size
 from grounding.training import train, train_cli
 from grounding.training.features import build_feature_cache
 from grounding.training.recolour import recolour_split
@@ -585,3 +585,24 @@ def test_text_token_decoder_starts_where_the_pooled_one_was_and_reads_each_word(
     assert loaded.config.text_tokens
     with torch.no_grad():
         torch.testing.assert_close(loaded(images, texts), model.eval()(images, texts), rtol=0, atol=0)
+
+
+def test_a_ladders_next_round_reuses_the_image_tower_and_gives_the_uncached_probabilities(monkeypatch):
+    grounder = HiFiCSGrounder(_tiny_model(seed=5))
+    rng = np.random.default_rng(6)
+    rgbs = [rng.integers(0, 255, (*IMAGE_SHAPE, 3), dtype=np.uint8) for _ in range(3)]
+    encoded = []
+    encode_image = grounder.model.encode_image
+    monkeypatch.setattr(grounder.model, "encode_image", lambda images: encoded.append(1) or encode_image(images))
+    rounds = [["the red disc"] * 3, ["the red disc"] * 3, ["the red disc on the left"] * 3]
+    cached = [grounder.predict_proba_batch(rgbs, queries) for queries in rounds]
+    assert len(encoded) == 2  # the repeated call ran the whole model again; the new query did not
+    for probabilities, queries in zip(cached, rounds, strict=True):
+        with torch.inference_mode():
+            logits = grounder.model(grounder.model.preprocess(rgbs), queries)
+        for got, expected in zip(probabilities, probabilities_at_image_size(logits, [IMAGE_SHAPE] * 3), strict=True):
+            assert np.array_equal(got, expected)
+    before = len(encoded)
+    other = [rgbs[0], rgbs[2], rgbs[1]]  # other images (the same ones in another order) are encoded
+    grounder.predict_proba_batch(other, ["the blue square"] * 3)
+    assert len(encoded) == before + 1
