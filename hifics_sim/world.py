@@ -20,7 +20,7 @@ from assets import ObjectAsset, catalog
 from assets.catalog import VISUAL_GROUP
 from assets.packs import MAX_REST_TILT_DEG
 from hifics_sim.conditions import ConditionDraw, LightingDraw, kelvin_rgb
-from hifics_sim.rendering import CameraFrame, CameraRenderer, d455_depth, luminance, sensor_rgb
+from hifics_sim.rendering import CameraFrame, CameraRenderer, camera_pose, d455_depth, luminance, sensor_rgb
 from hifics_sim.robot import (
     ARM_JOINTS,
     TABLE_GEOM,
@@ -46,6 +46,10 @@ SETTLE_MAX_TIME = 3.0  # s
 MAX_SETTLE_SHIFT = 0.02
 MAX_TILT_DEG = MAX_REST_TILT_DEG  # the same bound an asset pack's drop test applies
 VISIBILITY_IMAGE = (160, 120)  # width, height of the occlusion check renders
+# Pixels added around an object's projected bounding box: the rasteriser's float32 projection may
+# land a pixel centre a hair outside the exact one.
+IMAGE_BOX_MARGIN_PX = 1.0
+_BOX_CORNERS = np.array([[x, y, z] for x in (-1.0, 1.0) for y in (-1.0, 1.0) for z in (-1.0, 1.0)])
 PARKED_GROUP = 5  # geom group of parked objects' visual geoms: renderers show groups 0-2 only
 LIGHT_FIELDS = ("light_pos", "light_dir", "light_diffuse", "light_specular")
 HEADLIGHT_FIELDS = ("ambient", "diffuse", "specular")
@@ -77,6 +81,20 @@ class SavedScene:
     active: tuple[int, ...]  # catalog indices of the scene's objects, in scene order
     condition_draw: ConditionDraw | None
     data: mujoco.MjData
+
+
+def _disjoint_groups(boxes: np.ndarray) -> list[list[int]]:
+    """Indices of ``boxes`` (u0, v0, u1, v1) in groups of pairwise disjoint boxes, first fit in index order."""
+    groups: list[list[int]] = []
+    for k, (u0, v0, u1, v1) in enumerate(boxes):
+        for group in groups:
+            others = boxes[group]
+            if not np.any((others[:, 0] <= u1) & (u0 <= others[:, 2]) & (others[:, 1] <= v1) & (v0 <= others[:, 3])):
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    return groups
 
 
 def _tilt_deg(quaternion: np.ndarray) -> float:
@@ -122,7 +140,9 @@ class TabletopWorld:
         self._nominal_lights = {name: getattr(model, name).copy() for name in LIGHT_FIELDS}
         self._nominal_headlight = {name: getattr(model.vis.headlight, name).copy() for name in HEADLIGHT_FIELDS}
         self._key_target = np.array([*WORKSPACE_CENTER, TABLE_TOP_Z])
-        self._key_distance = float(np.linalg.norm(self._nominal_lights["light_pos"][self._key_light] - self._key_target))
+        self._key_distance = float(
+            np.linalg.norm(self._nominal_lights["light_pos"][self._key_light] - self._key_target)
+        )
         self._table_geom, self._mat_geom = model.geom(TABLE_GEOM).id, model.geom(WORKSPACE_MAT_GEOM).id
         self._nominal_table = (int(model.geom_matid[self._table_geom]), int(model.geom_group[self._mat_geom]))
         self._wrist_camera = model.camera(WRIST_CAMERA).id
@@ -160,9 +180,7 @@ class TabletopWorld:
         except KeyError:
             raise ValueError(f"asset {asset.variant!r} is not part of this world's catalog") from None
 
-    def arrange(
-        self, assets: Sequence[ObjectAsset], positions: np.ndarray, quaternions: np.ndarray
-    ) -> None:
+    def arrange(self, assets: Sequence[ObjectAsset], positions: np.ndarray, quaternions: np.ndarray) -> None:
         """Reset to ``observe`` and put ``assets`` (distinct variants) at the given poses; park the rest."""
         indices = [self.index_of(asset) for asset in assets]
         if len(set(indices)) != len(indices):
@@ -212,23 +230,16 @@ class TabletopWorld:
                 return True, elapsed
         return False, elapsed
 
-    def settle_layout(
-        self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray
-    ) -> SettledLayout:
+    def settle_layout(self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray) -> SettledLayout:
         """Drop ``assets`` at table height at ``xy``, settle, and measure visibility from ``observe``."""
         positions = np.column_stack([xy, np.full(len(xy), TABLE_TOP_Z + DROP_HEIGHT)])
         self.arrange(assets, positions, quaternions)
         settled, elapsed = self.settle()
         final_positions, final_quaternions = self.object_poses()
         shift = np.linalg.norm(final_positions[:, :2] - positions[:, :2], axis=1)
-        tilts = np.array(
-            [_tilt_deg(q) if a.upright else 0.0 for a, q in zip(assets, final_quaternions, strict=True)]
-        )
+        tilts = np.array([_tilt_deg(q) if a.upright else 0.0 for a, q in zip(assets, final_quaternions, strict=True)])
         tilt_changes = np.array(
-            [
-                abs(_tilt_deg(q) - _tilt_deg(q0))
-                for q, q0 in zip(final_quaternions, quaternions, strict=True)
-            ]
+            [abs(_tilt_deg(q) - _tilt_deg(q0)) for q, q0 in zip(final_quaternions, quaternions, strict=True)]
         )
         stable = bool(
             settled
@@ -355,35 +366,71 @@ class TabletopWorld:
         self.renderer.set_geom_objects(self.scene_index_of_geoms())
         return self.renderer.render(self.data, WRIST_CAMERA, rgb=rgb, depth=depth, segmentation=segmentation)
 
-    def _render_alone(self, renderer: CameraRenderer, index: int) -> np.ndarray:
-        """Wrist-camera mask of active object ``index`` with every other active object parked.
+    def _render_only(self, renderer: CameraRenderer, indices: Sequence[int]) -> np.ndarray:
+        """Wrist-camera segmentation with every active object but ``indices`` parked.
 
         Leaves ``data`` in its pose-only state; callers restore it with ``mj_forward`` once done.
         """
         saved_qpos = self.data.qpos.copy()
+        keep = set(indices)
         for j, address in enumerate(self._qpos_adr[self.active]):
-            if j != index:
+            if j not in keep:
                 self.data.qpos[address + 2] = PARK_Z
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
         try:
-            return renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation == index
+            return renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
         finally:
             self.data.qpos[:] = saved_qpos
 
     def visible_fractions(self) -> np.ndarray:
-        """Per active object: visible pixels / pixels it covers when rendered alone (low resolution)."""
+        """Per active object: visible pixels / pixels it covers when rendered alone (low resolution).
+
+        Objects whose image boxes (``_image_boxes``) do not overlap share one "alone" render: none can
+        cover a pixel of another, so each one's pixels are those of its render alone, and a level-3
+        scene needs a few renders instead of one per object.
+        """
         if self._visibility_renderer is None:
             self._visibility_renderer = CameraRenderer(self.model, *VISIBILITY_IMAGE)
         renderer = self._visibility_renderer
         renderer.set_geom_objects(self.scene_index_of_geoms())
         together = renderer.render(self.data, WRIST_CAMERA, rgb=False, depth=False).segmentation
+        # The alone renders place the objects and the camera by qpos (mj_kinematics, mj_camlight); the boxes must too.
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
         fractions = np.zeros(len(self.active))
-        for k in range(len(self.active)):
-            total = int(self._render_alone(renderer, k).sum())
-            fractions[k] = (together == k).sum() / total if total else 0.0
+        for group in _disjoint_groups(self._image_boxes(renderer)):
+            alone = self._render_only(renderer, group)
+            for k in group:
+                total = int((alone == k).sum())
+                fractions[k] = (together == k).sum() / total if total else 0.0
         mujoco.mj_forward(self.model, self.data)
         return fractions
+
+    def _image_boxes(self, renderer: CameraRenderer) -> np.ndarray:
+        """Per active object, a pixel box (u0, v0, u1, v1) of ``renderer``'s wrist image holding every pixel
+        the object covers at the current kinematics: its geoms' bounding boxes projected (a perspective
+        image of a box lies in its corners' image), widened by IMAGE_BOX_MARGIN_PX; unbounded for an
+        object reaching behind the near plane."""
+        model, data = self.model, self.data
+        pose = camera_pose(data, model.camera(WRIST_CAMERA).id)
+        intrinsics = renderer.intrinsics(WRIST_CAMERA)
+        near = model.vis.map.znear * model.stat.extent
+        boxes = np.empty((len(self.active), 4))
+        for k, catalog_index in enumerate(self.active):
+            geoms = self._geoms[catalog_index]  # every geom, collision hulls too: a larger box is only safer
+            aabb = model.geom_aabb[geoms]  # (n, 6): centre and half sizes in the geom's frame
+            local = aabb[:, None, :3] + _BOX_CORNERS[None] * aabb[:, None, 3:]
+            world = data.geom_xpos[geoms, None] + np.einsum(
+                "nij,nkj->nki", data.geom_xmat[geoms].reshape(-1, 3, 3), local
+            )
+            camera = (world.reshape(-1, 3) - pose[:3, 3]) @ pose[:3, :3]
+            if (camera[:, 2] <= near).any():
+                boxes[k] = (-np.inf, -np.inf, np.inf, np.inf)
+                continue
+            pixels = (camera @ intrinsics.T)[:, :2] / camera[:, 2:]
+            boxes[k] = (*(pixels.min(axis=0) - IMAGE_BOX_MARGIN_PX), *(pixels.max(axis=0) + IMAGE_BOX_MARGIN_PX))
+        return boxes
 
     def in_frame_fraction(self, index: int) -> float:
         """How much of active object ``index`` the ``observe`` image holds: its pixels in the frame /
@@ -403,7 +450,7 @@ class TabletopWorld:
         fovy = float(self.model.cam_fovy[camera])
         self.model.cam_fovy[camera] = 2 * np.rad2deg(np.arctan(2 * np.tan(np.deg2rad(fovy) / 2)))
         try:
-            alone = self._render_alone(renderer, index)
+            alone = self._render_only(renderer, [index]) == index
         finally:
             self.model.cam_fovy[camera] = fovy
             mujoco.mj_forward(self.model, self.data)

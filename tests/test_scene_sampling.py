@@ -7,7 +7,7 @@ import pytest
 
 from assets import CATEGORIES, SPLITS, get_asset
 from hifics_sim.robot import WORKSPACE_X, WORKSPACE_Y
-from hifics_sim.world import TabletopWorld
+from hifics_sim.world import TabletopWorld, _disjoint_groups
 from scenes import sample_scene
 from scenes.placement import yaw_quaternion
 from scenes.sampling import MIN_TARGET_IN_FRAME, MIN_TARGET_VISIBLE
@@ -66,3 +66,23 @@ def test_object_splits_are_deterministic_and_distinct(world):
     assert layout("novel-class") != layout("seen")
     with pytest.raises(ValueError, match=r"objects must be one of \('seen', 'novel-instance', 'novel-class'\)"):
         sample_scene(1, 0, objects="unseen", world=world)
+
+
+def test_visible_fractions_from_shared_alone_renders_equal_one_render_per_object(world):
+    for seed in range(3):
+        sample_scene(3, seed, world=world)
+        qpos = world.data.qpos.copy()
+        fractions = world.visible_fractions()
+        assert np.array_equal(world.data.qpos, qpos)
+        renderer = world._visibility_renderer
+        together = renderer.render(world.data, "wrist", rgb=False, depth=False).segmentation
+        alone = [int((world._render_only(renderer, [k]) == k).sum()) for k in range(len(world.active))]
+        assert np.array_equal(fractions, [(together == k).sum() / n if n else 0.0 for k, n in enumerate(alone)])
+        assert len(_disjoint_groups(world._image_boxes(renderer))) < len(world.active) / 2
+
+
+def test_disjoint_groups_never_share_an_overlapping_box():
+    boxes = np.array(
+        [[0, 0, 10, 10], [5, 5, 15, 15], [11, 0, 20, 4], [-np.inf, -np.inf, np.inf, np.inf], [10, 10, 12, 12]]
+    )
+    assert _disjoint_groups(boxes) == [[0, 2], [1], [3], [4]]  # touching boxes (an edge shared) overlap
