@@ -54,6 +54,7 @@ nav:
       - Grounders compared: results/grounders.md
       - Robustness: results/robustness.md
       - Grasp oracle: results/grasp-oracle.md
+      - Performance: results/performance.md
   - Model card: model-card.md
   - Research log: research-log.md
   - Changelog: changelog.md
