@@ -318,7 +318,9 @@ def d455_depth(
     return noisy
 
 
-def _d455_dropout(depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _d455_dropout(
+    depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel: the probability that its return is lost (edges, grazing, dark) and whether the
     right imager cannot see it (occlusion)."""
     valid = depth > 0
@@ -357,9 +359,7 @@ def _d455_dropout(depth: np.ndarray, intrinsics: np.ndarray, reflectance: np.nda
     squared = normal_z * normal_z
     squared += dz_du * dz_du
     squared += dz_dv * dz_dv
-    squared *= _squared_ray_lengths(
-        float(fx), float(fy), float(intrinsics[0, 2]), float(intrinsics[1, 2]), height, width
-    )
+    squared *= _squared_ray_lengths(float(fx), float(fy), float(intrinsics[0, 2]), float(intrinsics[1, 2]), height, width)
     np.sqrt(squared, out=squared)
     cosine = np.divide(depth, squared, out=np.ones_like(depth), where=squared > 0)
     start, end = D455_GRAZING_COS

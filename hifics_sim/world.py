@@ -140,9 +140,7 @@ class TabletopWorld:
         self._nominal_lights = {name: getattr(model, name).copy() for name in LIGHT_FIELDS}
         self._nominal_headlight = {name: getattr(model.vis.headlight, name).copy() for name in HEADLIGHT_FIELDS}
         self._key_target = np.array([*WORKSPACE_CENTER, TABLE_TOP_Z])
-        self._key_distance = float(
-            np.linalg.norm(self._nominal_lights["light_pos"][self._key_light] - self._key_target)
-        )
+        self._key_distance = float(np.linalg.norm(self._nominal_lights["light_pos"][self._key_light] - self._key_target))
         self._table_geom, self._mat_geom = model.geom(TABLE_GEOM).id, model.geom(WORKSPACE_MAT_GEOM).id
         self._nominal_table = (int(model.geom_matid[self._table_geom]), int(model.geom_group[self._mat_geom]))
         self._wrist_camera = model.camera(WRIST_CAMERA).id
@@ -180,7 +178,9 @@ class TabletopWorld:
         except KeyError:
             raise ValueError(f"asset {asset.variant!r} is not part of this world's catalog") from None
 
-    def arrange(self, assets: Sequence[ObjectAsset], positions: np.ndarray, quaternions: np.ndarray) -> None:
+    def arrange(
+        self, assets: Sequence[ObjectAsset], positions: np.ndarray, quaternions: np.ndarray
+    ) -> None:
         """Reset to ``observe`` and put ``assets`` (distinct variants) at the given poses; park the rest."""
         indices = [self.index_of(asset) for asset in assets]
         if len(set(indices)) != len(indices):
@@ -230,16 +230,23 @@ class TabletopWorld:
                 return True, elapsed
         return False, elapsed
 
-    def settle_layout(self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray) -> SettledLayout:
+    def settle_layout(
+        self, assets: Sequence[ObjectAsset], xy: np.ndarray, quaternions: np.ndarray
+    ) -> SettledLayout:
         """Drop ``assets`` at table height at ``xy``, settle, and measure visibility from ``observe``."""
         positions = np.column_stack([xy, np.full(len(xy), TABLE_TOP_Z + DROP_HEIGHT)])
         self.arrange(assets, positions, quaternions)
         settled, elapsed = self.settle()
         final_positions, final_quaternions = self.object_poses()
         shift = np.linalg.norm(final_positions[:, :2] - positions[:, :2], axis=1)
-        tilts = np.array([_tilt_deg(q) if a.upright else 0.0 for a, q in zip(assets, final_quaternions, strict=True)])
+        tilts = np.array(
+            [_tilt_deg(q) if a.upright else 0.0 for a, q in zip(assets, final_quaternions, strict=True)]
+        )
         tilt_changes = np.array(
-            [abs(_tilt_deg(q) - _tilt_deg(q0)) for q, q0 in zip(final_quaternions, quaternions, strict=True)]
+            [
+                abs(_tilt_deg(q) - _tilt_deg(q0))
+                for q, q0 in zip(final_quaternions, quaternions, strict=True)
+            ]
         )
         stable = bool(
             settled
