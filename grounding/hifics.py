@@ -604,6 +604,7 @@ class _EncodedImages:
     images: torch.Tensor
     activations: torch.Tensor
 
+
 def probabilities_at_image_size(logits: torch.Tensor, sizes: Sequence[tuple[int, int]]) -> list[np.ndarray]:
     """Per-pixel probabilities (H, W) float32 from model logits (B, 1, S, S), each resized to its (H, W)."""
     probabilities = []

@@ -268,7 +268,7 @@ def test_clear_errors(tmp_path, capsys):
     assert "cannot write to the output folder" in run_cli(["--grounder", "oracle", "--out", str(blocker / "x")], capsys)
 
     prepare_output(Path(out), BenchConfig(grounders=("oracle",), image_size=SMALL), resume=False)
-    common = ["--grounder", "oracle", "--image-size", "160", "120", "--out", out]
+    common = ["--grounder", "oracle", "--image-size", "160", "120", "--protocol", "quick", "--out", out]
     assert "already holds a run; pass --resume" in run_cli(common, capsys)
     message = run_cli([*common, "--resume", "--seed", "3", "--episodes-per-cell", "1"], capsys)
     assert "different config" in message and "episodes_per_cell: 4 -> 1" in message and "seed: 0 -> 3" in message
@@ -356,6 +356,7 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
     raising, nan_mask = "test_bench:RaisingGrounder", "test_bench:NaNMaskGrounder"
     out = tmp_path / "run"
     args = ["--grounder", raising, nan_mask, "--objects", "seen", "--levels", "1", "--categories", "fruit"]
+    args += ["--protocol", "quick"]
     args += ["--episodes-per-cell", "2"]
     args += ["--image-size", "160", "120", "--workers", "2", "--no-progress", "--out", str(out)]
     assert main(args) == 1  # every episode of a grounder failed: the run fails, its reports are written
@@ -462,7 +463,7 @@ def running(pid):
 
 @pytest.mark.slow
 def test_resume_after_kill_equals_a_clean_run(tmp_path):
-    args = ["--grounder", "oracle", "--objects", "seen", "novel-instance", "--levels", "1"]
+    args = ["--grounder", "oracle", "--objects", "seen", "novel-instance", "--levels", "1", "--protocol", "quick"]
     args += ["--categories", "fruit", "soda can", "--episodes-per-cell", "1"]  # 2 splits x 2 cells
     args += ["--image-size", "160", "120", "--no-progress"]
     clean, crashed = tmp_path / "clean", tmp_path / "crashed"

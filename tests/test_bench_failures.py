@@ -21,7 +21,7 @@ from hifics_sim.bench.runner import prepare_output
 
 LONE_SURROGATE = b"/data/\xff.png".decode("utf-8", "surrogateescape")
 ONE_CELL = ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--image-size", "160", "120"]
-ONE_CELL += ["--no-progress", "--workers", "1"]
+ONE_CELL += ["--no-progress", "--workers", "1", "--protocol", "quick"]
 
 
 class SurrogateMessageGrounder:

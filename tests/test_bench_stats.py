@@ -25,6 +25,7 @@ from hifics_sim.bench.summary import compare_records
 
 Z = 1.959963984540054
 TINY = ["--levels", "1", "--categories", "fruit", "--objects", "seen", "--image-size", "160", "120", "--no-progress"]
+TINY += ["--protocol", "quick"]
 
 
 def wilson_closed_form(k, n):
@@ -172,7 +173,7 @@ def folder_state(folder):
 @pytest.mark.parametrize(
     "options, expected",
     [
-        ([], ("quick", 1, 4)),
+        ([], ("paper", 5, PROTOCOLS["paper"].episodes_per_cell)),  # the default
         (["--protocol", "paper"], ("paper", 5, PROTOCOLS["paper"].episodes_per_cell)),
         (["--protocol", "paper", "--views", "1", "--episodes-per-cell", "2"], ("paper", 1, 2)),  # explicit wins
         (["--protocol", "quick", "--views", "5"], ("quick", 5, 4)),
@@ -193,7 +194,7 @@ def test_compare_two_real_runs(tmp_path, capsys):
     assert "oracle: SA 100.0 [100.0, 100.0]" in printed and "episodes per cell for SA +-3: 1, for GA +-5:" in printed
     assert json.loads((a / "config.json").read_text())["protocol"] == "quick"
     two = ["--grounder", "oracle", "grounding.oracle:OracleGrounder"]
-    assert main([*two, *quick, "--protocol", "paper", "--views", "1", "--out", str(b)]) == 0
+    assert main([*two, *quick, "--protocol", "paper", "--views", "1", "--episodes-per-cell", "2", "--out", str(b)]) == 0
     capsys.readouterr()
     with pytest.raises(BenchError, match=r"protocol: 'quick' -> 'paper'"):
         compare_runs(a, b)  # the preset is part of the config, even with its settings overridden

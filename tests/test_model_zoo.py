@@ -92,7 +92,7 @@ def test_grounder_args_and_the_device_reach_the_grounder_and_are_pinned(tmp_path
     out = tmp_path / "run"
     argv = ["--grounder", name, "--grounder-arg", f"{name}:fill=true", "--device", "cpu", "--out", str(out)]
     argv += ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "1"]
-    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress"]
+    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--protocol", "quick"]
     bench_main(argv)
     seen = [json.loads(p.read_text()) for p in tmp_path.glob("kwargs-*.json")]
     assert len(seen) == 2 and all(kwargs == {"fill": True, "device": "cpu"} for kwargs in seen)  # main + worker

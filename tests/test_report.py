@@ -17,6 +17,7 @@ from PIL import Image
 from hifics_sim.bench import BenchConfig, Execution, build_summary, run_benchmark
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.episode_files import failed
+from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
 from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, outcome
@@ -244,3 +245,10 @@ def test_an_absent_target_episode_fails_only_with_a_mask_and_says_how_it_ended()
     assert facets(grasped)["target"] == "absent" and facets(right)["phrasing"] == "seen"
     card = episode_card(Path("/nonexistent"), grasped)
     assert "request made from the apple" in card and "SA 0" not in card and 'class="card failed"' in card
+
+
+def test_five_view_episodes_picture_the_minimal_the_grounding_and_the_last_round():
+    assert pictured_rounds(4, 2, views=1) == [0, 1, 2, 3]
+    assert pictured_rounds(5, 2, views=5) == [0, 2, 4] and pictured_rounds(5, None, views=5) == [0, 4]
+    assert pictured_rounds(1, 0, views=5) == [0]
+    assert PICTURE_SIZES[5].view[0] * 5 <= 800  # a round's five views stay one card wide

@@ -291,7 +291,7 @@ def test_a_bench_run_with_clipseg_and_florence2_by_name(clipseg_dir, florence2_d
     argv += ["--grounder-arg", f"clipseg:checkpoint={clipseg_dir}", f"florence2:checkpoint={florence2_dir}"]
     argv += ["florence2:max_new_tokens=32", "florence2:num_beams=1"]
     argv += ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "1"]
-    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--out", str(out)]
+    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--protocol", "quick", "--out", str(out)]
     assert main(argv) in (0, 1)  # random weights may fail to ground, never to run
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert {r["grounder"] for r in records} == {"clipseg", "florence2"}

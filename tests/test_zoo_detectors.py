@@ -299,7 +299,7 @@ def test_a_bench_run_with_zoo_grounders_by_name_and_grounder_args(dino_dir, owl_
     hybrid_parts = {"detector": dino_dir, "segmenter": sam_dir}
     argv += ["--grounder-arg", "hybrid:grounded-sam+hifics-sim:proposals_kwargs=" + json.dumps(hybrid_parts)]
     argv += ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "1"]
-    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--out", str(out)]
+    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--protocol", "quick", "--out", str(out)]
     assert main(argv) in (0, 1)  # random weights may fail to ground, never to run
     records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
     assert {r["grounder"] for r in records} == {"grounded-sam", "owlv2-sam", "hybrid:grounded-sam+hifics-sim"}

@@ -31,7 +31,9 @@ def run(tree: Path, out: Path, bench_args: list[str]) -> None:
     environment = {**os.environ, "PYTHONPATH": str(tree)}
     command = [sys.executable, "-m", "hifics_sim.bench.cli", *bench_args, "--out", str(out)]
     print(f"$ PYTHONPATH={tree} {' '.join(command[1:])}", flush=True)
-    subprocess.run(command, env=environment, check=True, stdout=subprocess.DEVNULL)
+    # Run from the tree itself: ``python -m`` puts the working folder first on sys.path, ahead of PYTHONPATH,
+    # so run from this tree's root the "base" would import this tree's code.
+    subprocess.run(command, env=environment, cwd=tree, check=True, stdout=subprocess.DEVNULL)
 
 
 def without_timings(record: dict[str, Any]) -> dict[str, Any]:
@@ -41,10 +43,12 @@ def without_timings(record: dict[str, Any]) -> dict[str, Any]:
 def report(folders: dict[str, Path]) -> None:
     records = {side: read_results(folder / "results.jsonl", repair=False) for side, folder in folders.items()}
     for side, folder in folders.items():
-        wall = json.loads((folder / "summary.json").read_text())["meta"]["execution"]["wall_s"]
+        meta = json.loads((folder / "summary.json").read_text())["meta"]
+        wall = meta["execution"]["wall_s"]
         sums = {phase: sum(r["timings"].get(phase, 0.0) for r in records[side]) for phase in PHASES}
+        # The commit the run's code came from (its summary says): the check that each side ran its own tree.
         print(
-            f"{side}: {len(records[side])} episodes, wall_s {wall:.1f}; sums: "
+            f"{side} (code of {meta.get('git_commit') or 'unknown'}): {len(records[side])} episodes, wall_s {wall:.1f}; sums: "
             + ", ".join(f"{p} {s:.1f}" for p, s in sums.items())
         )
     base, new = ({record_key(r): without_timings(r) for r in records[side]} for side in folders)

@@ -8,6 +8,7 @@ them), so that a run's report stays light: ``episode_files.SAVE_EPISODES`` says 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import cv2
@@ -20,9 +21,30 @@ from hifics_sim.figures import label, outline_mask, tint_mask
 from hifics_sim.rendering import CameraRenderer
 from hifics_sim.robot import OVERVIEW_CAMERA
 
-VIEW_SIZE = (240, 180)  # width, height of one view in a round's picture
-PICTURE_SIZE = (320, 240)  # the grasp and lift pictures
-JPEG_QUALITY = 80
+
+@dataclass(frozen=True)
+class PictureSizes:
+    """How large an episode's pictures are drawn: one view in a round's picture, the grasp and lift pictures
+    (width, height), the JPEG quality."""
+
+    view: tuple[int, int]
+    scene: tuple[int, int]
+    quality: int
+
+
+# Five views make a round's picture five times as wide: smaller, so that the paper protocol's report stays
+# light (its 1350 episodes at the one-view sizes: 75 MB of pictures).
+PICTURE_SIZES = {1: PictureSizes((240, 180), (320, 240), 80), 5: PictureSizes((160, 120), (256, 192), 75)}
+
+
+def pictured_rounds(rounds: int, top_correct_round: int | None, views: int) -> list[int]:
+    """The rounds whose views get a picture: every round with one view; with five, the minimal query's, the
+    one that grounded the top view and the last (the card lists every round's IoUs either way)."""
+    if views == 1:
+        return list(range(rounds))
+    return sorted({0, rounds - 1} | ({top_correct_round} if top_correct_round is not None else set()))
+
+
 FINGER_LENGTH_M = 0.05  # drawn from the TCP back along the approach: about the Panda's finger length
 HELD, NOT_HELD = (255, 220, 0), (255, 60, 60)
 
@@ -32,8 +54,8 @@ def _view(images: np.ndarray, view: int, views: int) -> np.ndarray:
     return images if views == 1 else images[view]
 
 
-def _jpeg(image: np.ndarray) -> bytes:
-    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+def _jpeg(image: np.ndarray, quality: int) -> bytes:
+    ok, encoded = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
     if not ok:
         raise RuntimeError("OpenCV could not encode an episode picture as JPEG")
     return encoded.tobytes()
@@ -97,24 +119,29 @@ class EpisodePictures:
         self._grasp = (obs, np.asarray(grasp, dtype=float))
 
     def files(self, stem: str, record: dict[str, Any], overview: CameraRenderer, data: mujoco.MjData):
-        """``{path under the run's folder: JPEG bytes}``: ``<stem>_r<k>.jpg`` per round, ``<stem>_grasp.jpg``
-        and ``<stem>_lift.jpg`` (``overview`` renders the scene in ``data`` as the episode left it)."""
+        """``{path under the run's folder: JPEG bytes}``: ``<stem>_r<k>.jpg`` per pictured round
+        (``pictured_rounds``), ``<stem>_grasp.jpg`` and ``<stem>_lift.jpg`` (``overview``, made at this
+        episode's ``PICTURE_SIZES[views].scene``, renders the scene in ``data`` as the episode left it)."""
         files = {}
-        for index, (obs, mask, target_mask, ious) in enumerate(self._rounds):
+        sizes = PICTURE_SIZES[self.views]
+        correct = record["correct_round"]
+        top_correct = correct[0] if isinstance(correct, list) else correct
+        for index in pictured_rounds(len(self._rounds), top_correct, self.views):
+            obs, mask, target_mask, ious = self._rounds[index]
             panels = []
             for view, iou in enumerate(ious):
                 rgb, predicted, target = (_view(a, view, self.views) for a in (obs["rgb"], mask, target_mask))
                 image = outline_mask(tint_mask(rgb, predicted), target)
-                image = cv2.resize(image, VIEW_SIZE, interpolation=cv2.INTER_AREA)
+                image = cv2.resize(image, sizes.view, interpolation=cv2.INTER_AREA)
                 panels.append(label(image, f"IoU {iou:.2f}", origin=(6, 18), scale=0.45))
-            files[f"{PICTURES_FOLDER}/{stem}_r{index}.jpg"] = _jpeg(np.concatenate(panels, axis=1))
+            files[f"{PICTURES_FOLDER}/{stem}_r{index}.jpg"] = _jpeg(np.concatenate(panels, axis=1), sizes.quality)
         if self._grasp is not None:
             obs, grasp = self._grasp
             rgb, intrinsics, pose = (_view(obs[key], 0, self.views) for key in ("rgb", "intrinsics", "camera_pose"))
             # Drawn at full size, where the intrinsics hold, then scaled down.
             image = draw_grasp(rgb, grasp, intrinsics, pose, record["ga"] == 100)
-            image = cv2.resize(image, PICTURE_SIZE, interpolation=cv2.INTER_AREA)
-            files[f"{PICTURES_FOLDER}/{stem}_grasp.jpg"] = _jpeg(image)
+            image = cv2.resize(image, sizes.scene, interpolation=cv2.INTER_AREA)
+            files[f"{PICTURES_FOLDER}/{stem}_grasp.jpg"] = _jpeg(image, sizes.quality)
         lift = overview.render(data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
         if is_absent(record):
             right, grasped = record.get("no_target_correct"), record.get("false_grasp")
@@ -123,5 +150,5 @@ class EpisodePictures:
             )
         else:
             caption = f"after the grasp: GA {record['ga']:.0f}"
-        files[f"{PICTURES_FOLDER}/{stem}_lift.jpg"] = _jpeg(label(lift, caption, scale=0.5))
+        files[f"{PICTURES_FOLDER}/{stem}_lift.jpg"] = _jpeg(label(lift, caption, scale=0.5), sizes.quality)
         return files

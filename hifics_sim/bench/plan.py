@@ -49,7 +49,7 @@ class Protocol:
 PROTOCOLS = {
     protocol.name: protocol
     for protocol in (
-        # 4 x 45 cells = 180 episodes per grounder: ~1.5 min for oracle + hifics-sim on 2 cores.
+        # 4 x 45 cells = 180 one-view episodes per grounder: 75 s for oracle + hifics-sim on 2 cores.
         Protocol("quick", views=1, episodes_per_cell=4, description="1 view, 4 episodes per cell: a quick look"),
         # The count comes from hifics-sim's measured per-episode spread (benchmarks/diagnostics/episodes_needed.py):
         # the larger of the counts SA's +-3 and GA's +-5 targets need, over the run's 45 cells.
@@ -62,7 +62,9 @@ PROTOCOLS = {
         ),
     )
 }
-DEFAULT_PROTOCOL = "quick"
+# hifics-bench's default (BenchConfig's own defaults stay the quick protocol's: a config built in Python is
+# small unless it says otherwise). The paper protocol of the default grounders: 8 min on 2 cores.
+DEFAULT_PROTOCOL = "paper"
 DEFAULT_EPISODES_PER_CELL = PROTOCOLS["quick"].episodes_per_cell
 
 

@@ -242,7 +242,7 @@ class EpisodeServer:
     def _episode(self, episode: Episode, video: bool, check_determinism: bool = False):
         from hifics_sim.agent import RGSAgent
         from hifics_sim.bench.episode_files import episode_stem, failed, should_save
-        from hifics_sim.bench.episode_pictures import PICTURE_SIZE, EpisodePictures
+        from hifics_sim.bench.episode_pictures import PICTURE_SIZES, EpisodePictures
         from hifics_sim.bench.video import EpisodeVideo
         from hifics_sim.rendering import CameraRenderer
 
@@ -325,6 +325,6 @@ class EpisodeServer:
             files[f"videos/{episode_stem(record)}.gif"] = clip
         if pictures is not None and should_save(record, self.save_episodes):
             if self._overview is None:
-                self._overview = CameraRenderer(env.world.model, *PICTURE_SIZE)
+                self._overview = CameraRenderer(env.world.model, *PICTURE_SIZES[self.views].scene)
             files.update(pictures.files(episode_stem(record), record, self._overview, env.world.data))
         return record, files
