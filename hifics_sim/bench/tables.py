@@ -105,23 +105,36 @@ def table3(summary: dict[str, Any], split: str | None = None) -> str:
 def split_table(summary: dict[str, Any]) -> str:
     """Rows grounder; per object split and over all of them Ov-SA, Ov-GA and mIoU (percent, ± half the
     interval): the open-vocabulary summary."""
-    splits = summary["meta"]["config"]["objects"]
-    scopes = [*splits, "all"]
-    header = ["Method"] + [f"{scope} {figure}" for scope in scopes for figure in ("Ov-SA", "Ov-GA", "mIoU")]
-    lines = [_row(header), _row(["---"] * len(header))]
-    for name, section in grounder_sections(summary).items():
-        cells = [f"`{name}`"]
-        for scope in scopes:
-            part = section["overall"] if scope == "all" else section["by_split"].get(scope, {}).get("overall")
-            cells += [_with_half_width(part, "sa"), _with_half_width(part, "ga"), _with_half_width(part, "miou", 100)]
-        lines.append(_row(cells))
+    scopes = [*summary["meta"]["config"]["objects"], "all"]
+
+    def part(section: dict[str, Any], scope: str) -> dict[str, Any] | None:
+        return section["overall"] if scope == "all" else section["by_split"].get(scope, {}).get("overall")
+
     caption = (
         "**Object splits.** Ov-SA, Ov-GA and mIoU in percent per object split of the target: `seen` scenes hold "
         "only objects training data holds; `novel-instance` targets are unseen variants of seen names, "
         "`novel-class` targets have names no seen object has (both among distractors of every split); `all`: every "
         "episode of the grounder. ± is half the width of the 95 % interval (SA and mIoU: bootstrap over episodes; GA: Wilson score)."
     )
-    return "\n".join([caption, "", *lines, *_error_notes(grounder_sections(summary))])
+    return "\n".join([caption, "", *_overall_rows(summary, scopes, part), *_error_notes(grounder_sections(summary))])
+
+
+def _overall_rows(summary: dict[str, Any], scopes: list[str], part) -> list[str]:
+    """A table (header and rows) of each grounder's Ov-SA, Ov-GA and mIoU per scope, ``part(section, scope)``
+    giving a scope's figures (None where it has none)."""
+    header = ["Method"] + [f"{scope} {figure}" for scope in scopes for figure in ("Ov-SA", "Ov-GA", "mIoU")]
+    lines = [_row(header), _row(["---"] * len(header))]
+    for name, section in grounder_sections(summary).items():
+        cells = [f"`{name}`"]
+        for scope in scopes:
+            figures = part(section, scope)
+            cells += [
+                _with_half_width(figures, "sa"),
+                _with_half_width(figures, "ga"),
+                _with_half_width(figures, "miou", 100),
+            ]
+        lines.append(_row(cells))
+    return lines
 
 
 def comparison_table(comparisons: list[dict[str, Any]]) -> str:
@@ -259,21 +272,16 @@ def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:
 
 def phrasing_table(summary: dict[str, Any]) -> str:
     """Rows grounder; per phrasing of the requests Ov-SA, Ov-GA and mIoU (percent, ± half the interval)."""
-    phrasings = summary["meta"]["config"]["phrasings"]
-    header = ["Method"] + [f"{phrasing} {figure}" for phrasing in phrasings for figure in ("Ov-SA", "Ov-GA", "mIoU")]
-    lines = [_row(header), _row(["---"] * len(header))]
-    for name, section in grounder_sections(summary).items():
-        cells = [f"`{name}`"]
-        for phrasing in phrasings:
-            part = section.get("by_phrasing", {}).get(phrasing, {}).get("overall")
-            cells += [_with_half_width(part, "sa"), _with_half_width(part, "ga"), _with_half_width(part, "miou", 100)]
-        lines.append(_row(cells))
+
+    def part(section: dict[str, Any], phrasing: str) -> dict[str, Any] | None:
+        return section.get("by_phrasing", {}).get(phrasing, {}).get("overall")
+
     caption = (
         "**Phrasing.** Ov-SA, Ov-GA and mIoU in percent per phrasing of the requests, on the same scenes: `seen` "
         "frames and synonyms are those training exports are written in, `novel` ones occur in no exported "
         "training or validation query. ± is half the width of the 95 % interval."
     )
-    return "\n".join([caption, "", *lines])
+    return "\n".join([caption, "", *_overall_rows(summary, list(summary["meta"]["config"]["phrasings"]), part)])
 
 
 def no_target_table(summary: dict[str, Any]) -> str:
