@@ -21,7 +21,7 @@ from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem, failed
 from hifics_sim.bench.language import DEFAULT_PHRASING, is_absent, phrasing_of
 from hifics_sim.bench.plan import NOMINAL_LABEL, record_key
-from hifics_sim.bench.tables import table_markdown
+from hifics_sim.bench.results import write_atomic
 
 REPORT_FOLDER = "report"
 REPORT_FILE = f"{REPORT_FOLDER}/index.html"
@@ -74,21 +74,19 @@ def episode_key(record: dict[str, Any]) -> str:
     return "|".join(str(part) for part in record_key(record))
 
 
-def write_report(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]]) -> Path:
-    """Write ``out/report/index.html`` from the run's summary and (sorted) records; returns its path."""
+def write_report(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]], table: str) -> Path:
+    """Write ``out/report/index.html`` from the run's summary, (sorted) records and table.md's text
+    (``tables.table_markdown``); returns its path."""
     path = Path(out) / REPORT_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
-    try:
-        partial.write_text(report_html(Path(out), summary, records), errors="backslashreplace")
-        partial.replace(path)
-    finally:
-        partial.unlink(missing_ok=True)
+    write_atomic(path, report_html(Path(out), summary, records, table))
     return path
 
 
-def report_html(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]]) -> str:
-    """The page's text; ``out`` is the run's folder, where the plots, pictures and clips are looked up."""
+def report_html(out: Path, summary: dict[str, Any], records: Sequence[dict[str, Any]], table: str) -> str:
+    """The page's text; ``out`` is the run's folder, where the plots, pictures and clips are looked up, and
+    ``table`` table.md's text, whose tables the page shows (its failures in a tab of their own)."""
+    tables, _, failures = table.partition("\n## Failures\n")
     config = summary["meta"]["config"]
     meta = summary["meta"]
     subtitle = (
@@ -103,8 +101,8 @@ def report_html(out: Path, summary: dict[str, Any], records: Sequence[dict[str, 
         + "".join(f'<a href="#tab={tab}" data-tab="{tab}">{title}</a>' for tab, title in TABS)
         + "</nav>",
         "<main>",
-        _overview(out, summary),
-        _failures(summary),
+        _overview(out, tables),
+        _failures(failures),
         _browser(out, records),
         _run_section(summary),
         "</main>",
@@ -125,10 +123,8 @@ def report_html(out: Path, summary: dict[str, Any], records: Sequence[dict[str, 
     )
 
 
-def _overview(out: Path, summary: dict[str, Any]) -> str:
-    """table.md's summary tables, the plots, then its per-split tables, each split folded (the failures
-    are their own section)."""
-    tables = table_markdown(summary).split("\n## Failures\n")[0]
+def _overview(out: Path, tables: str) -> str:
+    """table.md's summary tables, the plots, then its per-split tables, each split folded."""
     head, *splits = tables.split("\n## Objects: ")
     plots = sorted((out / "plots").glob("*.png"), key=_plot_order)
     figures = "".join(
@@ -152,9 +148,8 @@ def _plot_order(path: Path) -> tuple[int, str]:
     return next((i for i, prefix in enumerate(order) if path.stem.startswith(prefix)), len(order)), path.stem
 
 
-def _failures(summary: dict[str, Any]) -> str:
-    tables = table_markdown(summary).split("\n## Failures\n")
-    content = markdown_html(tables[1]) if len(tables) > 1 else "<p>No episode failed.</p>"
+def _failures(failures: str) -> str:
+    content = markdown_html(failures) if failures else "<p>No episode failed.</p>"
     return f'<section id="failures" data-tab="failures"><h2>Failures</h2><div class="md">{content}</div></section>'
 
 

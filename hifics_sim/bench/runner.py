@@ -41,7 +41,7 @@ from hifics_sim.bench.plan import (
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.report import write_report
-from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock
+from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock, write_atomic
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
@@ -373,10 +373,11 @@ def write_reports(out: Path, config: BenchConfig, execution: dict[str, Any]) -> 
     """summary.json, table.md, plots/ and report/index.html from results.jsonl; returns the summary."""
     records = sort_records(planned_records(read_results(out / RESULTS_FILE), config), config)
     summary = build_summary(records, config, collect_meta(config, execution))
-    _write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
-    _write_atomic(out / TABLE_FILE, table_markdown(summary))
+    write_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
+    table = table_markdown(summary)
+    write_atomic(out / TABLE_FILE, table)
     write_plots(summary, out / "plots")
-    write_report(out, summary, records)
+    write_report(out, summary, records, table)
     return summary
 
 
@@ -498,12 +499,3 @@ def _require_ray():
     except ImportError as error:
         raise BenchError("--backend ray needs Ray: pip install 'hifics-sim[ray]'") from error
     return ray
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    partial = path.with_name(path.name + ".partial")
-    try:
-        partial.write_text(text, errors="backslashreplace")
-        partial.replace(path)
-    finally:
-        partial.unlink(missing_ok=True)
