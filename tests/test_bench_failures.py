@@ -165,24 +165,60 @@ def test_a_second_run_on_the_same_folder_is_refused(tmp_path, capsys):
     assert not (out / "config.json").exists()
 
 
+GOOD_RECORD = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
+GOOD_RECORD |= {"sa": 100.0, "ga": 0.0, "error": None, "failure": None, "iou": [1.0], "timings": {"episode_s": 1.0}}
+GOOD_RECORD |= {"queries": [{"text": "the apple", "count": 1, "attributes": {"name": "apple"}}]}
+
+
 @pytest.mark.parametrize(
     "line, problem",
     [
         ("{}", "it lacks the fields ['grounder'"),
         ("[1]", "it is a JSON list, not an object"),
-        ("SA", "field 'sa' is 'x', not int or float"),
+        ({"sa": "x"}, "field 'sa' is \"x\", not a number in [0, 100]"),
+        ({"sa": 1e6}, "field 'sa' is 1000000.0, not a number in [0, 100]"),
+        ({"ga": float("nan")}, "field 'ga' is NaN, not a number in [0, 100]"),
+        ({"sa": True}, "field 'sa' is true, not a number in [0, 100]"),
+        ({"queries": [{}]}, "field 'queries' is [{}], not a list of {text: string, count: integer >= 0"),
+        ({"queries": ["hello"]}, "field 'queries' is [\"hello\"], not a list of {text: string"),
+        ({"iou": [1.5]}, "field 'iou' is [1.5], not a list of IoUs in [0, 1]"),
+        ({"iou": [[0.5, None]]}, "field 'iou' is [[0.5, null]], not a list of IoUs"),
+        ({"level": 0}, "field 'level' is 0, not an integer >= 1"),
+        ({"timings": {"episode_s": -1}}, "field 'timings' is {\"episode_s\": -1}, not an object of durations"),
+        ({"target_present": "no"}, "field 'target_present' is \"no\", not true or false"),
     ],
 )
 def test_a_foreign_line_in_results_is_named(tmp_path, line, problem):
     config = BenchConfig(grounders=("oracle",), image_size=(160, 120))
     prepare_output(tmp_path, config, resume=False)
-    if line == "SA":
-        good = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
-        good |= {"ga": 0.0, "error": None, "failure": None, "iou": [], "queries": [], "timings": {}}
-        line = json.dumps({**good, "sa": "x"})
-    (tmp_path / "results.jsonl").write_text(line + "\n")
-    with pytest.raises(BenchError, match=re.escape(f"results.jsonl: line 1 is not an episode record: {problem}")):
+    if isinstance(line, dict):
+        line = json.dumps({**GOOD_RECORD, **line})
+    (tmp_path / "results.jsonl").write_text(json.dumps(GOOD_RECORD) + "\n" + line + "\n")
+    with pytest.raises(BenchError, match=re.escape(f"results.jsonl: line 2 is not an episode record: {problem}")):
         prepare_output(tmp_path, config, resume=True)
+
+
+def test_report_on_a_record_with_malformed_fields_exits_2_naming_the_line(tmp_path, capsys):
+    config = BenchConfig(grounders=("oracle",), image_size=(160, 120))
+    prepare_output(tmp_path, config, resume=False)
+    (tmp_path / "results.jsonl").write_text(json.dumps({**GOOD_RECORD, "queries": [{}]}) + "\n")
+    assert exit_code(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "results.jsonl: line 1 is not an episode record: field 'queries' is [{}]" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_complete_last_record_without_its_newline_is_kept(tmp_path):
+    path = tmp_path / "results.jsonl"
+    first, second = json.dumps(GOOD_RECORD), json.dumps({**GOOD_RECORD, "index": 1})
+    path.write_text(first + "\n" + second)  # joined by hand: no newline at the end
+    assert [r["index"] for r in read_results(path, repair=False)] == [0, 1]
+    assert path.read_text() == first + "\n" + second  # reading without repair leaves the file alone
+    assert [r["index"] for r in read_results(path)] == [0, 1]
+    assert path.read_text() == first + "\n" + second + "\n"  # so that the next append starts a line of its own
+    path.write_text(first + "\n" + second[:-1])  # a torn write is still cut
+    assert [r["index"] for r in read_results(path)] == [0]
+    assert path.read_text() == first + "\n"
 
 
 def test_a_grounder_whose_constructor_hangs_is_refused_after_the_timeout(tmp_path, capsys):

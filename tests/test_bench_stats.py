@@ -217,3 +217,36 @@ def test_compare_two_real_runs(tmp_path, capsys):
         ("A:oracle", "B:grounding.oracle:OracleGrounder"),
     ]
     assert result["comparisons"][0]["overall"]["sa"] == {"diff": 0.0, "ci": [0.0, 0.0], "p": 1.0}
+
+
+def write_run(folder, config, records):
+    prepare_output(folder, config, resume=False)
+    (folder / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
+def absent_twin(present):
+    """The absent-target episode on a present one's scene: SA and GA 0 by the record's convention."""
+    return {**present, "target_present": False, "sa": 0.0, "ga": 0.0, "no_target_correct": True}
+
+
+def test_compare_pairs_present_targets_as_the_run_summary_does(tmp_path):
+    cell = {"levels": (1,), "categories": ("fruit",), "objects": ("seen",), "episodes_per_cell": 2}
+    config_a = BenchConfig(grounders=("alpha",), absent_share=1.0, **cell)
+    config_b = BenchConfig(grounders=("beta",), absent_share=1.0, **cell)
+    alpha = [record(1, "fruit", i, 100.0, 100.0, [1.0], [1], grounder="alpha") for i in range(2)]
+    beta = [record(1, "fruit", i, 0.0, 0.0, [0.0], [1], grounder="beta") for i in range(2)]
+    # each run writes a scene's present-target record before its absent-target one (plan order)
+    write_run(tmp_path / "a", config_a, [r for present in alpha for r in (present, absent_twin(present))])
+    write_run(tmp_path / "b", config_b, [r for present in beta for r in (present, absent_twin(present))])
+    [comparison] = compare_runs(tmp_path / "a", tmp_path / "b")["comparisons"]
+    both = BenchConfig(grounders=("alpha", "beta"), absent_share=1.0, **cell)
+    records = [r for present in alpha + beta for r in (present, absent_twin(present))]
+    [in_run] = build_summary(records, both, {"config": both.to_json()})["comparisons"]
+    assert comparison["overall"]["episodes"] == in_run["overall"]["episodes"] == 2
+    assert comparison["overall"]["sa"]["diff"] == in_run["overall"]["sa"]["diff"] == 100.0
+    assert comparison["overall"]["ga"]["diff"] == 100.0
+
+    # runs that differ only in their absent-target share are paired on their present-target episodes
+    write_run(tmp_path / "c", BenchConfig(grounders=("beta",), **cell), beta)
+    [comparison] = compare_runs(tmp_path / "a", tmp_path / "c")["comparisons"]
+    assert comparison["overall"]["episodes"] == 2 and comparison["overall"]["sa"]["diff"] == 100.0

@@ -25,11 +25,13 @@ RECORDER = "test_grounder_server:BatchRecordingGrounder"
 class BatchRecordingGrounder(BaseGrounder):
     """Masks the pixels whose red value is above the query's length; each predict_batch call appends its
     queries to batches-PID.jsonl. Query "hang" makes it write its pid to 'hanging' and sleep;
-    "raise" makes it raise."""
+    "raise" makes it raise; "junk" makes it return masks that cannot cross a connection."""
 
     def predict(self, rgb, query, depth=None, camera=None):
         if query == "raise":
             raise KeyError("a query this grounder refuses")
+        if query == "junk":
+            return np.array([(lambda: None) for _ in range(rgb.shape[0] * rgb.shape[1])]).reshape(rgb.shape[:2])
         return rgb[..., 0] > len(query)
 
     def predict_batch(self, rgbs, queries, depths=None, cameras=None):
@@ -132,6 +134,64 @@ def test_a_killed_server_fails_the_request_in_flight_and_is_restarted(markers):
             f"grounder server for {RECORDER!r} died (exit code -9); its episode failed; the server was restarted"
         )
         assert np.array_equal(grounder.predict(rgb, "after"), rgb[..., 0] > 5)  # the new server answers
+
+
+def wait_for(path: Path, limit_s: float = 30.0) -> None:
+    deadline = time.monotonic() + limit_s
+    while not path.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
+def test_a_hung_server_is_killed_and_restarted_and_requests_queued_behind_it_go_through(markers, capsys):
+    with grounder_servers([RECORDER], {}, max_wait_s=0.0, timeout_s=2.0) as served:
+        hung, queued, rgb = ServedGrounder(served[RECORDER]), ServedGrounder(served[RECORDER]), images(4, 1)[0]
+        hung.predict(rgb, "warm")
+        queued.predict(rgb, "warm")
+        errors, answers = [], []
+
+        def ask(grounder, query, into):
+            try:
+                into.append(grounder.predict(rgb, query))
+            except Exception as error:
+                errors.append(error)
+
+        threads = [threading.Thread(target=ask, args=(hung, "hang", answers))]
+        threads[0].start()
+        wait_for(markers / "hanging")
+        old_pid = int((markers / "hanging").read_text())
+        time.sleep(0.5)  # the next request waits behind the call that hangs
+        threads.append(threading.Thread(target=ask, args=(queued, "queued", answers)))
+        threads[1].start()
+        for thread in threads:
+            thread.join(30)
+        assert len(errors) == 1, errors
+        assert isinstance(errors[0], TimeoutError) and "gave no answer in 2 s" in str(errors[0])
+        [mask] = answers  # sent again to the new server, within its own deadline
+        assert np.array_equal(mask, rgb[..., 0] > len("queued"))
+        assert queued_pid(markers) != old_pid
+        assert np.array_equal(hung.predict(rgb, "after"), rgb[..., 0] > 5)  # every later request is answered
+    assert (
+        f"grounder server for {RECORDER!r} missed its 2 s deadline (predict_batch hung) and was killed; restarted it"
+        in capsys.readouterr().err
+    )
+
+
+def queued_pid(folder: Path) -> int:
+    [log] = [path for path in folder.glob("batches-*.jsonl") if "queued" in path.read_text()]
+    return int(log.stem.split("-")[1])
+
+
+def test_masks_that_cannot_be_sent_are_the_grounders_error_not_the_servers_end(markers):
+    server = GrounderServer(RECORDER, max_wait_s=0.0, timeout_s=30)
+    server.start(60)
+    try:
+        grounder, rgb = ServedGrounder(server.handle), images(5, 1)[0]
+        with pytest.raises(ValueError, match=r"mask 0 returned by BatchRecordingGrounder.predict_batch .*dtype object"):
+            grounder.predict(rgb, "junk")
+        assert server.restart_if_down() is None  # alive and idle: nothing to restart
+        assert np.array_equal(grounder.predict(rgb, "fine"), rgb[..., 0] > 4)
+    finally:
+        server.stop()
 
 
 def test_execution_and_command_line_options():

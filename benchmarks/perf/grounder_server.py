@@ -30,8 +30,8 @@ def _track_server_pids() -> None:
     """Note each grounder server's pid as it starts, so the report can tell it from the workers."""
     start = server_module.GrounderServer._spawn
 
-    def spawn(self, previous_exit):
-        start(self, previous_exit)
+    def spawn(self, previous):
+        start(self, previous)
         SERVER_PIDS.add(self.pid)
 
     server_module.GrounderServer._spawn = spawn

@@ -2,7 +2,10 @@
 
 Both runs must share every setting but their grounders and grasp planners (same seed, splits, cells,
 views, episodes, catalog, image size, protocol), so that their episodes are the same scenes; episodes
-are matched by object split, level, category, seed and conditions (``summary.pair_key``). Every agent
+are matched by object split, level, category, seed, phrasing and conditions (``summary.pair_key``), and
+only present-target episodes are paired, as in a run's own summary: absent-target ones have no SA or GA
+(their no-target accuracy is in each run's summary), so runs that differ in ``absent_share`` alone are
+compared on the present-target episodes they share. Every agent
 (grounder, or grounder + planner) of A is compared with every agent of B, same-named ones included (a
 grounder against its own earlier run, or the same grounder with another planner). Nothing is written
 into either folder: a results.jsonl cut short by a kill is read up to its last complete line, untouched.
@@ -18,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from hifics_sim.bench.errors import BenchError
+from hifics_sim.bench.language import present_records
 from hifics_sim.bench.plan import BenchConfig, config_differences, record_agent
 from hifics_sim.bench.results import planned_records, read_results
 from hifics_sim.bench.runner import CONFIG_FILE, RESULTS_FILE
@@ -43,25 +47,27 @@ def compare_runs(folder_a: Path, folder_b: Path) -> dict[str, Any]:
 
     Args:
         folder_a: a finished (or partial) ``hifics-bench`` run folder.
-        folder_b: another, of the same config but for its grounders and grasp planners.
+        folder_b: another, of the same config but for its grounders, grasp planners and absent-target share.
 
     Returns:
         summary.json-style ``comparisons`` entries, labelled 'A:name' and 'B:name'.
 
     Raises:
-        BenchError: a folder holds no run, or the configs differ in more than grounders and planners.
+        BenchError: a folder holds no run, or the configs differ in more than grounders, planners and
+            absent-target share.
     """
     config_a, records_a = load_run(folder_a)
     config_b, records_b = load_run(folder_b)
+    records_a, records_b = present_records(records_a), present_records(records_b)
     differences = [
         line
         for line in config_differences(config_a, config_b)
-        if not line.startswith(("grounders:", "grasp_planners:"))
+        if not line.startswith(("grounders:", "grasp_planners:", "absent_share:"))
     ]
     if differences:
         raise BenchError(
-            f"the runs in {str(folder_a)!r} and {str(folder_b)!r} differ in more than their grounders and grasp "
-            f"planners, so their episodes are not the same scenes: {'; '.join(differences)}"
+            f"the runs in {str(folder_a)!r} and {str(folder_b)!r} differ in more than their grounders, grasp "
+            f"planners and absent-target share, so their episodes are not the same scenes: {'; '.join(differences)}"
         )
     comparisons = [
         compare_records(
@@ -85,8 +91,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="hifics-bench compare",
         description="Paired SA and GA differences between every agent (grounder, or grounder + grasp planner) of "
-        "run A and every agent of run B, on the episodes both finished; the runs must differ in their grounders and "
-        "grasp planners only. Prints a table; writes nothing into either folder.",
+        "run A and every agent of run B, on the present-target episodes both finished (absent-target ones are scored "
+        "apart, in each run's summary); the runs must differ in their grounders, grasp planners and --absent-share "
+        "only. Prints a table; writes nothing into either folder.",
     )
     parser.add_argument("run_a", type=Path, metavar="DIR_A", help="a hifics-bench output folder")
     parser.add_argument(

@@ -14,7 +14,11 @@ again one request at a time, so the error reaches only the episode that caused i
 
 A server that dies is restarted by the watchdog thread of ``grounder_servers`` (in the supervisor's
 process); a request in flight then raises ``GrounderServerError`` in its worker, so that episode is
-recorded as an error, and the next request goes to the new server.
+recorded as an error, and the next request goes to the new server. A server whose ``predict_batch`` call
+runs past the request deadline (``timeout_s``: the grounder hangs) is killed and restarted the same way;
+the requests queued behind that call, whose own deadlines have not passed, are sent again to the new
+server rather than failed. Masks are checked in the server (``check_mask``) before they are sent, so
+a grounder that returns something that is no mask gets the error in its own episode, not a dead server.
 """
 
 from __future__ import annotations
@@ -62,6 +66,10 @@ class ServerHandle:
     class_name: str = ""  # the served grounder's class, so that mask errors name it
 
 
+# The restarted server's greeting says why the previous one went: (DIED, exit code) or (HUNG, seconds).
+DIED, HUNG = "died", "hung"
+
+
 class ServedGrounder:
     """A grounder whose ``predict``/``predict_batch`` are answered by a ``GrounderServer``."""
 
@@ -99,17 +107,24 @@ class ServedGrounder:
         with self._lock:
             deadline = time.monotonic() + self.handle.timeout_s
             connection = self._connect(deadline)
-            self._request_id += 1
             reply = None
-            try:
-                connection.send((self._request_id, rgbs, queries, depths, cameras))
-                while reply is None and connection.poll(max(0.0, deadline - time.monotonic())):
-                    message = connection.recv()
-                    if message[1] == self._request_id:  # an older id is the late answer to a request that timed out
-                        reply = message
-            except (EOFError, OSError):
-                self.close()
-                raise self._died(deadline) from None
+            while reply is None:
+                self._request_id += 1
+                try:
+                    connection.send((self._request_id, rgbs, queries, depths, cameras))
+                    while reply is None and connection.poll(max(0.0, deadline - time.monotonic())):
+                        message = connection.recv()
+                        if message[1] == self._request_id:  # an older id: the late answer to one that timed out
+                            reply = message
+                except (EOFError, OSError):
+                    self.close()
+                    connection, error = self._after_restart(deadline)
+                    if error is not None:
+                        raise error from None
+                    # queued behind a call that hung, this request did not cause it: it goes again, on a new clock
+                    deadline = time.monotonic() + self.handle.timeout_s
+                    continue
+                break
         if reply is None:
             raise TimeoutError(
                 f"grounder server for {self.handle.grounder!r} gave no answer in {self.handle.timeout_s:g} s"
@@ -130,8 +145,8 @@ class ServedGrounder:
             self._connection, _ = self._open(deadline)
         return self._connection
 
-    def _open(self, deadline: float) -> tuple[Connection, int | None]:
-        """A new connection and the exit code of the server's previous process (None: it never died)."""
+    def _open(self, deadline: float) -> tuple[Connection, tuple[str, float] | None]:
+        """A new connection and why the server's previous process went (None: it never did)."""
         while True:
             try:
                 connection = Client(self.handle.address, family="AF_UNIX", authkey=self.handle.authkey)
@@ -149,17 +164,33 @@ class ServedGrounder:
                 )
             time.sleep(RETRY_INTERVAL_S)
 
-    def _died(self, deadline: float) -> GrounderServerError:
-        # The restarted server's greeting carries the old one's exit code; waiting for it also means the
-        # episode is recorded only once a server is back.
-        name = self.handle.grounder
+    def _after_restart(self, deadline: float) -> tuple[Connection | None, GrounderServerError | None]:
+        """The connection to the restarted server, and the error of this request (None: send it again).
+
+        The restarted server's greeting says why the old one went; waiting for it also means the episode
+        is recorded only once a server is back. A request still within its deadline when the old server
+        was killed for hanging was queued behind the call that hung, so it may go again.
+        """
+        name, lost_at = self.handle.grounder, time.monotonic()
         try:
-            self._connection, exit_code = self._open(max(deadline, time.monotonic() + 60.0))
+            self._connection, previous = self._open(max(deadline, time.monotonic() + 60.0))
         except GrounderServerError as error:
-            return GrounderServerError(f"grounder server for {name!r} died and did not come back ({error})")
-        return GrounderServerError(
-            f"grounder server for {name!r} died (exit code {exit_code}); its episode failed; the server was restarted"
+            return None, GrounderServerError(f"grounder server for {name!r} died and did not come back ({error})")
+        if previous is not None and previous[0] == HUNG and lost_at < deadline:
+            return self._connection, None
+        return self._connection, GrounderServerError(
+            f"grounder server for {name!r} {_went(previous)}; its episode failed; the server was restarted"
         )
+
+
+def _went(previous: tuple[str, float] | None) -> str:
+    """How the greeting's reason reads in a message."""
+    if previous is None:
+        return "closed the connection"
+    kind, value = previous
+    if kind == HUNG:
+        return f"missed its {value:g} s deadline (predict_batch hung) and was killed"
+    return f"died (exit code {value:g})"
 
 
 def _remote_error(pickled: bytes | None, description: str, traceback_text: str) -> BaseException:
@@ -187,11 +218,11 @@ class _Request:
     cameras: list
 
 
-def _accept(listener: Listener, inbox: queue.Queue, clients: set, previous_exit: int | None) -> None:
+def _accept(listener: Listener, inbox: queue.Queue, clients: set, previous: tuple[str, float] | None) -> None:
     while True:
         try:
             connection = listener.accept()
-            connection.send(previous_exit)
+            connection.send(previous)
         except Exception:  # a client that died during the handshake
             continue
         clients.add(connection)
@@ -216,7 +247,8 @@ def _serve(
     batch_size: int,
     max_wait_s: float,
     threads: int,
-    previous_exit: int | None,
+    previous: tuple[str, float] | None,
+    busy_since: Any,
     ready: Connection,
 ) -> None:
     from grounding import load_grounder
@@ -228,7 +260,7 @@ def _serve(
     inbox: queue.Queue = queue.Queue()
     clients: set = set()  # the live connections: a batch stops waiting once each has a request in it
     # Listening before loading: requests sent while a restarted server loads wait for it.
-    threading.Thread(target=_accept, args=(listener, inbox, clients, previous_exit), daemon=True).start()
+    threading.Thread(target=_accept, args=(listener, inbox, clients, previous), daemon=True).start()
     model, load_error = None, None
     try:
         model = load_grounder(grounder, **load_kwargs)
@@ -255,7 +287,7 @@ def _serve(
             for request in batch:
                 _reply(request, ("error", request.request_id, *load_error))
         else:
-            _answer(model, batch)
+            _answer(model, batch, busy_since)
 
 
 def _gather(first: _Request, inbox: queue.Queue, batch_size: int, max_wait_s: float, clients: set):
@@ -274,23 +306,36 @@ def _gather(first: _Request, inbox: queue.Queue, batch_size: int, max_wait_s: fl
     return batch, None
 
 
-def _answer(model: Any, batch: list[_Request]) -> None:
-    """One ``predict_batch`` call for every image of ``batch``; each request gets its own masks back."""
+def _answer(model: Any, batch: list[_Request], busy_since: Any) -> None:
+    """One ``predict_batch`` call for every image of ``batch``; each request gets its own masks back.
+
+    ``busy_since`` (a shared double) holds the call's start while it runs, for the watchdog's deadline.
+    """
+    rgbs = [r for q in batch for r in q.rgbs]
+    name = f"{type(model).__name__}.predict_batch"
     try:
-        masks = model.predict_batch(
-            [r for q in batch for r in q.rgbs],
-            [t for q in batch for t in q.queries],
-            [d for q in batch for d in q.depths],
-            [c for q in batch for c in q.cameras],
-        )
-        total = sum(len(q.rgbs) for q in batch)
-        if len(masks) != total:
-            raise ValueError(f"{type(model).__name__}.predict_batch returned {len(masks)} masks for {total} images")
-        masks = [np.asarray(mask) for mask in masks]
+        busy_since.value = time.monotonic()
+        try:
+            masks = model.predict_batch(
+                rgbs,
+                [t for q in batch for t in q.queries],
+                [d for q in batch for d in q.depths],
+                [c for q in batch for c in q.cameras],
+            )
+        finally:
+            busy_since.value = 0.0
+        masks = list(masks)
+        if len(masks) != len(rgbs):
+            raise ValueError(f"{name} returned {len(masks)} masks for {len(rgbs)} images")
+        # Checked here, not only in the worker: only a bool array is sure to cross the connection.
+        masks = [
+            check_mask(m, np.shape(r)[:2], f"mask {v} returned by {name}")
+            for v, (m, r) in enumerate(zip(masks, rgbs, strict=True))
+        ]
     except Exception as error:
         if len(batch) > 1:
             for request in batch:
-                _answer(model, [request])
+                _answer(model, [request], busy_since)
             return
         try:
             pickled = pickle.dumps(error)
@@ -305,8 +350,15 @@ def _answer(model: Any, batch: list[_Request]) -> None:
 
 
 def _reply(request: _Request, message: tuple) -> None:
-    with contextlib.suppress(OSError):  # its worker is gone (killed by the supervisor, say)
+    try:
         request.connection.send(message)
+    except OSError:  # its worker is gone (killed by the supervisor, say)
+        pass
+    except Exception as error:  # a reply that does not pickle: the request's own error, not the server's end
+        with contextlib.suppress(OSError):
+            request.connection.send(
+                ("error", request.request_id, None, f"its reply cannot be sent: {describe(error)}", format_traceback())
+            )
 
 
 # -- the supervisor's side --------------------------------------------------------------------
@@ -331,6 +383,8 @@ class GrounderServer:
         self.handle = ServerHandle(grounder, self._args[2], self._args[3], timeout_s)
         self.uses_target_mask = False
         self._process = self._ready = None
+        # The start of the predict_batch call in progress (time.monotonic, 0.0: none), set by the process.
+        self._busy_since = self._context.Value("d", 0.0, lock=False)
 
     @property
     def pid(self) -> int | None:
@@ -356,13 +410,26 @@ class GrounderServer:
         self.handle = dataclasses.replace(self.handle, class_name=status[1])
         self.uses_target_mask = status[2]
 
-    def restart_if_dead(self) -> int | None:
-        """Start a new process if the old one died; its exit code, or None when it was alive."""
+    def restart_if_down(self) -> str | None:
+        """Start a new process if the old one died, or kill and replace it if its ``predict_batch`` call has
+        run past the request deadline (it hangs: every later request would time out behind it).
+
+        Returns:
+            What happened to the old process, as a message ends ("died (exit code -9)"), or None when it
+            is alive and within its deadline.
+        """
         if self._process.is_alive():
-            return None
-        exit_code = self._process.exitcode
-        self._spawn(exit_code)
-        return exit_code
+            started = self._busy_since.value
+            if not (started and time.monotonic() - started > self.handle.timeout_s):
+                return None
+            self._process.kill()
+            self._process.join(timeout=10)
+            previous = (HUNG, self.handle.timeout_s)
+        else:
+            previous = (DIED, self._process.exitcode)
+        self._busy_since.value = 0.0
+        self._spawn(previous)
+        return _went(previous)
 
     def stop(self) -> None:
         if self._process is not None and self._process.is_alive():
@@ -375,13 +442,13 @@ class GrounderServer:
             self._ready.close()
         shutil.rmtree(self._folder, ignore_errors=True)
 
-    def _spawn(self, previous_exit: int | None) -> None:
+    def _spawn(self, previous: tuple[str, float] | None) -> None:
         if self._ready is not None:
             self._ready.close()
         self._ready, writer = self._context.Pipe(duplex=False)
         self._process = self._context.Process(
             target=_serve,
-            args=(*self._args, previous_exit, writer),
+            args=(*self._args, previous, self._busy_since, writer),
             name=f"grounder server {self._args[0]}",
             daemon=True,
         )
@@ -393,8 +460,8 @@ def _watch(servers: Mapping[str, GrounderServer], stopping: threading.Event) -> 
     while not stopping.wait(WATCH_INTERVAL_S):
         for name, server in servers.items():
             try:
-                exit_code = server.restart_if_dead()
-                news = None if exit_code is None else f"died (exit code {exit_code}); restarted it"
+                went = server.restart_if_down()
+                news = None if went is None else f"{went}; restarted it"
             except Exception as error:  # tried again at the next tick
                 news = f"could not be restarted: {describe(error)}"
             if news is not None:
@@ -414,7 +481,8 @@ def grounder_servers(
 
     A grounder with ``uses_target_mask`` (the oracle: privileged per-episode data, no model) is not
     served and has no handle. ``timeout_s`` bounds loading each one and every request. Servers that
-    die are restarted; all are stopped when the block ends, however it ends.
+    die, or hang in a call past ``timeout_s``, are restarted; all are stopped when the block ends, however
+    it ends.
 
     Raises:
         BenchError: a server could not load its grounder.

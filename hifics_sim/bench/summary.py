@@ -21,7 +21,13 @@ import numpy as np
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_pack
 from grounding.metrics import DEFAULT_THRESHOLDS, mean_iou, precision_at
-from hifics_sim.bench.language import LANGUAGE_DEFINITIONS, no_target_figures, phrasing_of, present_records
+from hifics_sim.bench.language import (
+    LANGUAGE_DEFINITIONS,
+    is_absent,
+    no_target_figures,
+    phrasing_of,
+    present_records,
+)
 from hifics_sim.bench.plan import (
     GA_HALF_WIDTH_TARGET,
     NOMINAL_LABEL,
@@ -307,11 +313,12 @@ def conditions_label(record: dict[str, Any]) -> str:
     return conditions if isinstance(conditions, str) else json.dumps(conditions, sort_keys=True)
 
 
-def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str, str]:
-    """What makes two grounders' episodes the same: scene (split, level, category, seed), phrasing and conditions."""
+def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str, str, bool]:
+    """What makes two grounders' episodes the same: scene (split, level, category, seed), phrasing, conditions
+    and whether the target is there (an absent-target episode shares its scene with a present-target one)."""
     return (
         record["split"], record["level"], record["category"], record["seed"], phrasing_of(record),
-        conditions_label(record),
+        conditions_label(record), is_absent(record),
     )  # fmt: skip
 
 
