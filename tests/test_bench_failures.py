@@ -261,3 +261,42 @@ def test_resume_alone_continues_with_the_runs_own_options(tmp_path, capsys):
     # an option given again must still match the run's
     assert exit_code(["--resume", "--seed", "3", "--out", str(out), "--no-progress"]) == 2
     assert "seed: 0 -> 3" in capsys.readouterr().err
+
+
+class FillGrounder:
+    """Takes a keyword argument, as a plug-in with --grounder-arg does: all-False or all-True masks."""
+
+    def __init__(self, fill: bool = False):
+        self.fill = fill
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.full(rgb.shape[:2], self.fill)
+
+
+def test_the_original_command_plus_resume_continues_and_resume_alone_keeps_the_execution(tmp_path, capsys):
+    from test_packs import BRICK, write_pack
+
+    pack = write_pack(tmp_path / "pack", [BRICK])
+    out, name = tmp_path / "run", "test_bench_failures:FillGrounder"
+    argv = ["--grounder", name, *ONE_CELL, "--episodes-per-cell", "1", "--out", str(out)]
+    argv += ["--grounder-arg", f"{name}:fill=false", "--object-pack", str(pack), "--timeout", "77", "--max-errors", "3"]
+    assert exit_code(argv) == 0
+    assert exit_code([*argv, "--resume"]) == 0  # the collected options replace the run's, not add to them
+    assert "gives one key twice" not in capsys.readouterr().err
+    assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 0
+    execution = json.loads((out / "summary.json").read_text())["meta"]["execution"]
+    assert (execution["timeout_s"], execution["max_errors"]) == (77.0, 3)  # not reset to the defaults
+    assert json.loads((out / "execution.json").read_text())["timeout_s"] == 77.0
+    assert exit_code(["--resume", "--out", str(out), "--no-progress", "--timeout", "55"]) == 0  # given again: wins
+    assert json.loads((out / "summary.json").read_text())["meta"]["execution"]["timeout_s"] == 55.0
+
+
+def test_a_grounder_arg_for_a_default_grounder_must_load_and_name_one(tmp_path, capsys):
+    argv = [*ONE_CELL, "--grounder-arg", "hifics-sim:checkpoint=/nonexistent", "--out", str(tmp_path / "a")]
+    assert exit_code(argv) == 2
+    err = capsys.readouterr().err
+    assert "default grounder 'hifics-sim' could not be loaded with its --grounder-arg" in err
+    assert "skipping default grounder" not in err and not (tmp_path / "a").exists()
+    assert exit_code([*ONE_CELL, "--grounder-arg", "nobody:x=1", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "--grounder-arg names ['nobody'], not among the default grounders ['oracle', 'hifics-sim']" in err

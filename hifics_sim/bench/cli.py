@@ -32,9 +32,9 @@ from hifics_sim.bench.plan import (
     SA_HALF_WIDTH_TARGET,
     SUITES,
     BenchConfig,
-    conditions_of,
 )
 from hifics_sim.bench.report import REPORT_FILE
+from hifics_sim.bench.resume import resume_arguments
 from hifics_sim.bench.runner import (
     BACKENDS,
     CONFIG_FILE,
@@ -325,8 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.keep_failed and not args.resume:
             raise BenchError("--keep-failed goes with --resume")
         if args.resume and (args.out / CONFIG_FILE).is_file():
-            parser.set_defaults(**_defaults_from_run(args.out / CONFIG_FILE))
-            args = parser.parse_args(argv)
+            args = resume_arguments(parser, argv, args.out)
         device = _resolve_device(args.device)
         grounder_args = _check_grounder_args(args.grounder_args or [], args.grounders)
         grounders = resolve_grounders(args.grounders, args.timeout, grounder_args, device)
@@ -410,40 +409,6 @@ def failed_agents(summary: dict) -> dict[str, str]:
     return failed
 
 
-def _defaults_from_run(config_path: Path) -> dict:
-    """The command-line defaults that reproduce the run whose config.json is ``config_path``."""
-    try:
-        config = BenchConfig.from_json(json.loads(config_path.read_text()))
-    except (ValueError, TypeError) as error:
-        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
-    suite = next((name for name, labels in SUITES.items() if labels == config.conditions), None)
-    if suite is None and len(config.conditions) != 1:
-        raise BenchError(f"{config_path}: condition sets {list(config.conditions)} are neither one set nor a suite")
-    return {
-        "protocol": config.protocol,
-        "grounders": list(config.grounders),
-        "grasp_planners": list(config.grasp_planners),
-        "objects": list(config.objects),
-        "phrasings": list(config.phrasings),
-        "absent_share": config.absent_share,
-        "position_frame": config.position_frame,
-        "levels": list(config.levels),
-        "categories": list(config.categories),
-        "episodes_per_cell": config.episodes_per_cell,
-        "seed": config.seed,
-        "views": config.views,
-        "image_size": list(config.image_size),
-        "suite": suite,
-        # None for a suite or nominal: --conditions and --suite exclude each other
-        "conditions": None
-        if suite is not None
-        else [f"{k}={v}" for k, v in conditions_of(config.conditions[0]).items()] or None,
-        "object_packs": [folder for folder, _ in config.object_packs],
-        "grounder_args": [tuple(arg) for arg in config.grounder_args],
-        "device": config.device,
-    }
-
-
 def _grounder_arg(text: str) -> tuple[str, str, str]:
     """argparse type of ``--grounder-arg NAME:KEY=VALUE``: (NAME, KEY, VALUE as JSON). NAME may hold ':'
     itself (a plug-in, a general hybrid), so KEY is what follows its last ':'."""
@@ -459,10 +424,16 @@ def _grounder_arg(text: str) -> tuple[str, str, str]:
 
 
 def _check_grounder_args(grounder_args: list, grounders: list[str] | None) -> tuple[tuple[str, str, str], ...]:
-    if grounders is not None:
-        strays = sorted({name for name, _, _ in grounder_args if name not in grounders})
-        if strays:
-            raise BenchError(f"--grounder-arg names {strays}, not among --grounder {list(grounders)}")
+    """The arguments, each of which must name a grounder of the run: one of ``--grounder``, or without it
+    one of the defaults (which a default then must load with, see ``resolve_grounders``)."""
+    strays = sorted({name for name, _, _ in grounder_args if name not in (grounders or DEFAULT_GROUNDERS)})
+    if strays and grounders is not None:
+        raise BenchError(f"--grounder-arg names {strays}, not among --grounder {list(grounders)}")
+    if strays:
+        raise BenchError(
+            f"--grounder-arg names {strays}, not among the default grounders {list(DEFAULT_GROUNDERS)}; "
+            "name the grounder with --grounder"
+        )
     return tuple(grounder_args)
 
 

@@ -15,7 +15,8 @@ from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.plan import BenchConfig, plan_episodes, record_key
 from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
-LOCK_FILE = ".lock"
+# The files of a run's folder that its runs and resumes share.
+CONFIG_FILE, RESULTS_FILE, EXECUTION_FILE, LOCK_FILE = "config.json", "results.jsonl", "execution.json", ".lock"
 # Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again (the last:
 # a grounder server that died under the episode, ``hifics_sim.bench.server``).
 RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR, "GrounderServerError")

@@ -41,14 +41,25 @@ from hifics_sim.bench.plan import (
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.report import write_report
-from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock, write_atomic
+from hifics_sim.bench.results import (
+    CONFIG_FILE,
+    EXECUTION_FILE,
+    LOCK_FILE,
+    RERUN_ON_RESUME,
+    RESULTS_FILE,
+    planned_records,
+    read_results,
+    run_lock,
+    write_atomic,
+)
+from hifics_sim.bench.resume import execution_settings
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
 from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
 
 BACKENDS = ("local", "ray")
-CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
+SUMMARY_FILE, TABLE_FILE = "summary.json", "table.md"
 ERRORS_FILE = "errors.log"
 VIDEO_FAILURES = "failures"  # Execution.video: record every episode, keep the clips of those that failed
 DEFAULT_MAX_ERRORS = 10
@@ -108,7 +119,8 @@ def resolve_grounders(
 
     Args:
         names: registered names or plug-ins 'package.module:ClassName'; ``None`` means the defaults:
-            those of ``DEFAULT_GROUNDERS`` that are registered and load.
+            those of ``DEFAULT_GROUNDERS`` that are registered and load (one that ``grounder_args``
+            names was asked for: it must load).
         timeout_s: how long loading one may take (``None``: no limit).
         grounder_args: (grounder, key, JSON value) keyword arguments, as ``BenchConfig.grounder_args``.
         device: where the grounders run, for those that take a ``device``.
@@ -123,11 +135,19 @@ def resolve_grounders(
 
     registered = available_grounders()
     if names is None:
+        configured = {name for name, _, _ in grounder_args}
+        if unregistered := sorted(configured - set(registered)):
+            raise BenchError(f"--grounder-arg names {unregistered}, which are not registered here")
         chosen = []
         for name in (n for n in DEFAULT_GROUNDERS if n in registered):
             try:
                 _load_within(name, timeout_s, grounder_args, device)
-            except Exception as error:  # a default without its weights is skipped, not fatal
+            except Exception as error:
+                if name in configured:
+                    raise BenchError(
+                        f"default grounder {name!r} could not be loaded with its --grounder-arg: {printable(str(error))}"
+                    ) from error
+                # a default without its weights is skipped, not fatal
                 print(f"hifics-bench: skipping default grounder {name!r}: {printable(str(error))}", file=sys.stderr)
                 continue
             chosen.append(name)
@@ -253,6 +273,10 @@ def run_benchmark(
     _make_writable_folder(out)
     with run_lock(out):
         done = planned_records(prepare_output(out, config, resume), config)
+        try:  # what a later ``--resume`` alone keeps of how this run ran (hifics_sim.bench.resume)
+            write_atomic(out / EXECUTION_FILE, json.dumps(execution_settings(execution), indent=2) + "\n")
+        except OSError as error:
+            raise OutputWriteError(out, error) from None
         if not keep_failed:
             done = [record for record in done if record.get("error_type") not in RERUN_ON_RESUME]
         run_info = _run_missing(config, out, execution, done, progress)
