@@ -45,40 +45,36 @@ class RGSAgent:
         warnings.warn("RGSAgent.sampler is deprecated; use RGSAgent.planner", DeprecationWarning, stacklevel=2)
         return self.planner
 
-    def _ground(self, obs: dict[str, Any], info: dict[str, Any], view: int | None) -> np.ndarray:
-        rgb = obs["rgb"] if view is None else obs["rgb"][view]
-        depth = obs["depth"] if view is None else obs["depth"][view]
-        intrinsics = obs["intrinsics"] if view is None else obs["intrinsics"][view]
-        pose = obs["camera_pose"] if view is None else obs["camera_pose"][view]
-        camera = {"intrinsics": intrinsics, "pose": pose}
+    def _ground(self, views: dict[str, np.ndarray], obs: dict[str, Any], info: dict[str, Any], view: int) -> np.ndarray:
+        """One view's mask from ``predict``."""
+        rgb = views["rgb"][view]
+        camera = {"intrinsics": views["intrinsics"][view], "pose": views["camera_pose"][view]}
         kwargs = {}
         if getattr(self.grounder, "uses_target_mask", False):
-            target = info["target_mask"]
-            kwargs["target_mask"] = target if view is None else target[view]
-        # Camera-frame position words give each view its own query (``view_queries``).
-        query = obs["view_queries"][view] if view is not None and "view_queries" in obs else obs["query"]
-        mask = self.grounder.predict(rgb, query, depth=depth, camera=camera, **kwargs)
+            kwargs["target_mask"] = _with_view_axis(info["target_mask"], single=obs["rgb"].ndim == 3)[view]
+        query = _view_queries(obs, len(views["rgb"]))[view]
+        mask = self.grounder.predict(rgb, query, depth=views["depth"][view], camera=camera, **kwargs)
         return check_mask(mask, rgb.shape[:2], f"mask returned by {type(self.grounder).__name__}.predict")
 
-    def _ground_views(self, obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
-        """Every view of a round in one ``predict_batch`` call (a model runs them as one batch): (V, H, W)."""
-        views = obs["rgb"].shape[0]
-        if not callable(getattr(self.grounder, "predict_batch", None)):  # an object not built by load_grounder
-            return np.stack([self._ground(obs, info, v) for v in range(views)])
-        cameras = [{"intrinsics": obs["intrinsics"][v], "pose": obs["camera_pose"][v]} for v in range(views)]
+    def _ground_round(self, views: dict[str, np.ndarray], obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
+        """Every view's mask of a round, (V, H, W): with several views in one ``predict_batch`` call (a
+        model runs them as one batch), one view from ``predict``."""
+        count = len(views["rgb"])
+        if count == 1 or not callable(getattr(self.grounder, "predict_batch", None)):  # not built by load_grounder
+            return np.stack([self._ground(views, obs, info, v) for v in range(count)])
+        cameras = [{"intrinsics": views["intrinsics"][v], "pose": views["camera_pose"][v]} for v in range(count)]
         kwargs = {}
         if getattr(self.grounder, "uses_target_mask", False):
             kwargs["target_masks"] = list(info["target_mask"])
-        queries = list(obs["view_queries"]) if "view_queries" in obs else [obs["query"]] * views
-        masks = self.grounder.predict_batch(list(obs["rgb"]), queries, list(obs["depth"]), cameras, **kwargs)
-        if len(masks) != views:
+        rgbs, depths = list(views["rgb"]), list(views["depth"])
+        masks = self.grounder.predict_batch(rgbs, _view_queries(obs, count), depths, cameras, **kwargs)
+        if len(masks) != count:
             raise ValueError(
-                f"{type(self.grounder).__name__}.predict_batch returned {len(masks)} masks for {views} views"
+                f"{type(self.grounder).__name__}.predict_batch returned {len(masks)} masks for {count} views"
             )
         name = f"{type(self.grounder).__name__}.predict_batch"
-        return np.stack(
-            [check_mask(m, obs["rgb"].shape[1:3], f"mask {v} returned by {name}") for v, m in enumerate(masks)]
-        )
+        shape = views["rgb"].shape[1:3]
+        return np.stack([check_mask(m, shape, f"mask {v} returned by {name}") for v, m in enumerate(masks)])
 
     def failure(self, info: dict[str, Any]) -> str | None:
         """The episode's failure reason (``info["failure"]``), with the planner's cause for a "no grasp"
@@ -89,27 +85,31 @@ class RGSAgent:
         return info["failure"]
 
     def act(self, obs: dict[str, Any], info: dict[str, Any]) -> dict[str, np.ndarray]:
-        views = obs["rgb"].shape[0] if obs["rgb"].ndim == 4 else None
+        single = obs["rgb"].ndim == 3
+        views = {key: _with_view_axis(obs[key], single) for key in ("rgb", "depth", "intrinsics", "camera_pose")}
         if obs["phase"] == 0 and obs["round"] == 0:
             self._masks = {}
         if obs["phase"] == 0:
-            if views is None:
-                mask = self._ground(obs, info, None)
-                top = mask
-            else:
-                mask = self._ground_views(obs, info)
-                top = mask[0]
-            self._masks[obs["query"]] = top
-            return {"mask": mask.astype(np.uint8), "grasp": NO_GRASP.copy()}
+            masks = self._ground_round(views, obs, info)
+            self._masks[obs["query"]] = masks[0]
+            return {"mask": (masks[0] if single else masks).astype(np.uint8), "grasp": NO_GRASP.copy()}
 
         top = self._masks.get(obs["query"])
         if top is None:
-            top = self._ground(obs, info, None if views is None else 0)
-        depth = obs["depth"] if views is None else obs["depth"][0]
-        intrinsics = obs["intrinsics"] if views is None else obs["intrinsics"][0]
-        pose = obs["camera_pose"] if views is None else obs["camera_pose"][0]
+            top = self._ground(views, obs, info, 0)
+        depth, intrinsics, pose = views["depth"][0], views["intrinsics"][0], views["camera_pose"][0]
         plan = compute_grasp_plan(top, depth, intrinsics, pose, rng=self.seed, planner=self.planner)
         self.last_plan = plan
         grasp = plan.grasps[0].to_action().astype(np.float32) if plan.grasps else NO_GRASP.copy()
         empty_mask = np.zeros(obs["depth"].shape, dtype=np.uint8)
         return {"mask": empty_mask, "grasp": grasp}
+
+
+def _with_view_axis(values: np.ndarray, single: bool) -> np.ndarray:
+    """An observation entry with a leading view axis (a single-view observation has none)."""
+    return values[None] if single else values
+
+
+def _view_queries(obs: dict[str, Any], count: int) -> list[str]:
+    """Each view's query: camera-frame position words give each view its own (``view_queries``)."""
+    return list(obs["view_queries"]) if "view_queries" in obs else [obs["query"]] * count

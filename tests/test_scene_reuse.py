@@ -117,7 +117,7 @@ def test_without_reuse_nothing_is_kept():
     try:
         first = environment.reset(seed=2)
         second = environment.reset(seed=2)
-        assert environment._saved is None
+        assert environment._scene_cache.kept is None
         assert_identical(first[0], second[0])
         assert_identical(first[1], second[1])
     finally:
