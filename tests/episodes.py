@@ -6,18 +6,14 @@ from typing import Any
 
 from hifics_sim.agent import RGSAgent
 from hifics_sim.env import HiFiCSGraspEnv
+from hifics_sim.rollout import run_episode as rollout
 
 
 def run_episode(grounder: Any, level: int = 1, seed: int = 0, image_size: tuple[int, int] = (160, 120)):
     """(final info, steps taken) of one episode of ``grounder`` on a small level-``level`` scene."""
-    agent = RGSAgent(grounder)
     env = HiFiCSGraspEnv(level=level, image_size=image_size)
     try:
-        obs, info = env.reset(seed=seed)
-        done, steps = False, 0
-        while not done:
-            obs, _, terminated, truncated, info = env.step(agent.act(obs, info))
-            done, steps = terminated or truncated, steps + 1
+        episode = rollout(env, RGSAgent(grounder), seed)
     finally:
         env.close()
-    return info, steps
+    return episode.info, episode.steps

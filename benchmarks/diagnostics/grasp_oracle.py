@@ -31,13 +31,12 @@ from grounding import load_grounder
 from hifics_sim.agent import RGSAgent
 from hifics_sim.conditions import Conditions, parse_assignments
 from hifics_sim.env import HiFiCSGraspEnv
+from hifics_sim.rollout import run_episode
 
 
-def run_episode(env: HiFiCSGraspEnv, agent: RGSAgent, split: str, level: int, category: str, seed: int) -> dict:
-    obs, info = env.reset(seed=seed, options={"level": level, "target_category": category, "objects": split})
-    done = False
-    while not done:
-        obs, _, done, _, info = env.step(agent.act(obs, info))
+def oracle_episode(env: HiFiCSGraspEnv, agent: RGSAgent, split: str, level: int, category: str, seed: int) -> dict:
+    options = {"level": level, "target_category": category, "objects": split}
+    info = run_episode(env, agent, seed, options).info
     return {
         "split": split,
         "level": level,
@@ -150,7 +149,7 @@ def main() -> None:
     with tqdm(jobs, unit="episode") as bar:
         for split, level, category, seed in bar:
             agent.seed = seed
-            results.append(run_episode(env, agent, split, level, category, seed))
+            results.append(oracle_episode(env, agent, split, level, category, seed))
             ga = np.mean([r["ga"] for r in results])
             bar.set_postfix(GA=f"{ga:.1f}")
     env.close()

@@ -21,6 +21,7 @@ from tqdm import tqdm
 from grounding import load_grounder
 from hifics_sim.agent import RGSAgent
 from hifics_sim.env import NO_GRASP, HiFiCSGraspEnv
+from hifics_sim.rollout import run_episode
 
 POLICIES = ("oracle", "random", "empty_mask", "full_mask", "unreachable", "colliding", "extreme_width", "malformed")
 
@@ -53,6 +54,40 @@ MALFORMED = (
 )
 
 
+class SoakPolicy:
+    """An agent for one soak episode: the oracle, random actions, an adversarial policy, or the oracle
+    after a malformed action that must raise ``ValueError`` and leave the episode usable."""
+
+    def __init__(self, name: str, env: HiFiCSGraspEnv, oracle: RGSAgent, rng: np.random.Generator, tally) -> None:
+        self.name, self._env, self._oracle, self._rng, self._tally = name, env, oracle, rng, tally
+        self.problems: list[str] = []
+
+    def act(self, obs: dict, info: dict) -> dict:
+        if self.name == "oracle":
+            return self._oracle.act(obs, info)
+        if self.name == "random":
+            return self._env.action_space.sample()
+        if self.name == "malformed":
+            try:
+                self._env.step(MALFORMED[int(self._rng.integers(len(MALFORMED)))])
+                self.problems.append("a malformed action was accepted")
+            except ValueError:
+                self._tally["malformed_rejected"] += 1
+            return self._oracle.act(obs, info)
+        return adversarial_action(self.name, obs, info, self._env, self._rng)
+
+
+class FiniteObservations:
+    """A recorder counting the observations with a NaN or inf depth or camera pose."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def on_step(self, obs: dict, info: dict, action: dict, next_obs: dict, next_info: dict) -> None:
+        if not np.all(np.isfinite(next_obs["depth"])) or not np.all(np.isfinite(next_obs["camera_pose"])):
+            self.count += 1
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=1000)
@@ -63,40 +98,24 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     env = HiFiCSGraspEnv(level=1, image_size=tuple(args.image_size))
     env.action_space.seed(args.seed)
-    agent = RGSAgent(load_grounder("oracle"))
+    oracle = RGSAgent(load_grounder("oracle"))
     tally: collections.Counter = collections.Counter()
     crashes: list[str] = []
-    nan_observations = 0
+    finite = FiniteObservations()
     baseline = None
     start = time.perf_counter()
     for episode in tqdm(range(args.episodes), unit="episode"):
         if episode == 20:
             baseline = rss_mb()  # after warm-up: caches and renderers exist
-        policy = POLICIES[int(rng.integers(len(POLICIES)))]
+        policy = SoakPolicy(POLICIES[int(rng.integers(len(POLICIES)))], env, oracle, rng, tally)
         level = int(rng.integers(1, 4))
         try:
-            obs, info = env.reset(seed=int(rng.integers(2**31 - 1)), options={"level": level})
-            done = False
-            while not done:
-                if policy == "oracle":
-                    action = agent.act(obs, info)
-                elif policy == "random":
-                    action = env.action_space.sample()
-                elif policy == "malformed":
-                    try:
-                        env.step(MALFORMED[int(rng.integers(len(MALFORMED)))])
-                        crashes.append(f"episode {episode}: a malformed action was accepted")
-                    except ValueError:
-                        tally["malformed_rejected"] += 1
-                    action = agent.act(obs, info)
-                else:
-                    action = adversarial_action(policy, obs, info, env, rng)
-                obs, _, done, _, info = env.step(action)
-                if not np.all(np.isfinite(obs["depth"])) or not np.all(np.isfinite(obs["camera_pose"])):
-                    nan_observations += 1
-            tally[f"{policy}:ga={info['ga']:.0f}:{info['failure']}"] += 1
+            info = run_episode(env, policy, int(rng.integers(2**31 - 1)), {"level": level}, [finite]).info
+            crashes.extend(f"episode {episode}: {problem}" for problem in policy.problems)
+            tally[f"{policy.name}:ga={info['ga']:.0f}:{info['failure']}"] += 1
         except Exception as error:  # the soak's whole point: count anything unexpected
-            crashes.append(f"episode {episode} ({policy}, level {level}): {type(error).__name__}: {error}")
+            crashes.append(f"episode {episode} ({policy.name}, level {level}): {type(error).__name__}: {error}")
+    nan_observations = finite.count
     growth = rss_mb() - baseline if baseline is not None else float("nan")
     env.close()
     print(f"episodes: {args.episodes}  wall time: {time.perf_counter() - start:.0f} s")

@@ -110,6 +110,13 @@ class EpisodePictures:
         self._rounds: list[tuple[dict[str, Any], np.ndarray, np.ndarray, list[float]]] = []
         self._grasp: tuple[dict[str, Any], np.ndarray] | None = None
 
+    def on_step(self, obs: dict[str, Any], info: dict[str, Any], action: dict, next_obs: dict, next_info: dict) -> None:
+        """As a ``hifics_sim.rollout.Recorder``: a grounding round, or the grasp."""
+        if obs["phase"] == 0:
+            self.grounding_round(obs, action["mask"], info["target_mask"], next_info["iou"][-1])
+        else:
+            self.grasp(obs, action["grasp"])
+
     def grounding_round(self, obs: dict[str, Any], mask: np.ndarray, target_mask: np.ndarray, ious) -> None:
         """A round's observation, the predicted and the true masks and the IoU of each view."""
         self._rounds.append((obs, mask, target_mask, list(ious) if self.views > 1 else [ious]))

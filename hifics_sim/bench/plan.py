@@ -244,6 +244,17 @@ class Episode:
             self.phrasing, self.target,
         )  # fmt: skip
 
+    def reset_options(self) -> dict[str, Any]:
+        """``HiFiCSGraspEnv.reset``'s options for this episode (its seed is ``seed``)."""
+        return {
+            "level": self.level,
+            "target_category": self.category,
+            "objects": self.split,
+            "conditions": conditions_of(self.conditions),
+            "phrasing": self.phrasing,
+            "target": self.target,
+        }
+
     @property
     def scene_key(self) -> tuple[int, str, int, str, str]:
         """What decides the episode's scene (``HiFiCSGraspEnv.reset``'s seed and options): every

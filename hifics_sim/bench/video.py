@@ -49,6 +49,12 @@ class EpisodeVideo:
         executor.frame_callback, executor.frame_every = self._saved_callback
         self._renderer.close()
 
+    def on_step(self, obs: dict, info: dict, action: dict, next_obs: dict, next_info: dict) -> None:
+        """As a ``hifics_sim.rollout.Recorder``: a grounding round's second of wrist view (the top view's IoU)."""
+        if obs["phase"] == 0:
+            top_iou = float(np.ravel(next_info["iou"][-1])[0])
+            self.grounding_round(obs, action["mask"], info["target_mask"], top_iou)
+
     def grounding_round(self, obs: dict, mask: np.ndarray, target_mask: np.ndarray, iou: float) -> None:
         """One second of the wrist view: the predicted mask tinted, the true target outlined in green."""
         rgb = obs["rgb"] if obs["rgb"].ndim == 3 else obs["rgb"][0]

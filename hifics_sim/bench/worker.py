@@ -12,15 +12,12 @@ import contextlib
 import json
 import os
 import sys
-import time
 import traceback
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from hifics_sim.bench.language import absent_target_fields
-from hifics_sim.bench.plan import Episode, conditions_of
+from hifics_sim.bench.plan import Episode
 
 ERROR_FAILURE = "error"
 # ``error_type`` of the failures that are not an exception raised inside the episode: past the
@@ -245,6 +242,7 @@ class EpisodeServer:
         from hifics_sim.bench.episode_pictures import PICTURE_SIZES, EpisodePictures
         from hifics_sim.bench.video import EpisodeVideo
         from hifics_sim.rendering import CameraRenderer
+        from hifics_sim.rollout import run_episode
 
         env = self._env
         env.reuse_scenes = self.reuse_scenes  # _load builds the env with its default: the server says here
@@ -254,52 +252,22 @@ class EpisodeServer:
             self._planners[episode.planner] = load_grasp_planner(episode.planner)
         # The planner's seed is the episode's, so the grasp does not depend on what ran before.
         agent = RGSAgent(self._grounders[episode.grounder], planner=self._planners[episode.planner], seed=episode.seed)
-        start = time.perf_counter()
-        clip = None
-        predict_s = plan_s = 0.0
-        recorder = EpisodeVideo(env) if video else None
+        video_recorder = EpisodeVideo(env) if video else None
         pictures = EpisodePictures(self.views) if self.save_episodes != "none" else None
-        deterministic = None
-        with recorder if recorder is not None else contextlib.nullcontext():
-            options = {
-                "level": episode.level,
-                "target_category": episode.category,
-                "objects": episode.split,
-                "conditions": conditions_of(episode.conditions),
-                "phrasing": episode.phrasing,
-                "target": episode.target,
-            }
-            obs, info = env.reset(seed=episode.seed, options=options)
-            done = False
-            while not done:
-                # The check's extra prediction comes first, so the agent keeps the mask it acts on.
-                checking = check_determinism and deterministic is None and obs["phase"] == 0
-                first = agent.act(obs, info) if checking else None
-                tick = time.perf_counter()
-                action = agent.act(obs, info)
-                if first is not None:
-                    deterministic = bool(np.array_equal(first["mask"], action["mask"]))
-                if obs["phase"] == 0:
-                    predict_s += time.perf_counter() - tick
-                else:
-                    plan_s += time.perf_counter() - tick
-                grounding_obs, target_mask = obs, info["target_mask"]
-                obs, _, done, _, info = env.step(action)
-                if pictures is not None:
-                    if grounding_obs["phase"] == 0:
-                        pictures.grounding_round(grounding_obs, action["mask"], target_mask, info["iou"][-1])
-                    else:
-                        pictures.grasp(grounding_obs, action["grasp"])
-                if recorder is not None and grounding_obs["phase"] == 0:
-                    top_iou = info["iou"][-1] if self.views == 1 else info["iou"][-1][0]
-                    recorder.grounding_round(grounding_obs, action["mask"], target_mask, top_iou)
-            if recorder is not None:
-                clip = recorder.finish(info)
+        recorders = [r for r in (video_recorder, pictures) if r is not None]
+        clip = None
+        with video_recorder if video_recorder is not None else contextlib.nullcontext():
+            rollout = run_episode(
+                env, agent, episode.seed, episode.reset_options(), recorders, check_determinism=check_determinism
+            )
+            if video_recorder is not None:
+                clip = video_recorder.finish(rollout.info)
+        info, deterministic = rollout.info, rollout.deterministic
         timings = {
             **info["timings"].as_dict(),
-            "predict_s": predict_s,
-            "plan_s": plan_s,
-            "episode_s": time.perf_counter() - start,
+            "predict_s": rollout.predict_s,
+            "plan_s": rollout.plan_s,
+            "episode_s": rollout.episode_s,
         }
         record = {
             **_episode_fields(episode, self.views),
