@@ -7,20 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from assets.object_asset import SPLITS
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _level(text: str) -> int:
-    value = int(text)
-    if value not in (1, 2, 3):
-        raise argparse.ArgumentTypeError(f"level must be 1, 2 or 3, got {text}")
-    return value
+from hifics_sim.argtypes import positive_int, scene_level
 
 
 def cmd_render(args: argparse.Namespace) -> None:
@@ -116,7 +103,7 @@ def cmd_conditions(args: argparse.Namespace) -> None:
 def _add_render(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("render", help="render the wrist view and the overview of a scene side by side")
     parser.add_argument("--out", required=True, help="output PNG path")
-    parser.add_argument("--level", type=_level, default=3, help="scene level 1-3 (default 3)")
+    parser.add_argument("--level", type=scene_level, default=3, help="scene level 1-3 (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--quality", choices=("fast", "high"), default="high", help="render quality (default high)")
     parser.set_defaults(func=cmd_render)
@@ -125,7 +112,7 @@ def _add_render(sub: argparse._SubParsersAction) -> None:
 def _add_scene(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("scene", help="top view of a scene with the target outlined and its query ladder")
     parser.add_argument("--out", required=True, help="output PNG path")
-    parser.add_argument("--level", type=_level, default=3, help="scene level 1-3 (default 3)")
+    parser.add_argument("--level", type=scene_level, default=3, help="scene level 1-3 (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
     parser.add_argument("--target-category", default=None, help="force the target's category")
     parser.add_argument(
@@ -143,9 +130,9 @@ def _add_conditions(sub: argparse._SubParsersAction) -> None:
         "conditions", help="the same scene under every robustness condition: wrist RGB over depth, one column each"
     )
     parser.add_argument("--out", required=True, help="output PNG path")
-    parser.add_argument("--level", type=_level, default=2, help="scene level 1-3 (default 2)")
+    parser.add_argument("--level", type=scene_level, default=2, help="scene level 1-3 (default 2)")
     parser.add_argument("--seed", type=int, default=3, help="scene seed (default 3)")
-    parser.add_argument("--columns", type=_positive_int, default=6, help="conditions per row (default 6)")
+    parser.add_argument("--columns", type=positive_int, default=6, help="conditions per row (default 6)")
     parser.set_defaults(func=cmd_conditions)
 
 
@@ -164,9 +151,9 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
         "--split", choices=("per-split", "all", *SPLITS), default="per-split", help="which objects (default per-split)"
     )
     parser.add_argument(
-        "--tile-size", type=_positive_int, default=256, help="tile width and height in pixels (default 256)"
+        "--tile-size", type=positive_int, default=256, help="tile width and height in pixels (default 256)"
     )
-    parser.add_argument("--columns", type=_positive_int, default=6, help="tiles per row (default 6)")
+    parser.add_argument("--columns", type=positive_int, default=6, help="tiles per row (default 6)")
     add_object_pack_option(parser)
     parser.set_defaults(func=cmd_assets)
 

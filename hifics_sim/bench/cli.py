@@ -21,6 +21,7 @@ from pathlib import Path
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_packs, pack_paths
 from grasping.planners import DEFAULT_PLANNER, available_grasp_planners
+from hifics_sim.argtypes import non_negative_int, positive_float, positive_int, scene_level
 from hifics_sim.bench.episode_files import SAVE_EPISODES
 from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
@@ -55,29 +56,13 @@ from scenes.attributes import POSITION_FRAMES
 from scenes.language import PHRASINGS
 
 
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
-
-
-def _non_negative_int(text: str) -> int:
-    value = int(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text}")
-    return value
-
-
 def _video(text: str) -> int | str:
-    return VIDEO_FAILURES if text == VIDEO_FAILURES else _non_negative_int(text)
-
-
-def _positive_float(text: str) -> float:
-    value = float(text)
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
-    return value
+    if text == VIDEO_FAILURES:
+        return text
+    try:
+        return non_negative_int(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(f"expected a number of videos or {VIDEO_FAILURES!r}, got {text!r}") from None
 
 
 def _share(text: str) -> float:
@@ -88,12 +73,6 @@ def _share(text: str) -> float:
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
     return value
-
-
-def _level(text: str) -> int:
-    if text not in ("1", "2", "3"):
-        raise argparse.ArgumentTypeError(f"level must be 1, 2 or 3, got {text}")
-    return int(text)
 
 
 def _category(text: str) -> str:
@@ -204,7 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
         "config.json records the device used)",
     )
     add_object_pack_option(parser)  # config.json pins each pack's content hash
-    parser.add_argument("--levels", nargs="+", type=_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
+    parser.add_argument("--levels", nargs="+", type=scene_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
     parser.add_argument(
         "--categories",
         nargs="+",
@@ -215,16 +194,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--episodes-per-cell",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="episodes per (level, category) cell and object split (default: the protocol's)",
     )
     parser.add_argument(
-        "--seed", type=_non_negative_int, default=0, help="run seed; episode seeds derive from it (default 0)"
+        "--seed", type=non_negative_int, default=0, help="run seed; episode seeds derive from it (default 0)"
     )
     parser.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=None,
         help="parallel workers (default: min(2, CPUs) locally; the cluster's CPUs with Ray)",
     )
@@ -242,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--max-errors",
-        type=_non_negative_int,
+        type=non_negative_int,
         default=DEFAULT_MAX_ERRORS,
         metavar="N",
         help="stop a grounder after N episodes in a row failed; its other episodes are recorded as 'stopped' "
@@ -286,14 +265,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--batch-size",
-        type=_positive_int,
+        type=positive_int,
         default=DEFAULT_BATCH_SIZE,
         metavar="N",
         help=f"with the grounder server: most images in one batch (default {DEFAULT_BATCH_SIZE})",
     )
     parser.add_argument(
         "--timeout",
-        type=_positive_float,
+        type=positive_float,
         default=300.0,
         metavar="SECONDS",
         help="per-episode limit; an episode past it is recorded as failed; also the limit on loading each "
@@ -301,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--image-size",
-        type=_positive_int,
+        type=positive_int,
         nargs=2,
         default=list(PAPER_IMAGE_SIZE),
         metavar=("W", "H"),
