@@ -224,12 +224,21 @@ def grounder_factory(name: str) -> Callable[..., Grounder]:
 
 
 def accepts_keyword(factory: Callable[..., Any], keyword: str) -> bool:
-    """Whether ``factory`` takes ``keyword`` (by name or through ``**kwargs``)."""
+    """Whether ``factory`` names ``keyword`` among its parameters.
+
+    A bare ``**kwargs`` does not count: it says nothing about what the factory does with a keyword
+    (``ObjectProposer``'s are its config's fields and refuse ``device``), so the run's ``--device`` goes
+    only to factories that declare a ``device``; the others (oracle, proposals: numpy on the CPU) run
+    where they run whatever ``--device`` says.
+    """
     try:
         parameters = inspect.signature(factory).parameters.values()
     except (TypeError, ValueError):  # a builtin or C callable without a signature
         return False
-    return any(p.name == keyword or p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters)
+    return any(
+        p.name == keyword and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        for p in parameters
+    )
 
 
 def load_grounder(name: str, **kwargs: Any) -> Grounder:

@@ -1,7 +1,8 @@
 """``clipseg`` and ``florence2`` on tiny random-weight models written by ``save_pretrained``: masks, one forward
 pass / one ``generate`` per batch, CLIPSeg's logits -> pixels mapping, Florence-2's polygon rasteriser and its
-text -> mask path through the real processor, the missing-weights message, and one benchmark episode.
-Offline: every model, tokenizer and processor is built here."""
+text -> mask path through the real processor, the missing-weights message, and one episode
+(tests/test_all_grounders.py runs them through hifics-bench). Offline: every model, tokenizer and processor
+is built here (tests/zoo_models.py)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,6 @@ except RuntimeError as error:  # e.g. "operator torchvision::nms does not exist"
     pytest.skip(f"torchvision is installed but broken: {error}", allow_module_level=True)
 import torch  # noqa: E402
 from episodes import run_episode  # noqa: E402
-from tokenizers.pre_tokenizers import ByteLevel  # noqa: E402
 
 from grounding import load_grounder  # noqa: E402
 from grounding.base import check_mask  # noqa: E402
@@ -43,98 +43,6 @@ def _images(n: int = 3) -> list[np.ndarray]:
 
 def _parameters(model) -> int:
     return sum(p.numel() for p in model.parameters())
-
-
-@pytest.fixture(scope="module")
-def clipseg_dir(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("clipseg")
-    # Byte-level BPE with no merges: every byte is a token, so any text tokenizes; files as on the hub.
-    alphabet = sorted(ByteLevel.alphabet())
-    tokens = alphabet + [c + "</w>" for c in alphabet] + ["<|startoftext|>", "<|endoftext|>"]
-    (folder / "vocab.json").write_text(json.dumps({t: i for i, t in enumerate(tokens)}))
-    (folder / "merges.txt").write_text("#version: 0.2\n")
-    tokenizer = transformers.CLIPTokenizer(
-        vocab=str(folder / "vocab.json"), merges=str(folder / "merges.txt"), model_max_length=77
-    )
-    ids = {"bos_token_id": tokenizer.bos_token_id, "eos_token_id": tokenizer.eos_token_id}
-    config = transformers.CLIPSegConfig(
-        text_config=dict(
-            vocab_size=len(tokenizer),
-            hidden_size=32,
-            intermediate_size=37,
-            num_hidden_layers=2,
-            num_attention_heads=4,
-            max_position_embeddings=77,
-            pad_token_id=tokenizer.pad_token_id,
-            **ids,
-        ),
-        vision_config=dict(
-            hidden_size=32,
-            intermediate_size=37,
-            num_hidden_layers=2,
-            num_attention_heads=4,
-            image_size=32,
-            patch_size=8,
-        ),
-        projection_dim=32,
-        extract_layers=(0, 1),
-        reduce_dim=16,
-        decoder_num_attention_heads=2,
-        decoder_intermediate_size=32,
-    )
-    torch.manual_seed(0)
-    transformers.CLIPSegForImageSegmentation(config).save_pretrained(folder)
-    image_processor = transformers.ViTImageProcessor(size={"height": 32, "width": 32})
-    transformers.CLIPSegProcessor(image_processor=image_processor, tokenizer=tokenizer).save_pretrained(folder)
-    return str(folder)
-
-
-@pytest.fixture(scope="module")
-def florence2_dir(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("florence2")
-    specials = ["<poly>", "</poly>", "<sep>"] + [f"<loc_{i}>" for i in range(1000)]
-    vocab = {t: i for i, t in enumerate(["<s>", "<pad>", "</s>", "<unk>"] + sorted(ByteLevel.alphabet()))}
-    tokenizer = transformers.BartTokenizer(vocab=vocab, merges=[], image_token="<image>", extra_special_tokens=specials)
-    text = transformers.BartConfig(
-        vocab_size=len(tokenizer),
-        d_model=32,
-        encoder_layers=1,
-        decoder_layers=1,
-        encoder_attention_heads=2,
-        decoder_attention_heads=2,
-        encoder_ffn_dim=32,
-        decoder_ffn_dim=32,
-        max_position_embeddings=128,
-        bos_token_id=tokenizer.bos_token_id,
-        eos_token_id=tokenizer.eos_token_id,
-        pad_token_id=tokenizer.pad_token_id,
-        decoder_start_token_id=tokenizer.eos_token_id,
-        forced_bos_token_id=tokenizer.bos_token_id,
-    )
-    # 64 x 64 input, strides 4 * 2 * 2 * 2: a 2 x 2 map, so 4 spatial tokens + 1 temporal = image_seq_length 5.
-    vision = transformers.Florence2VisionConfig(
-        depths=(1, 1, 1, 1),
-        embed_dim=(8, 16, 16, 32),
-        num_heads=(1, 2, 2, 4),
-        num_groups=(1, 2, 2, 4),
-        window_size=2,
-        projection_dim=32,
-        max_position_embeddings=8,
-        max_temporal_embeddings=4,
-        drop_path_rate=0.0,
-    )
-    config = transformers.Florence2Config(
-        text_config=text, vision_config=vision, image_token_id=tokenizer.image_token_id
-    )
-    torch.manual_seed(0)
-    transformers.Florence2ForConditionalGeneration(config).save_pretrained(folder)
-    image_processor = transformers.CLIPImageProcessor(
-        size={"height": 64, "width": 64}, do_center_crop=False, image_seq_length=5
-    )
-    transformers.Florence2Processor(
-        image_processor=image_processor, tokenizer=tokenizer, post_processor_config={"polygons": {}}
-    ).save_pretrained(folder)
-    return str(folder)
 
 
 @pytest.fixture(scope="module")
@@ -281,18 +189,3 @@ def test_an_episode_runs_to_the_end_with_clipseg(clipseg_dir):
     grounder = load_grounder("grounding.zoo.clipseg:CLIPSeg", checkpoint=clipseg_dir, device="cpu")
     info, steps = run_episode(grounder)
     assert steps >= 2 and info["sa"] is not None and info["ga"] in (0.0, 100.0)
-
-
-def test_a_bench_run_with_clipseg_and_florence2_by_name(clipseg_dir, florence2_dir, tmp_path):
-    from hifics_sim.bench.cli import main
-
-    out = tmp_path / "run"
-    argv = ["--grounder", "clipseg", "florence2", "--device", "cpu"]
-    argv += ["--grounder-arg", f"clipseg:checkpoint={clipseg_dir}", f"florence2:checkpoint={florence2_dir}"]
-    argv += ["florence2:max_new_tokens=32", "florence2:num_beams=1"]
-    argv += ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "1"]
-    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--protocol", "quick", "--out", str(out)]
-    assert main(argv) in (0, 1)  # random weights may fail to ground, never to run
-    records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
-    assert {r["grounder"] for r in records} == {"clipseg", "florence2"}
-    assert all(r["error"] is None for r in records), [r["error"] for r in records]

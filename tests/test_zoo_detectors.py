@@ -1,12 +1,11 @@
 """``grounded-sam`` and ``owlv2-sam`` on tiny random-weight models written by ``save_pretrained``: masks, one
 forward pass per batch, the box -> pixel mappings (OWLv2's square padding), SAM's mask resizing, the
-missing-weights message, and one benchmark episode. Offline: every model and tokenizer is built here."""
+missing-weights message, and one episode (tests/test_all_grounders.py runs them through hifics-bench).
+Offline: every model and tokenizer is built here (tests/zoo_models.py)."""
 
 from __future__ import annotations
 
 import importlib
-import json
-import string
 from types import SimpleNamespace
 from unittest import mock
 
@@ -31,94 +30,11 @@ except ModuleNotFoundError:
     pass  # transformers then uses its PIL image processors
 except RuntimeError as error:  # e.g. "operator torchvision::nms does not exist": built for another torch
     pytest.skip(f"torchvision is installed but broken: {error}", allow_module_level=True)
+from zoo_models import WORDS  # noqa: E402  (it imports transformers)
 
-WORDS = ("the", "a", "red", "blue", "green", "small", "apple", "mug", "cube", "bottle", "left", "of")
 QUERIES = ("the red apple", "a small blue mug", "the green cube left of the bottle")
 H, W = 480, 640
 TARGET = (128.0, 192.0, 192.0, 288.0)  # (x0, y0, x1, y1) pixels of the stub detectors' box
-TINY = {"num_hidden_layers": 1, "num_attention_heads": 1}
-
-
-def _bert_vocab() -> dict[str, int]:
-    """bert-base-uncased's ids for the tokens Grounding DINO treats as special ([CLS] 101, [SEP] 102,
-    "." 1012, "?" 1029), so its phrase masks work as with the real tokenizer; the query words after them."""
-    tokens = {i: f"[unused{i}]" for i in range(1040)} | {0: "[PAD]", 100: "[UNK]", 101: "[CLS]", 102: "[SEP]"}
-    tokens |= {103: "[MASK]", 1012: ".", 1029: "?"}
-    return {token: i for i, token in tokens.items()} | {w: 1040 + i for i, w in enumerate(WORDS)}
-
-
-def _clip_vocab() -> tuple[dict[str, int], list[tuple[str, str]]]:
-    """A byte-pair vocabulary: every letter (so any text tokenizes), and merges that make each query word one
-    token. Id 0 is an ordinary token: OWLv2 takes a text whose first id is 0 for a padding query."""
-    vocab = {"!": 0, "<|startoftext|>": 1, "<|endoftext|>": 2}
-    for letter in string.ascii_lowercase:
-        vocab.setdefault(letter, len(vocab))
-        vocab.setdefault(letter + "</w>", len(vocab))
-    merges = []
-    for word in WORDS:
-        for k in range(2, len(word) + 1):
-            pair = (word[: k - 1], word[k - 1] + ("</w>" if k == len(word) else ""))
-            if pair not in merges:
-                merges.append(pair)
-                vocab.setdefault("".join(pair), len(vocab))
-    return vocab, merges
-
-
-def _save(tmp_path_factory, name, model, processor) -> str:
-    folder = tmp_path_factory.mktemp(name)
-    model.save_pretrained(folder)
-    processor.save_pretrained(folder)
-    return str(folder)
-
-
-@pytest.fixture(scope="module")
-def sam_dir(tmp_path_factory):
-    torch.manual_seed(0)
-    vision = dict(TINY, hidden_size=16, output_channels=16, image_size=32, patch_size=8, window_size=2, mlp_dim=16)
-    config = transformers.SamConfig(
-        vision_config=dict(vision, global_attn_indexes=[0], num_pos_feats=8),
-        prompt_encoder_config=dict(hidden_size=16, image_size=32, patch_size=8),
-        mask_decoder_config=dict(TINY, hidden_size=16, mlp_dim=16, iou_head_hidden_dim=16),
-    )
-    image_processor = transformers.SamImageProcessor(size={"longest_edge": 32}, pad_size={"height": 32, "width": 32})
-    return _save(tmp_path_factory, "sam", transformers.SamModel(config), transformers.SamProcessor(image_processor))
-
-
-@pytest.fixture(scope="module")
-def dino_dir(tmp_path_factory):
-    torch.manual_seed(0)
-    # out_indices: the three backbone levels Grounding DINO's default Swin gives it
-    swin = transformers.SwinConfig(embed_dim=8, depths=[1] * 4, num_heads=[1] * 4, window_size=4, out_indices=[2, 3, 4])
-    bert = transformers.BertConfig(vocab_size=1040 + len(WORDS), hidden_size=32, intermediate_size=32, **TINY)
-    # two encoder heads: the text-image fusion layers take half as many
-    encoder = dict(encoder_layers=1, encoder_ffn_dim=16, encoder_attention_heads=2, encoder_n_points=1)
-    decoder = dict(decoder_ffn_dim=16, decoder_attention_heads=1, decoder_n_points=1, num_queries=10)
-    # d_model: the smallest the input projections' GroupNorm(32, d_model) allows; two decoder layers, as with
-    # one the box heads shared across decoder layers have nothing to tie to
-    sizes = dict(d_model=32, decoder_layers=2, max_text_len=32)
-    config = transformers.GroundingDinoConfig(backbone_config=swin, text_config=bert, **sizes, **encoder, **decoder)
-    processor = transformers.GroundingDinoProcessor(
-        transformers.GroundingDinoImageProcessor(size={"shortest_edge": 64, "longest_edge": 96}),
-        transformers.BertTokenizer(vocab=_bert_vocab()),
-    )
-    return _save(tmp_path_factory, "grounding_dino", transformers.GroundingDinoForObjectDetection(config), processor)
-
-
-@pytest.fixture(scope="module")
-def owl_dir(tmp_path_factory):
-    torch.manual_seed(0)
-    vocab, merges = _clip_vocab()
-    tokens = dict(vocab_size=len(vocab), max_position_embeddings=16, bos_token_id=1, eos_token_id=2, pad_token_id=2)
-    config = transformers.Owlv2Config(
-        text_config=dict(TINY, hidden_size=16, intermediate_size=16, **tokens),
-        vision_config=dict(TINY, hidden_size=16, intermediate_size=16, image_size=32, patch_size=8),
-        projection_dim=16,
-    )
-    processor = transformers.Owlv2Processor(
-        transformers.Owlv2ImageProcessor(size={"height": 32, "width": 32}),
-        transformers.CLIPTokenizer(vocab=vocab, merges=merges, model_max_length=16),
-    )
-    return _save(tmp_path_factory, "owlv2", transformers.Owlv2ForObjectDetection(config), processor)
 
 
 @pytest.fixture(scope="module")
@@ -287,22 +203,3 @@ def test_an_episode_runs_to_the_end_with_grounded_sam(dino_dir, sam_dir):
     spec = "grounding.zoo.grounded_sam:GroundedSAM"  # the path a plug-in name takes through the registry
     info, steps = run_episode(load_grounder(spec, detector=dino_dir, segmenter=sam_dir, device="cpu"))
     assert steps >= 2 and info["sa"] is not None and info["ga"] in (0.0, 100.0)
-
-
-def test_a_bench_run_with_zoo_grounders_by_name_and_grounder_args(dino_dir, owl_dir, sam_dir, tmp_path):
-    from hifics_sim.bench.cli import main
-
-    out = tmp_path / "run"
-    argv = ["--grounder", "grounded-sam", "owlv2-sam", "hybrid:grounded-sam+hifics-sim"]
-    argv += ["--grounder-arg", f"grounded-sam:detector={dino_dir}", f"grounded-sam:segmenter={sam_dir}"]
-    argv += ["--grounder-arg", f"owlv2-sam:detector={owl_dir}", f"owlv2-sam:segmenter={sam_dir}", "--device", "cpu"]
-    hybrid_parts = {"detector": dino_dir, "segmenter": sam_dir}
-    argv += ["--grounder-arg", "hybrid:grounded-sam+hifics-sim:proposals_kwargs=" + json.dumps(hybrid_parts)]
-    argv += ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--episodes-per-cell", "1"]
-    argv += ["--image-size", "160", "120", "--workers", "1", "--no-progress", "--protocol", "quick", "--out", str(out)]
-    assert main(argv) in (0, 1)  # random weights may fail to ground, never to run
-    records = [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
-    assert {r["grounder"] for r in records} == {"grounded-sam", "owlv2-sam", "hybrid:grounded-sam+hifics-sim"}
-    assert all(r["error"] is None for r in records), [r["error"] for r in records]
-    config = json.loads((out / "config.json").read_text())
-    assert config["device"] == "cpu" and ["grounded-sam", "detector", json.dumps(dino_dir)] in config["grounder_args"]

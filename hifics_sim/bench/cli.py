@@ -179,8 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--device",
         choices=("auto", "cpu", "cuda"),
         default="auto",
-        help="where the grounders run, for those that take a device (auto: cuda when torch sees a GPU, else cpu; "
-        "config.json records the device used)",
+        help="where the grounders run, for those that take a device (oracle and proposals: always the CPU; auto: "
+        "cuda when torch sees a GPU, else cpu; config.json records the device used)",
     )
     add_object_pack_option(parser)  # config.json pins each pack's content hash
     parser.add_argument("--levels", nargs="+", type=scene_level, default=[1, 2, 3], help="levels 1-3 (default: 1 2 3)")
