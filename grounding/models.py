@@ -163,6 +163,22 @@ def model_rows() -> list[ModelRow]:
     return rows
 
 
+def uncached_checkpoints(name: str) -> tuple[str, ...]:
+    """The default hub checkpoints of grounder ``name`` that are not in the Hugging Face cache, as
+    "ARGUMENT HUB_ID"; empty for a grounder with none (shipped files, a checkpoint of the user's own, no
+    ``MODELS`` entry). No network is used: a caller can skip the grounder instead of failing its load."""
+    from grounding.zoo.hf import is_cached, looks_local
+
+    info = MODELS.get(name)
+    if info is None:
+        return ()
+    return tuple(
+        f"{c.argument} {c.default}"
+        for c in info.checkpoints
+        if c.default != YOURS and not looks_local(c.default) and not is_cached(c.default)
+    )
+
+
 def _parameters_m(checkpoint: Checkpoint) -> float:
     """Millions of parameters: counted from the file's tensor shapes for a shipped safetensors file (its
     header alone is read), else the model card's figure."""

@@ -11,8 +11,8 @@ Figures (medians over repeated runs in one process):
   renders replayed with a bare ``mujoco.Renderer`` at the same sizes and modalities;
 - ``overhead_ratio``: the median over episodes of episode time / its raw replay time, each pair
   measured back to back (a shared machine's speed drifts; pairing keeps the drift out of the
-  ratio), with ``overhead_ratio_range`` (min, max); ``ik_solve_ms``; ``predict_ms`` per loadable grounder;
-  ``peak_rss_mb``;
+  ratio), with ``overhead_ratio_range`` (min, max); ``ik_solve_ms``; ``predict_ms`` per loadable
+  grounder (a zoo grounder whose weights are not cached is skipped, in one printed line); ``peak_rss_mb``;
 - ``conditions``: per robustness condition (``hifics_sim.conditions.single_changes``: nominal, then
   each non-default value alone) the median level-2 ``reset_s`` and ``render_s`` (one wrist
   observation, ``TabletopWorld.render_observation``: render plus sensor models), and their ratios
@@ -46,6 +46,7 @@ import mujoco
 import numpy as np
 
 from grounding import available_grounders, load_grounder
+from grounding.models import uncached_checkpoints
 from hifics_sim import rendering
 from hifics_sim.agent import RGSAgent
 from hifics_sim.conditions import single_changes
@@ -198,6 +199,34 @@ def print_figures(figures: dict) -> None:
         print(f"{key:<22} {value}")
 
 
+def predict_times(obs: dict, info: dict, repeats: int, names: tuple[str, ...] | None = None) -> dict:
+    """Median ``predict`` ms of each grounder (default: every registered one) on one observation, or why
+    it was not measured. A zoo grounder whose default weights are not in the Hugging Face cache is skipped
+    with one printed line: loading it would only fail, after the hub's retries when there is no network."""
+    camera = {"intrinsics": obs["intrinsics"], "pose": obs["camera_pose"]}
+    predict_ms: dict[str, float | str] = {}
+    for name in available_grounders() if names is None else names:
+        missing = uncached_checkpoints(name)
+        if missing:
+            print(f"perf: skipping {name}: not in the Hugging Face cache: {', '.join(missing)} (hf download ID)")
+            predict_ms[name] = "skipped: weights not cached"
+            continue
+        try:
+            grounder = load_grounder(name)
+        except Exception as error:  # a grounder that needs weights this machine lacks
+            predict_ms[name] = f"not loadable here: {type(error).__name__}"
+            continue
+        extra = {"target_mask": info["target_mask"]} if getattr(grounder, "uses_target_mask", False) else {}
+        grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)  # warm-up
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)
+            times.append(time.perf_counter() - start)
+        predict_ms[name] = 1000 * statistics.median(times)
+    return predict_ms
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=10, help="repeats per figure (default 10)")
@@ -252,22 +281,7 @@ def main() -> None:
         ik_times.append(time.perf_counter() - start)
 
     obs, info = env.reset(seed=7, options={"level": 3})
-    camera = {"intrinsics": obs["intrinsics"], "pose": obs["camera_pose"]}
-    predict_ms = {}
-    for name in available_grounders():
-        try:
-            grounder = load_grounder(name)
-        except Exception as error:  # a grounder that needs weights this machine lacks
-            predict_ms[name] = f"not loadable here: {type(error).__name__}"
-            continue
-        extra = {"target_mask": info["target_mask"]} if getattr(grounder, "uses_target_mask", False) else {}
-        grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)  # warm-up
-        times = []
-        for _ in range(args.episodes):
-            start = time.perf_counter()
-            grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)
-            times.append(time.perf_counter() - start)
-        predict_ms[name] = 1000 * statistics.median(times)
+    predict_ms = predict_times(obs, info, args.episodes)
     env.step({"mask": info["target_mask"].astype(np.uint8), "grasp": NO_GRASP.copy()})
     conditions = condition_timings(env, args.episodes)
     env.close()

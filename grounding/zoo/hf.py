@@ -3,6 +3,7 @@ error when they cannot be had, and boxes in pixels."""
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Callable
 from typing import Any
@@ -14,7 +15,7 @@ ZOO_EXTRA = "pip install -e '.[zoo]'"
 
 
 class WeightsUnavailableError(ValueError):
-    """A checkpoint that is neither a local folder nor in the Hugging Face cache, with no hub to fetch it from."""
+    """A checkpoint path that is no model folder, or a hub id neither cached nor downloadable here."""
 
 
 def require_transformers():
@@ -44,35 +45,126 @@ def resolve_device(device: str) -> str:
 
 
 def load_pretrained(loader: Callable[..., Any], checkpoint: str, grounder: str, what: str = "checkpoint") -> Any:
-    """``loader(checkpoint)`` (a ``from_pretrained``), with a missing-weights failure said in one line.
+    """``loader(folder)`` (a ``from_pretrained``) on the checkpoint's folder, with a missing-weights failure
+    said in one line.
+
+    A checkpoint that looks like a path is a folder or an error saying what is wrong with the path. A hub
+    id is looked up in the Hugging Face cache first and loaded from its snapshot folder without any
+    request; only an id that is not cached goes to the hub, after one request has found the hub
+    reachable: ``from_pretrained`` retries an unreachable hub for ~30 s before it gives up.
 
     Args:
-        loader: e.g. ``SamModel.from_pretrained``.
+        loader: e.g. ``SamModel.from_pretrained``; it is given a folder, or the hub id to download.
         checkpoint: a hub id or a local folder written by ``save_pretrained``.
         grounder: the grounder's registered name, for the message.
         what: the argument that names the checkpoint (``checkpoint``, ``detector``, ``segmenter``).
 
     Raises:
-        WeightsUnavailableError: the weights are neither in that folder nor in the cache, and cannot be
-            downloaded here; the message says how to get them.
+        WeightsUnavailableError: the path is not a folder, the folder holds no model, or the weights are
+            neither in the cache nor downloadable here; the message says which and how to get them.
     """
     if not isinstance(checkpoint, str) or not checkpoint:
         raise ValueError(f"grounder {grounder!r}: {what} must be a hub id or a folder, got {checkpoint!r}")
-    local = os.path.isdir(os.path.expanduser(checkpoint))
-    try:
-        return loader(os.path.expanduser(checkpoint) if local else checkpoint)
-    except OSError as error:  # transformers raises OSError (or a subclass) for every "cannot find the files"
-        if local:
-            raise WeightsUnavailableError(
-                f"grounder {grounder!r}: {what} folder {checkpoint!r} holds no loadable model "
-                f"(save it with save_pretrained): {' '.join(str(error).split())[:200]}"
-            ) from None
+    folder = os.path.expanduser(checkpoint)
+    if os.path.isdir(folder):
+        return _load_folder(loader, folder, f"grounder {grounder!r}: {what} folder {checkpoint!r}")
+    if looks_local(checkpoint):
+        problem = "is a file, not a folder" if os.path.exists(folder) else "does not exist"
         raise WeightsUnavailableError(
-            f"grounder {grounder!r}: {what} {checkpoint!r} is not in the Hugging Face cache "
-            f"({_cache_dir()}) and cannot be downloaded here; on a machine with internet run "
-            f"`hf download {checkpoint}` and copy the cache (or set HF_HOME), or pass a folder written by "
-            f"save_pretrained: --grounder-arg {grounder}:{what}=/path/to/folder"
+            f"grounder {grounder!r}: {what} {checkpoint!r} {problem}; give a folder written by save_pretrained "
+            "(model and processor) or a hub id"
+        )
+    snapshot = cached_snapshot(checkpoint)
+    if snapshot is not None:
+        try:
+            return loader(snapshot)
+        except OSError:  # a partial snapshot (one file downloaded): the hub may have the rest
+            why = hub_unreachable()
+            if why:
+                raise WeightsUnavailableError(
+                    f"grounder {grounder!r}: {what} {checkpoint!r} is only partly in the Hugging Face cache "
+                    f"({snapshot}) and the hub cannot be reached here ({why}); on a machine with network run "
+                    f"`hf download {checkpoint}` and copy the cache"
+                ) from None
+    elif why := hub_unreachable():
+        raise WeightsUnavailableError(_not_cached(checkpoint, grounder, what, why))
+    try:
+        return loader(checkpoint)
+    except OSError as error:  # transformers raises OSError (or a subclass) for every "cannot find the files"
+        raise WeightsUnavailableError(_not_cached(checkpoint, grounder, what, _one_line(error))) from None
+
+
+def looks_local(checkpoint: str) -> bool:
+    """Whether ``checkpoint`` is meant as a path, not a hub id: absolute, ``./``, ``../`` or ``~``, or on disk."""
+    return (
+        os.path.isabs(checkpoint)
+        or checkpoint.startswith(("./", "../", "~", ".\\", "..\\"))
+        or os.path.exists(checkpoint)
+    )
+
+
+def cached_snapshot(checkpoint: str) -> str | None:
+    """The folder of ``checkpoint``'s snapshot in the Hugging Face cache (its ``main`` revision), or None
+    when it is not cached, is not a hub id, or ``huggingface_hub`` is missing; no network is used."""
+    try:
+        from huggingface_hub import snapshot_download
+    except ImportError:
+        return None
+    try:
+        return snapshot_download(checkpoint, local_files_only=True)
+    except (OSError, ValueError):  # LocalEntryNotFoundError (incomplete too), HFValidationError (not an id)
+        return None
+
+
+# A probe waits this long for the hub's answer: long enough for a slow link, short next to the ~30 s
+# that from_pretrained's retries spend on a hub that does not answer.
+HUB_PROBE_TIMEOUT_S = 5.0
+
+
+def hub_unreachable() -> str:
+    """Why the Hugging Face hub cannot be reached from here (``HF_HUB_OFFLINE``, or one HEAD request's
+    error, with no retries), or "" when it answers. One probe per endpoint per process: a run loads
+    several checkpoints, and the network does not come and go between them."""
+    try:
+        from huggingface_hub import constants
+    except ImportError:
+        return "huggingface_hub is not installed"
+    if constants.HF_HUB_OFFLINE:
+        return "HF_HUB_OFFLINE is set"
+    return _probe(constants.ENDPOINT)
+
+
+@functools.cache
+def _probe(endpoint: str) -> str:
+    from huggingface_hub import get_session
+
+    try:
+        get_session().head(endpoint, timeout=HUB_PROBE_TIMEOUT_S)
+    except Exception as error:  # any transport failure (DNS, refused, timeout, proxy) means "not from here"
+        return f"{endpoint}: {_one_line(error, 120) or type(error).__name__}"
+    return ""
+
+
+def _load_folder(loader: Callable[..., Any], folder: str, named: str) -> Any:
+    try:
+        return loader(folder)
+    except OSError as error:
+        raise WeightsUnavailableError(
+            f"{named} holds no loadable model (save it with save_pretrained): {_one_line(error)}"
         ) from None
+
+
+def _not_cached(checkpoint: str, grounder: str, what: str, why: str) -> str:
+    return (
+        f"grounder {grounder!r}: {what} {checkpoint!r} is not in the Hugging Face cache ({_cache_dir()}) and "
+        f"cannot be downloaded here ({why}); on a machine with network run `hf download {checkpoint}` and copy "
+        f"the cache (or set HF_HOME), or pass a folder written by save_pretrained: "
+        f"--grounder-arg {grounder}:{what}=/path/to/folder"
+    )
+
+
+def _one_line(error: BaseException, limit: int = 200) -> str:
+    return " ".join(str(error).split())[:limit]
 
 
 def _cache_dir() -> str:
@@ -85,15 +177,8 @@ def _cache_dir() -> str:
 
 
 def is_cached(checkpoint: str) -> bool:
-    """Whether ``checkpoint`` is a local folder or has a config in the Hugging Face cache (no network)."""
-    if os.path.isdir(os.path.expanduser(checkpoint)):
-        return True
-    try:
-        from huggingface_hub import try_to_load_from_cache
-    except ImportError:
-        return False
-    found = try_to_load_from_cache(checkpoint, "config.json")
-    return isinstance(found, str)
+    """Whether ``checkpoint`` is a local folder or has a snapshot in the Hugging Face cache (no network)."""
+    return os.path.isdir(os.path.expanduser(checkpoint)) or cached_snapshot(checkpoint) is not None
 
 
 def normalised_boxes_to_pixels(boxes: np.ndarray, width: int, height: int) -> np.ndarray:
