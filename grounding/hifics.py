@@ -473,7 +473,9 @@ class HiFiCS(nn.Module):
         """
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"no HiFiCS checkpoint at {path}")
+            # "no checkpoint at DIR" reads as "the folder lacks one": say what the path is instead
+            what = "is a folder, not a .safetensors file" if path.is_dir() else "does not exist"
+            raise FileNotFoundError(f"HiFiCS checkpoint {str(path)!r} {what}")
         with safe_open(str(path), framework="pt") as handle:
             metadata = handle.metadata() or {}
             if _METADATA_KEY not in metadata:
@@ -646,7 +648,7 @@ def load_sim_grounder(
     how it was trained and how to reproduce it.
     """
     path = Path(checkpoint) if checkpoint is not None else DEFAULT_CHECKPOINT
-    if not path.is_file():
+    if checkpoint is None and not path.is_file():  # a path of the user's own gets HiFiCS.load's message
         raise FileNotFoundError(
             f"no HiFi-CS checkpoint at {path}; build one with the commands in grounding/checkpoints/README.md "
             "(hifics-sim export-dataset, pretrain-clip, train-grounder --include-backbone --half)"

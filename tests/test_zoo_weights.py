@@ -110,6 +110,16 @@ def test_hifics_bench_says_a_missing_checkpoint_folder_does_not_exist(tmp_path, 
     )
 
 
+@pytest.mark.parametrize("grounder", ["hifics-sim", "hifics"])
+def test_a_hifics_checkpoint_path_is_said_to_be_a_folder_or_missing(grounder, tmp_path):
+    with pytest.raises(FileNotFoundError) as caught:
+        load_grounder(grounder, checkpoint=str(tmp_path))
+    assert str(caught.value) == f"HiFiCS checkpoint '{tmp_path}' is a folder, not a .safetensors file"
+    with pytest.raises(FileNotFoundError) as caught:
+        load_grounder(grounder, checkpoint=str(tmp_path / "model.safetensors"))
+    assert str(caught.value) == f"HiFiCS checkpoint '{tmp_path / 'model.safetensors'}' does not exist"
+
+
 @pytest.mark.parametrize(("cls", "slot"), [(CLIPSeg, "checkpoint"), (GroundedSAM, "detector")])
 def test_an_uncached_hub_id_with_no_hub_fails_at_once_in_one_line(cls, slot, no_hub, capfd):
     # the model classes load lazily (seconds): outside the time measured
