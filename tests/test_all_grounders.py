@@ -5,6 +5,8 @@ registered. A grounder registered later fails here until it is given its argumen
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 
 import pytest
 
@@ -13,6 +15,15 @@ from grounding.hifics import DEFAULT_CHECKPOINT
 from hifics_sim.bench.worker import grounder_load_kwargs
 
 HYBRID = "hybrid:grounded-sam+hifics-sim"
+
+
+def _registered_in_a_fresh_process() -> list[str]:
+    """The grounders a new hifics-bench knows: other tests register names of their own in this process,
+    which the run's worker processes never see."""
+    code = "from grounding import available_grounders; print(' '.join(available_grounders()))"
+    names = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert set(names) <= set(available_grounders())
+    return names
 
 
 def test_the_device_goes_only_to_factories_that_name_one():
@@ -31,6 +42,8 @@ def test_a_hybrid_passes_the_device_only_to_the_part_that_takes_one():
     assert type(hybrid.proposals).__name__ == "ObjectProposer"
 
 
+# slow: 11 grounders, each loaded in the run and in its worker: ~50 s on 2 cores (CI's slow set runs it)
+@pytest.mark.slow
 def test_every_registered_grounder_runs_an_episode_in_one_bench_run(
     dino_dir, owl_dir, sam_dir, clipseg_dir, florence2_dir, tmp_path
 ):
@@ -45,7 +58,7 @@ def test_every_registered_grounder_runs_an_episode_in_one_bench_run(
         "florence2": {"checkpoint": florence2_dir, "max_new_tokens": 32, "num_beams": 1},
         HYBRID: {"proposals_kwargs": {"detector": dino_dir, "segmenter": sam_dir}},
     }
-    names = [*available_grounders(), HYBRID]
+    names = [*_registered_in_a_fresh_process(), HYBRID]
     assert set(arguments) <= set(names)
     out = tmp_path / "run"
     argv = ["--grounder", *names, "--device", "cpu", "--grounder-arg"]
