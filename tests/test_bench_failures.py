@@ -18,7 +18,9 @@ from hifics_sim.bench.cli import main
 from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.results import read_results, run_lock
 from hifics_sim.bench.runner import prepare_output
+from hifics_sim.bench.text import printable
 
+CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 LONE_SURROGATE = b"/data/\xff.png".decode("utf-8", "surrogateescape")
 ONE_CELL = ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--image-size", "160", "120"]
 ONE_CELL += ["--no-progress", "--workers", "1", "--protocol", "quick"]
@@ -34,6 +36,13 @@ class SurrogateMessageGrounder:
 class AlwaysRaisingGrounder:
     def predict(self, rgb, query, depth=None, camera=None):
         raise RuntimeError("broken on purpose")
+
+
+class TerminalControlGrounder:
+    """A plug-in whose message would clear the terminal's screen (ESC [2J), and a C1 CSI and a CR besides."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        raise RuntimeError("gone\x1b[2J\x9b31m\rquiet")
 
 
 class HangingConstructorGrounder:
@@ -73,6 +82,25 @@ def test_a_message_with_a_lone_surrogate_is_logged_and_the_run_goes_on(tmp_path,
     (out / "results.jsonl").write_text(lines[0])
     assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 1
     assert len(read_results(out / "results.jsonl")) == 2
+
+
+def test_printable_shows_control_characters_as_escapes_but_newlines_and_tabs():
+    assert printable("a\x1b[2J\tb\nc\rd\x00\x7f\x9b") == "a\\x1b[2J\tb\nc\\x0dd\\x00\\x7f\\x9b"
+    assert printable(LONE_SURROGATE) == "/data/\\udcff.png" and printable("héllo ✓") == "héllo ✓"
+
+
+def test_terminal_control_characters_from_a_plug_in_reach_neither_the_console_nor_the_report(tmp_path, capfd):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:TerminalControlGrounder", *ONE_CELL, "--episodes-per-cell", "1"]
+    assert exit_code([*argv, "--out", str(out)]) == 1
+    captured = capfd.readouterr()
+    console = captured.out + captured.err
+    assert "RuntimeError: gone\\x1b[2J\\x9b31m\\x0dquiet" in console
+    assert not CONTROL.search(console.replace("\n", "").replace("\t", ""))
+    report = [path.read_text() for path in (out / "report").rglob("*") if path.suffix in (".html", ".js")]
+    assert "gone\\x1b[2J" in "".join(report)
+    for text in [*report, (out / "table.md").read_text(), (out / "errors.log").read_text()]:
+        assert not CONTROL.search(text.replace("\n", "").replace("\t", ""))
 
 
 def test_a_pack_that_breaks_the_split_rules_fails_before_any_episode(tmp_path, capsys):

@@ -48,6 +48,7 @@ from hifics_sim.bench.runner import (
 )
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE
 from hifics_sim.bench.summary import grounder_sections
+from hifics_sim.bench.text import printable
 from hifics_sim.bench.worker import STOPPED_ERROR
 from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
@@ -349,26 +350,30 @@ def main(argv: Sequence[str] | None = None) -> int:
             config, args.out, execution, resume=args.resume, progress=not args.no_progress, keep_failed=args.keep_failed
         )
     except ValueError as error:  # BenchError, or a config value argparse could not check
-        parser.exit(2, f"hifics-bench: error: {error}\n")
+        parser.exit(2, printable(f"hifics-bench: error: {error}\n"))
     except OutputWriteError as error:
-        parser.exit(3, f"hifics-bench: error: {error}\n")
+        parser.exit(3, printable(f"hifics-bench: error: {error}\n"))
     for line in console_summary(summary):
-        print(line)
+        print(printable(line))
     print(f"wrote {os.path.join(args.out, 'table.md')}, summary.json, results.jsonl, errors.log, plots/")
     print(f"report: {(args.out / REPORT_FILE).resolve().as_uri()} (open it in a browser)")
     for name, section in grounder_sections(summary).items():
         if section.get("deterministic") is False:
             print(
-                f"hifics-bench: warning: {name} gave different masks for the same input (its first episode's first "
-                "round, predicted twice): its scores may not reproduce",
+                printable(
+                    f"hifics-bench: warning: {name} gave different masks for the same input (its first episode's "
+                    "first round, predicted twice): its scores may not reproduce"
+                ),
                 file=sys.stderr,
             )
     failed = failed_agents(summary)
     if failed:
         print(
-            "hifics-bench: FAILED: "
-            + "; ".join(f"{name} {why}" for name, why in failed.items())
-            + f" (see {os.path.join(args.out, 'errors.log')}); exit code 1",
+            printable(
+                "hifics-bench: FAILED: "
+                + "; ".join(f"{name} {why}" for name, why in failed.items())
+                + f" (see {os.path.join(args.out, 'errors.log')}); exit code 1"
+            ),
             file=sys.stderr,
         )
         return 1
@@ -391,9 +396,9 @@ def report_main(argv: Sequence[str]) -> int:
     try:
         rebuild_reports(args.run)
     except ValueError as error:  # BenchError, or a config.json that does not parse
-        parser.exit(2, f"hifics-bench report: error: {error}\n")
+        parser.exit(2, printable(f"hifics-bench report: error: {error}\n"))
     except OutputWriteError as error:
-        parser.exit(3, f"hifics-bench report: error: {error}\n")
+        parser.exit(3, printable(f"hifics-bench report: error: {error}\n"))
     print(f"report: {(args.run / REPORT_FILE).resolve().as_uri()}")
     return 0
 

@@ -23,6 +23,7 @@ from hifics_sim.bench.results import planned_records, read_results
 from hifics_sim.bench.runner import CONFIG_FILE, RESULTS_FILE
 from hifics_sim.bench.summary import compare_records, sort_records
 from hifics_sim.bench.tables import comparison_table
+from hifics_sim.bench.text import printable
 
 
 def load_run(folder: Path) -> tuple[BenchConfig, list[dict[str, Any]]]:
@@ -104,9 +105,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result = compare_runs(args.run_a, args.run_b)
     except BenchError as error:
-        parser.exit(2, f"hifics-bench compare: error: {error}\n")
+        parser.exit(2, printable(f"hifics-bench compare: error: {error}\n"))
     markdown = comparison_markdown(result)
-    print(markdown, end="")
+    print(printable(markdown), end="")
     if args.out is not None:
         args.out.write_text(json.dumps(result, indent=2) + "\n" if args.out.suffix == ".json" else markdown)
     return 0

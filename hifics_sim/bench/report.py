@@ -22,6 +22,7 @@ from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem, failed
 from hifics_sim.bench.language import DEFAULT_PHRASING, is_absent, phrasing_of
 from hifics_sim.bench.plan import NOMINAL_LABEL, record_key
 from hifics_sim.bench.results import write_atomic
+from hifics_sim.bench.text import printable
 
 REPORT_FOLDER = "report"
 REPORT_FILE = f"{REPORT_FOLDER}/index.html"
@@ -303,18 +304,20 @@ def markdown_html(markdown: str) -> str:
     return "\n".join(blocks)
 
 
+# Every text the page shows passes one of these three: each escapes it for HTML and makes it printable, since
+# grounder names and messages come from plug-ins.
 def _inline(text: str) -> str:
-    escaped = html.escape(text, quote=False)
+    escaped = html.escape(printable(text), quote=False)
     escaped = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", escaped)
     return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
 
 
 def _text(text: str) -> str:
-    return html.escape(text, quote=False)
+    return html.escape(printable(text), quote=False)
 
 
 def _attr(text: str) -> str:
-    return html.escape(text, quote=True)
+    return html.escape(printable(text), quote=True)
 
 
 def _asset(name: str) -> str:

@@ -45,7 +45,8 @@ from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
-from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
+from hifics_sim.bench.text import printable
+from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs
 
 BACKENDS = ("local", "ray")
 CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
@@ -180,7 +181,7 @@ def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
         try:
             load_grasp_planner(name)
         except Exception as error:
-            raise BenchError(f"grasp planner {name!r} could not be loaded: {error}") from error
+            raise BenchError(f"grasp planner {name!r} could not be loaded: {printable(str(error))}") from error
     return tuple(names)
 
 
@@ -312,10 +313,11 @@ def _run_missing(
                 # The console gets one line per failure (a traceback each would bury the progress);
                 # the traceback goes to errors.log, flushed now so a crash of this process keeps it.
                 stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-                error_log.write(f"=== {stamp} {episode_label(record)}: {record['error_type']} ===\n")
-                error_log.write((details or record["error"]).rstrip("\n") + "\n\n")
+                error_log.write(printable(f"=== {stamp} {episode_label(record)}: {record['error_type']} ===\n"))
+                error_log.write(printable((details or record["error"]).rstrip("\n") + "\n\n"))
                 error_log.flush()
-                bar.write(f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}", file=sys.stderr)
+                message = f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}"
+                bar.write(printable(message), file=sys.stderr)
             for name, content in files.items():
                 (out / name).parent.mkdir(parents=True, exist_ok=True)
                 (out / name).write_bytes(content)
@@ -327,8 +329,10 @@ def _run_missing(
             label = agent_label(*agent, config.grasp_planners)
             stopped[agent] = f"not run: {label} was stopped after {execution.max_errors} errors in a row (--max-errors)"
             bar.write(
-                f"hifics-bench: stopping {label}: {execution.max_errors} episodes in a row failed; its other "
-                "episodes are recorded as 'stopped' (--max-errors N changes the limit, 0 never stops)",
+                printable(
+                    f"hifics-bench: stopping {label}: {execution.max_errors} episodes in a row failed; its other "
+                    "episodes are recorded as 'stopped' (--max-errors N changes the limit, 0 never stops)"
+                ),
                 file=sys.stderr,
             )
         sa_total, ga_total = sa_total + record["sa"], ga_total + record["ga"]

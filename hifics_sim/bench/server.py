@@ -39,6 +39,7 @@ import numpy as np
 
 from grounding.base import check_batch, check_mask
 from hifics_sim.bench.errors import BenchError
+from hifics_sim.bench.text import printable
 from hifics_sim.bench.worker import describe, format_traceback
 
 DEFAULT_BATCH_SIZE = 16
@@ -398,7 +399,7 @@ def _watch(servers: Mapping[str, GrounderServer], stopping: threading.Event) -> 
             except Exception as error:  # tried again at the next tick
                 news = f"could not be restarted: {describe(error)}"
             if news is not None:
-                print(f"hifics-bench: grounder server for {name!r} {news}", file=sys.stderr)
+                print(printable(f"hifics-bench: grounder server for {name!r} {news}"), file=sys.stderr)
 
 
 @contextlib.contextmanager

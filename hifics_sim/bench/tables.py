@@ -6,6 +6,7 @@ from typing import Any
 
 from assets import CATEGORIES
 from hifics_sim.bench.summary import COMPARISONS, MAX_ATTRIBUTE_BIN, grounder_sections
+from hifics_sim.bench.text import printable
 
 CATEGORY_HEADINGS = {
     "fruit": "Fruit",
@@ -240,7 +241,7 @@ def table_markdown(summary: dict[str, Any]) -> str:
     failures = [table for name in grounder_sections(summary) if (table := failure_table(summary, name))]
     if failures:
         parts += ["## Failures", *failures]
-    return "\n\n".join(parts) + "\n"
+    return printable("\n\n".join(parts) + "\n")  # names and messages from plug-ins: no control characters
 
 
 def _paired_cells(paired: dict[str, Any] | None) -> list[str]:

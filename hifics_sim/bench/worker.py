@@ -21,6 +21,7 @@ import numpy as np
 
 from hifics_sim.bench.language import absent_target_fields
 from hifics_sim.bench.plan import Episode, conditions_of
+from hifics_sim.bench.text import printable
 
 ERROR_FAILURE = "error"
 # ``error_type`` of the failures that are not an exception raised inside the episode: past the
@@ -61,12 +62,6 @@ def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
     """``text`` with its whitespace runs (newlines included) made single spaces, cut to ``limit`` characters."""
     flat = " ".join(printable(text).split())
     return flat if len(flat) <= limit else flat[: limit - 1] + "…"
-
-
-def printable(text: str) -> str:
-    """``text`` as valid UTF-8: a lone surrogate (a path decoded with ``surrogateescape``) becomes its escape,
-    so no message from a plug-in can make writing a log or report fail."""
-    return text.encode("utf-8", "backslashreplace").decode("utf-8")
 
 
 def describe(error: BaseException) -> str:

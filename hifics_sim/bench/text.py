@@ -1,0 +1,18 @@
+"""Text from plug-ins (grounder names, exception messages, tracebacks) made safe to show: on a terminal,
+in a log, in the report's HTML and in table.md."""
+
+from __future__ import annotations
+
+import re
+
+# C0 and C1 control characters but newline and tab: ESC starts terminal sequences ("\x1b[2J" clears the
+# screen), CR overwrites a line, and none of them belongs in HTML or markdown.
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def printable(text: str) -> str:
+    """``text`` as valid UTF-8 with every control character but ``\\n`` and ``\\t`` shown as its escape
+    (``\\x1b``), a lone surrogate (a path decoded with ``surrogateescape``) as its escape too: no message
+    from a plug-in can drive the terminal, or make writing a log or report fail."""
+    text = text.encode("utf-8", "backslashreplace").decode("utf-8")
+    return _CONTROL.sub(lambda match: f"\\x{ord(match.group()):02x}", text)
