@@ -20,8 +20,8 @@ from hifics_sim.bench.episode_files import failed
 from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
-from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, outcome
-from hifics_sim.bench.tables import failure_table
+from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, markdown_html, outcome
+from hifics_sim.bench.tables import failure_table, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
 
 SMALL = (160, 120)
@@ -252,3 +252,18 @@ def test_five_view_episodes_picture_the_minimal_the_grounding_and_the_last_round
     assert pictured_rounds(5, 2, views=5) == [0, 2, 4] and pictured_rounds(5, None, views=5) == [0, 4]
     assert pictured_rounds(1, 0, views=5) == [0]
     assert PICTURE_SIZES[5].view[0] * 5 <= 800  # a round's five views stay one card wide
+
+
+def test_a_pipe_or_backtick_in_a_plug_ins_name_stays_in_its_table_cell():
+    names = ("oracle", "pkg:Odd|Name", "pkg:Tick`Name")
+    config = BenchConfig(grounders=names, objects=("seen",), levels=(1,), categories=("fruit",))
+    records = [record(name, "fruit", i, 0.0, 0.0, [0.1], [1], "missed") for name in names for i in range(2)]
+    table = table_markdown(build_summary(records, config, {"config": config.to_json()}))
+    for block in re.split(r"\n(?!\|)", table):  # each table: its header, rule and rows, as many cells each
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        assert len({len(re.split(r"(?<!\\)\|", row)) for row in rows}) <= 1, block
+    assert "| `pkg:Odd\\|Name` | 1 |" in table and "| `` pkg:Tick`Name `` | 1 |" in table
+    assert "**Failures of `pkg:Odd|Name`.**" in table  # no table there: the backslash would show
+    page = markdown_html(table)
+    assert "<td><code>pkg:Odd|Name</code></td>" in page and "<td><code>pkg:Tick`Name</code></td>" in page
+    assert "<strong>Failures of <code>pkg:Odd|Name</code>.</strong>" in page

@@ -276,6 +276,10 @@ def _run_section(summary: dict[str, Any]) -> str:
     )
 
 
+# A code span: a run of backticks, then anything up to a run of the same length (CommonMark).
+_CODE_SPAN = re.compile(r"(?<!`)(`+)(?!`)(.+?)(?<!`)\1(?!`)")
+
+
 def markdown_html(markdown: str) -> str:
     """The markdown tables.py writes (headings, paragraphs, pipe tables; **bold** and `code`) as HTML."""
     blocks, table = [], []
@@ -290,7 +294,9 @@ def markdown_html(markdown: str) -> str:
 
     for line in markdown.splitlines():
         if line.startswith("|"):
-            table.append([cell.strip() for cell in line.strip().strip("|").split("|")])
+            # A cell ends at a | that no backslash escapes (tables.code escapes those in names).
+            cells = re.split(r"(?<!\\)\|", line.strip().removeprefix("|").removesuffix("|"))
+            table.append([cell.strip().replace("\\|", "|") for cell in cells])
             continue
         flush_table()
         if line.startswith("#"):
@@ -307,9 +313,18 @@ def markdown_html(markdown: str) -> str:
 # Every text the page shows passes one of these three: each escapes it for HTML and makes it printable, since
 # grounder names and messages come from plug-ins.
 def _inline(text: str) -> str:
-    escaped = html.escape(printable(text), quote=False)
+    codes: list[str] = []
+
+    def stash(span: re.Match) -> str:  # code spans set aside first: a name's own ** or ` stays as it is
+        content = span.group(2)
+        if content.startswith(" ") and content.endswith(" ") and content.strip():
+            content = content[1:-1]  # CommonMark: the padding around a fence's content (tables.code adds it)
+        codes.append(f"<code>{html.escape(content, quote=False)}</code>")
+        return f"\0{len(codes) - 1}\0"  # printable() leaves no NUL in the text: a safe placeholder
+
+    escaped = html.escape(_CODE_SPAN.sub(stash, printable(text)), quote=False)
     escaped = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", escaped)
-    return re.sub(r"`([^`]+)`", r"<code>\1</code>", escaped)
+    return re.sub(r"\0(\d+)\0", lambda match: codes[int(match.group(1))], escaped)
 
 
 def _text(text: str) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from assets import CATEGORIES
@@ -30,6 +31,17 @@ def _with_half_width(scores: dict[str, Any] | None, metric: str, scale: float = 
     return f"{scale * scores[metric]:.1f} ± {scale * (high - low) / 2:.1f}"
 
 
+def code(text: str, cell: bool = True) -> str:
+    """``text`` (a grounder's name: a plug-in may put anything in it) as a markdown code span, in a table
+    ``cell`` or not: a fence one backtick longer than the longest run of them inside, padded with a space
+    (CommonMark's rule); in a cell ``|`` escaped as ``\\|`` besides (GFM splits a row at any other ``|``, in
+    code too; outside a table the backslash would show)."""
+    text = text.replace("|", "\\|") if cell else text
+    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
+    fence, pad = "`" * (longest + 1), " " if longest else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
+
+
 def _row(cells: list[str]) -> str:
     return "| " + " | ".join(cells) + " |"
 
@@ -53,7 +65,7 @@ def table5(summary: dict[str, Any], split: str | None = None) -> str:
         ]
         rows.append(("Ov", section["by_category"], section["overall"]))
         for level_label, per_category, row_total in rows:
-            cells = [f"`{name}`", level_label]
+            cells = [code(name), level_label]
             for category in categories:
                 cell = per_category.get(category)
                 if level_label == "Ov":
@@ -86,7 +98,7 @@ def table3(summary: dict[str, Any], split: str | None = None) -> str:
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in sections.items():
         miou = section["overall"]["miou"]
-        cells = [f"`{name}`", _percent(None if miou is None else 100 * miou, 2)]
+        cells = [code(name), _percent(None if miou is None else 100 * miou, 2)]
         for a in counts:
             group = section["by_attribute_count"].get(a)
             cells.append(MISSING if group is None else f"{100 * group['miou']:.2f} ({group['n']})")
@@ -126,7 +138,7 @@ def _overall_rows(summary: dict[str, Any], scopes: list[str], part) -> list[str]
     header = ["Method"] + [f"{scope} {figure}" for scope in scopes for figure in ("Ov-SA", "Ov-GA", "mIoU")]
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in grounder_sections(summary).items():
-        cells = [f"`{name}`"]
+        cells = [code(name)]
         for scope in scopes:
             figures = part(section, scope)
             cells += [
@@ -145,7 +157,7 @@ def comparison_table(comparisons: list[dict[str, Any]]) -> str:
     for comparison in comparisons:
         scopes = [("all", comparison["overall"]), *comparison["by_split"].items()]
         for scope, figures in scopes:
-            cells = [f"`{comparison['a']}`", f"`{comparison['b']}`", scope, str(figures["episodes"])]
+            cells = [code(comparison["a"]), code(comparison["b"]), scope, str(figures["episodes"])]
             for metric in ("sa", "ga"):
                 paired = figures[metric]
                 cells += _paired_cells(paired)
@@ -177,7 +189,7 @@ def robustness_table(summary: dict[str, Any]) -> str:
         for label, figures in section.get("by_conditions", {}).items():
             part = figures["overall"]
             cells = [
-                f"`{name}`",
+                code(name),
                 label,
                 str(part["episodes"]),
                 _with_half_width(part, "sa"),
@@ -214,8 +226,8 @@ def failure_table(summary: dict[str, Any], name: str) -> str | None:
     episodes = grounder_sections(summary)[name]["overall"]["episodes"]
     lines.append(_row(["**all**", "", "", f"**{episodes}**", *(f"**{t}**" for t in totals), f"**{missed}**"]))
     caption = (
-        f"**Failures of `{name}`.** Per (object split, level, category) with a failed episode: how many episodes "
-        "ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
+        f"**Failures of {code(name, cell=False)}.** Per (object split, level, category) with a failed episode: how "
+        "many episodes ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
         "were not grounded on the minimal query (SA < 100); cells without failures are left out; **all**: every episode "
         "of the grounder."
     )
@@ -262,7 +274,8 @@ def _split_label(split: str | None) -> str:
 
 def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:
     notes = [
-        f"`{name}`: {section['overall']['errors']} episode(s) crashed or timed out (scored SA = GA = 0): "
+        f"{code(name, cell=False)}: {section['overall']['errors']} episode(s) crashed or timed out "
+        "(scored SA = GA = 0): "
         + ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
         + "; tracebacks in errors.log."
         for name, section in sections.items()
@@ -294,7 +307,7 @@ def no_target_table(summary: dict[str, Any]) -> str:
             continue
         figures = section["no_target"]
         for phrasing, part in [("all", figures), *figures.get("by_phrasing", {}).items()]:
-            cells = [f"`{name}`", phrasing, str(part["episodes"])]
+            cells = [code(name), phrasing, str(part["episodes"])]
             cells += [_with_half_width(part, "no_target_accuracy"), _with_half_width(part, "false_grasp_rate")]
             lines.append(_row(cells))
     caption = (
