@@ -17,6 +17,7 @@ from assets import SPLITS
 from grounding.oracle import OracleGrounder
 from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed, plan_episodes, run_benchmark
 from hifics_sim.bench.cli import main
+from hifics_sim.bench.episode_files import episode_stem
 from hifics_sim.bench.plan import SUITES, Episode
 from hifics_sim.bench.runner import prepare_output, read_results
 from hifics_sim.bench.tables import split_table, table3, table5, table_markdown
@@ -312,10 +313,8 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     for name in ("splits.png", "sa_ga_seen.png", "iou_by_count.png"):
         assert Image.open(tmp_path / "plots" / name).size[0] > 300
     clips = sorted((tmp_path / "videos").iterdir())
-    assert [c.name for c in clips] == [
-        "grounding_oracle_OracleGrounder_seen_L1_fruit_0.gif",
-        "oracle_seen_L1_fruit_0.gif",
-    ]
+    assert [c.name for c in clips] == [f"{episode_stem(r)}.gif" for r in sorted(records, key=lambda r: r["grounder"])]
+    assert clips[0].name.startswith("grounding_oracle_OracleGrounder_") and clips[1].name == "oracle_seen_L1_fruit_0.gif"
     frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(Image.open(clips[1]))]
     assert len(frames) > 20 and frames[0].shape[1] == 640
     assert not np.array_equal(frames[len(frames) // 2], frames[-1])  # the arm moves during the grasp

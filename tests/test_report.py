@@ -16,7 +16,7 @@ from PIL import Image
 
 from hifics_sim.bench import BenchConfig, Execution, build_summary, run_benchmark
 from hifics_sim.bench.cli import main
-from hifics_sim.bench.episode_files import failed
+from hifics_sim.bench.episode_files import episode_stem, failed
 from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
@@ -82,12 +82,11 @@ def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_i
     assert Image.open(next(pictures.glob("*_lift.jpg"))).size == (320, 240)
     # --video failures: clips of the failed episodes only, linked from their cards
     clips = sorted(path.name for path in (out / "videos").iterdir())
-    failed_stems = {
-        f"test_report_WholeImageGrounder_seen_L1_{c}_{i}.gif" for c in ("fruit", "soda_can") for i in (0, 1)
-    }
-    assert failed_stems <= set(clips)
-    assert all(name.startswith("test_report_") or "oracle" in name for name in clips)
-    assert 'href="../videos/test_report_WholeImageGrounder_seen_L1_fruit_0.gif"' in page
+    whole = [r for r in records if r["grounder"] == "test_report:WholeImageGrounder"]
+    failed_stems = {f"{episode_stem(r)}.gif" for r in whole}
+    assert len(failed_stems) == 4 and failed_stems <= set(clips)
+    assert all(name.startswith("test_report_WholeImageGrounder_") or "oracle" in name for name in clips)
+    assert f'href="../videos/{episode_stem(whole[0])}.gif"' in page
     table = (out / "table.md").read_text()
     assert "## Failures" in table and "**Failures of `test_report:WholeImageGrounder`.**" in table
 

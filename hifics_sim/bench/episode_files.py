@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 from typing import Any
 
@@ -15,19 +17,35 @@ SAVE_EPISODES = ("failures", "all", "none")
 PICTURES_FOLDER = "report/episodes"
 
 
+# A grounder name kept as it is in file names: only these characters, and not ending as a hashed name does.
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_-]+")
+_DIGEST_END = re.compile(r"_[0-9a-f]{8}$")
+
+
+def agent_stem(record: dict[str, Any]) -> str:
+    """The part of ``episode_stem`` that names the agent and conditions: a plain grounder name (default planner,
+    nominal conditions) as it is; anything else made file-safe and followed by 8 hex digits of a hash of the
+    exact (grounder, planner, conditions), so that names that differ only where they are made file-safe
+    (``pkg_mod:Cls`` and ``pkg.mod:Cls``, or a grounder "a_b" and grounder "a" with planner "b") differ."""
+    grounder = record["grounder"]
+    planner, conditions = record.get("planner", DEFAULT_PLANNER), record.get("conditions", NOMINAL_LABEL)
+    if (planner, conditions) == (DEFAULT_PLANNER, NOMINAL_LABEL):
+        if _PLAIN_NAME.fullmatch(grounder) and not _DIGEST_END.search(grounder):
+            return grounder
+    parts = [grounder, *([planner] if planner != DEFAULT_PLANNER else [])]
+    parts += [conditions] if conditions != NOMINAL_LABEL else []
+    readable = "_".join(re.sub(r"[^A-Za-z0-9_-]+", "_", part) for part in parts)
+    exact = json.dumps([grounder, planner, conditions]).encode("utf-8", "backslashreplace")
+    return f"{readable}_{hashlib.sha256(exact).hexdigest()[:8]}"
+
+
 def episode_stem(record: dict[str, Any]) -> str:
-    """The file name stem of an episode's clip and pictures: agent, conditions, split, level, category, index
-    (and the phrasing and target when they are not the default ones)."""
-    name = re.sub(r"[^A-Za-z0-9_-]+", "_", record["grounder"])
-    planner = record.get("planner", DEFAULT_PLANNER)
-    if planner != DEFAULT_PLANNER:
-        name += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", planner)
-    conditions = record.get("conditions", NOMINAL_LABEL)
-    if conditions != NOMINAL_LABEL:
-        name += "_" + re.sub(r"[^A-Za-z0-9_-]+", "_", conditions)
+    """The file name stem of an episode's clip and pictures: agent and conditions (``agent_stem``), split,
+    level, category, index (and the phrasing and target when they are not the default ones). The worker that
+    writes the files and the report that links them both name them here."""
     category = record["category"].replace(" ", "_")
     suffix = episode_suffix(record)  # a novel-phrasing or absent-target episode on the same scene
-    return f"{name}_{record['split']}_L{record['level']}_{category}_{record['index']}" + (
+    return f"{agent_stem(record)}_{record['split']}_L{record['level']}_{category}_{record['index']}" + (
         f"_{suffix}" if suffix else ""
     )
 

@@ -1,0 +1,50 @@
+"""The files beside an episode's record: their names (one per episode, whatever the grounder is called) and
+how they are written (whole or not at all)."""
+
+from __future__ import annotations
+
+import re
+
+from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem
+from hifics_sim.bench.report import episode_card
+
+
+def synthetic_record(grounder: str, **extra) -> dict:
+    """A finished, failed one-round episode's record (no simulation)."""
+    values = {
+        "grounder": grounder,
+        "split": "seen",
+        "level": 1,
+        "category": "soda can",
+        "index": 0,
+        "seed": 7,
+        "views": 1,
+        "queries": [{"text": "the can", "count": 1, "attributes": {}}],
+        "iou": [0.2],
+        "sa": 0.0,
+        "ga": 0.0,
+        "failure": "missed",
+        "error": None,
+        "error_type": None,
+        "timings": {"episode_s": 1.0},
+        "correct_round": None,
+        "target_name": "cola can",
+    }
+    return {**values, **extra}
+
+
+def test_names_that_differ_only_in_punctuation_get_their_own_files(tmp_path):
+    records = [synthetic_record("pkg_mod:Cls"), synthetic_record("pkg.mod:Cls"), synthetic_record("pkg_mod_Cls")]
+    records += [synthetic_record("a_b"), synthetic_record("a", planner="b"), synthetic_record("a", conditions="b")]
+    stems = [episode_stem(r) for r in records]
+    assert len(set(stems)) == len(stems), stems
+    assert stems[2] == "pkg_mod_Cls_seen_L1_soda_can_0" and stems[3] == "a_b_seen_L1_soda_can_0"  # plain: as is
+    assert re.fullmatch(r"pkg_mod_Cls_[0-9a-f]{8}_seen_L1_soda_can_0", stems[0])  # readable, then the hash
+    # a plain name that looks like a hashed one is hashed too, so it cannot take another's name
+    assert episode_stem(synthetic_record(stems[0].removesuffix("_seen_L1_soda_can_0"))) != stems[0]
+    pictures = tmp_path / PICTURES_FOLDER
+    pictures.mkdir(parents=True)
+    for stem in stems[:2]:
+        (pictures / f"{stem}_r0.jpg").write_bytes(b"jpeg")
+    sources = [re.findall(r'src="([^"]+)"', episode_card(tmp_path, r)) for r in records[:2]]
+    assert sources == [[f"episodes/{stem}_r0.jpg"] for stem in stems[:2]]
