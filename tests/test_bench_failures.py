@@ -171,8 +171,9 @@ def full_disk(tmp_path, monkeypatch):
 def test_a_full_disk_ends_the_run_with_one_line_and_resume_completes_it(full_disk, capfd):
     disk, make_room = full_disk
     out = disk / "run"
-    argv = ["--grounder", "oracle", *ONE_CELL, "--episodes-per-cell", "8", "--out", str(out)]
-    assert exit_code(argv) == 3
+    # No pictures: an episode's record is written after its pictures, and they would not fit in the space left.
+    argv = ["--grounder", "oracle", *ONE_CELL, "--episodes-per-cell", "8", "--save-episodes", "none"]
+    assert exit_code([*argv, "--out", str(out)]) == 3
     err = capfd.readouterr().err
     assert "Traceback" not in err
     assert err.splitlines()[-1].startswith(f"hifics-bench: error: cannot write the run's files in {str(out)!r}: ")

@@ -3,10 +3,17 @@ how they are written (whole or not at all)."""
 
 from __future__ import annotations
 
+import errno
+import pathlib
 import re
 
+import pytest
+
+from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem
+from hifics_sim.bench.errors import OutputWriteError
 from hifics_sim.bench.report import episode_card
+from hifics_sim.bench.results import read_results, write_atomic
 
 
 def synthetic_record(grounder: str, **extra) -> dict:
@@ -48,3 +55,35 @@ def test_names_that_differ_only_in_punctuation_get_their_own_files(tmp_path):
         (pictures / f"{stem}_r0.jpg").write_bytes(b"jpeg")
     sources = [re.findall(r'src="([^"]+)"', episode_card(tmp_path, r)) for r in records[:2]]
     assert sources == [[f"episodes/{stem}_r0.jpg"] for stem in stems[:2]]
+
+
+def test_a_full_disk_mid_picture_leaves_no_torn_picture_and_no_record(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    config = BenchConfig(
+        grounders=("oracle",),
+        objects=("seen",),
+        levels=(1,),
+        categories=("fruit",),
+        episodes_per_cell=1,
+        image_size=(160, 120),
+    )
+    real_write_bytes = pathlib.Path.write_bytes
+
+    def half_then_full(path, data):  # the lift picture: half its bytes reach the disk, then it is full
+        if "_lift.jpg" not in path.name:
+            return real_write_bytes(path, data)
+        real_write_bytes(path, data[: len(data) // 2])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(pathlib.Path, "write_bytes", half_then_full)
+    with pytest.raises(OutputWriteError, match="ENOSPC"):
+        run_benchmark(config, out, Execution(workers=1, save_episodes="all"), progress=False)
+    left = sorted(path.name for path in (out / PICTURES_FOLDER).iterdir())
+    assert not [name for name in left if "_lift" in name], left  # neither a torn picture nor its .partial
+    # Its record waits for its files: the episode is missing, so --resume runs it again and draws it whole.
+    assert read_results(out / "results.jsonl") == []
+    old = out / PICTURES_FOLDER / "old_lift.jpg"  # a file already there (an earlier try's) is kept whole
+    real_write_bytes(old, b"whole")
+    with pytest.raises(OSError):
+        write_atomic(old, b"torn picture")
+    assert old.read_bytes() == b"whole" and not old.with_name("old_lift.jpg.partial").exists()

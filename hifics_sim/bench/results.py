@@ -125,11 +125,15 @@ def run_lock(out: Path):
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a ``.partial`` file renamed over it: a reader never sees half a file."""
+def write_atomic(path: Path, content: str | bytes) -> None:
+    """Write ``content`` to ``path`` through a ``.partial`` file in the same folder renamed over it: a reader
+    never sees half a file, and a write cut short (a full disk) leaves the old file or none, never a torn one."""
     partial = path.with_name(path.name + ".partial")
     try:
-        partial.write_text(text, errors="backslashreplace")
+        if isinstance(content, bytes):
+            partial.write_bytes(content)
+        else:
+            partial.write_text(content, errors="backslashreplace")
         partial.replace(path)
     finally:
         partial.unlink(missing_ok=True)

@@ -306,6 +306,11 @@ def _run_missing(
         nonlocal sa_total, ga_total, errors, count
         agent = (record["grounder"], record.get("planner", DEFAULT_PLANNER))
         try:
+            # The episode's pictures and clip first, each whole or not at all: a record is only written once
+            # its files are, so a write that fails leaves the episode missing, and --resume runs it again.
+            for name, content in files.items():
+                (out / name).parent.mkdir(parents=True, exist_ok=True)
+                write_atomic(out / name, content)
             results.write(json.dumps(record, sort_keys=True) + "\n")
             results.flush()
             os.fsync(results.fileno())
@@ -318,9 +323,6 @@ def _run_missing(
                 error_log.flush()
                 message = f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}"
                 bar.write(printable(message), file=sys.stderr)
-            for name, content in files.items():
-                (out / name).parent.mkdir(parents=True, exist_ok=True)
-                (out / name).write_bytes(content)
         except OSError as error:
             raise OutputWriteError(out, error) from None
         if record["error_type"] != STOPPED_ERROR:
