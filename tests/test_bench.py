@@ -269,6 +269,9 @@ def test_clear_errors(tmp_path, capsys):
     assert "cannot write to the output folder" in run_cli(["--grounder", "oracle", "--out", str(blocker / "x")], capsys)
 
     prepare_output(Path(out), BenchConfig(grounders=("oracle",), image_size=SMALL), resume=False)
+    record = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
+    record |= {"sa": 0.0, "ga": 0.0, "error": None, "failure": None, "iou": [], "queries": [], "timings": {}}
+    (Path(out) / "results.jsonl").write_text(json.dumps(record) + "\n")  # a run with an episode: not to overwrite
     common = ["--grounder", "oracle", "--image-size", "160", "120", "--protocol", "quick", "--out", out]
     assert "already holds a run; pass --resume" in run_cli(common, capsys)
     message = run_cli([*common, "--resume", "--seed", "3", "--episodes-per-cell", "1"], capsys)

@@ -3,8 +3,10 @@ run on the same folder, foreign lines, hanging constructors, non-deterministic g
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
+import multiprocessing
 import re
 import shutil
 import subprocess
@@ -43,6 +45,17 @@ class TerminalControlGrounder:
 
     def predict(self, rgb, query, depth=None, camera=None):
         raise RuntimeError("gone\x1b[2J\x9b31m\rquiet")
+
+
+class ServerlessGrounder:
+    """Loads in the run's own process, and fails to in any other: a grounder server that cannot start."""
+
+    def __init__(self):
+        if multiprocessing.parent_process() is not None:
+            raise RuntimeError("no model in a child process")
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.zeros(rgb.shape[:2], np.uint8)
 
 
 class HangingConstructorGrounder:
@@ -183,6 +196,32 @@ def test_a_full_disk_ends_the_run_with_one_line_and_resume_completes_it(full_dis
     make_room()
     assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 0
     assert len(read_results(out / "results.jsonl")) == 8
+
+
+def test_a_run_that_ended_before_its_first_episode_is_started_again_by_the_same_command(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:ServerlessGrounder", *ONE_CELL, "--grounder-server", "on"]
+    for _ in range(2):  # the second try gets as far as the first: the folder does not block it
+        assert exit_code([*argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "grounder server for 'test_bench_failures:ServerlessGrounder' could not start" in err
+        assert "already holds a run" not in err and (out / "config.json").is_file()
+    assert read_results(out / "results.jsonl") == []
+
+
+def test_a_folder_whose_run_has_no_episode_is_reused_for_its_config_only(tmp_path):
+    config = BenchConfig(grounders=("oracle",), image_size=(160, 120))
+    prepare_output(tmp_path, config, resume=False)
+    (tmp_path / "results.jsonl").write_text('{"grounder": "ora')  # a first line cut by a kill: no episode
+    assert prepare_output(tmp_path, config, resume=False) == [] and not (tmp_path / "results.jsonl").exists()
+    with pytest.raises(BenchError, match=re.escape("has a different config (seed: 0 -> 3) and no episode yet")):
+        prepare_output(tmp_path, dataclasses.replace(config, seed=3), resume=False)
+    record = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
+    record |= {"sa": 0.0, "ga": 0.0, "error": None, "failure": None, "iou": [], "queries": [], "timings": {}}
+    (tmp_path / "results.jsonl").write_text(json.dumps(record) + "\n")
+    with pytest.raises(BenchError, match="already holds a run; pass --resume"):
+        prepare_output(tmp_path, config, resume=False)
+    assert prepare_output(tmp_path, config, resume=True) == [record]
 
 
 def test_a_second_run_on_the_same_folder_is_refused(tmp_path, capsys):

@@ -21,6 +21,7 @@ from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
 from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, markdown_html, outcome
+from hifics_sim.bench.runner import prepare_output
 from hifics_sim.bench.tables import failure_table, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
 
@@ -266,3 +267,14 @@ def test_a_pipe_or_backtick_in_a_plug_ins_name_stays_in_its_table_cell():
     page = markdown_html(table)
     assert "<td><code>pkg:Odd|Name</code></td>" in page and "<td><code>pkg:Tick`Name</code></td>" in page
     assert "<strong>Failures of <code>pkg:Odd|Name</code>.</strong>" in page
+
+
+def test_a_run_without_episodes_gets_a_page_saying_so(tmp_path, capsys):
+    prepare_output(tmp_path, CONFIG, resume=False)
+    (tmp_path / "results.jsonl").write_text("")  # e.g. interrupted before its first episode ended
+    assert main(["report", str(tmp_path)]) == 0
+    page = (tmp_path / REPORT_FILE).read_text()
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert "No episodes yet." in page and "0 episodes" in page and "No plots." in page
+    assert "No episode has finished yet" in (tmp_path / "table.md").read_text()
+    assert json.loads((tmp_path / "summary.json").read_text())["meta"]["config"] == CONFIG.to_json()

@@ -248,6 +248,8 @@ def write_plots(summary: dict[str, Any], folder: Path) -> list[Path]:
     """The figures into ``folder`` (created): ``splits.png``, ``robustness.png`` when the run has condition
     sets, ``sa_ga_<split>.png`` per object split and ``iou_by_count.png``; returns their paths."""
     folder.mkdir(parents=True, exist_ok=True)
+    if not grounder_sections(summary):  # no episode has finished yet: there is nothing to draw
+        return []
     figures = {"splits.png": lambda: plot_splits(summary)}
     if any("by_conditions" in section for section in grounder_sections(summary).values()):
         figures["robustness.png"] = lambda: plot_robustness(summary)

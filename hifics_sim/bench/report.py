@@ -176,7 +176,7 @@ def _browser(out: Path, records: Sequence[dict[str, Any]]) -> str:
         '<span class="swatch" style="background:#ff3c3c"></span>red when not. Episodes without pictures were '
         "not saved (--save-episodes).</p>"
     )
-    cards = "\n".join(episode_card(out, record) for record in ordered)
+    cards = "\n".join(episode_card(out, record) for record in ordered) or '<p class="none">No episodes yet.</p>'
     return (
         '<section id="episodes" data-tab="episodes"><h2>Episodes</h2>'
         f'<div class="filters">{"".join(selects)}<span id="shown"></span></div>{legend}'

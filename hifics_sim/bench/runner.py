@@ -186,7 +186,8 @@ def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
 
 
 def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
-    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``)."""
+    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``). Without
+    ``resume``, a folder with a run of ``config`` that has no episode yet is taken as a new one."""
     _make_writable_folder(out)
     config_path = out / CONFIG_FILE
     if not config_path.exists():
@@ -194,7 +195,8 @@ def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[st
             raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
         config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
         return []
-    if not resume:
+    records = read_results(out / RESULTS_FILE, repair=resume)
+    if not resume and records:
         raise BenchError(
             f"output folder {str(out)!r} already holds a run; pass --resume to continue it, or choose a new folder"
         )
@@ -205,10 +207,15 @@ def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[st
     differences = config_differences(previous, config)
     if differences:
         raise BenchError(
-            f"--resume: the run in {str(out)!r} has a different config ({'; '.join(differences)}); "
-            "repeat its settings or choose a new folder"
+            f"{'--resume: ' if resume else ''}the run in {str(out)!r} has a different config "
+            f"({'; '.join(differences)}){'' if resume else ' and no episode yet'}; repeat its settings or choose "
+            "a new folder"
         )
-    return read_results(out / RESULTS_FILE)
+    if not resume:
+        # A run of this config that ended before its first episode (its grounder server did not start, say):
+        # the same command starts it afresh.
+        (out / RESULTS_FILE).unlink(missing_ok=True)
+    return records
 
 
 def _make_writable_folder(out: Path) -> None:

@@ -17,6 +17,7 @@ CATEGORY_HEADINGS = {
     "hardware": "Hardware",
 }
 MISSING = "–"
+NO_EPISODES = "No episode has finished yet: the tables below are empty."
 
 
 def _percent(value: float | None, digits: int = 1) -> str:
@@ -239,6 +240,8 @@ def table_markdown(summary: dict[str, Any]) -> str:
     and Table 3 layouts per object split, then each grounder's failures."""
     planners = summary["meta"]["config"].get("grasp_planners", ["antipodal"])  # older runs had one planner
     parts = ["# hifics-bench results", f"Grasp planner{'s' if len(planners) > 1 else ''}: {', '.join(planners)}."]
+    if not grounder_sections(summary):
+        parts.append(NO_EPISODES)
     parts.append(split_table(summary))
     if any("by_conditions" in section for section in grounder_sections(summary).values()):
         parts.append(robustness_table(summary))
