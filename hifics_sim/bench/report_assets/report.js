@@ -33,11 +33,23 @@
     document.body.dataset.shown = String(count);
   }
 
+  // A part of the address that does not decode (a hand-edited or cut "%E0%A4%A") is left out: the rest still
+  // applies, and the page's script goes on.
+  function decoded(text) {
+    try {
+      return decodeURIComponent(text);
+    } catch (error) {
+      return null;
+    }
+  }
+
   function fromFragment() {
-    var values = {};
+    var values = Object.create(null);  // no inherited keys: "#__proto__=x" is a key like any other
     window.location.hash.replace(/^#/, "").split("&").forEach(function (pair) {
       var at = pair.indexOf("=");
-      if (at > 0) values[decodeURIComponent(pair.slice(0, at))] = decodeURIComponent(pair.slice(at + 1));
+      var key = at > 0 ? decoded(pair.slice(0, at)) : null;
+      var value = at > 0 ? decoded(pair.slice(at + 1)) : null;
+      if (key !== null && value !== null) values[key] = value;
     });
     var known = sections.some(function (section) { return section.dataset.tab === values.tab; });
     if (known) tab = values.tab;
