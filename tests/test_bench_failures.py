@@ -224,6 +224,22 @@ def test_a_folder_whose_run_has_no_episode_is_reused_for_its_config_only(tmp_pat
     assert prepare_output(tmp_path, config, resume=True) == [record]
 
 
+def test_a_full_disk_while_rebuilding_a_report_says_to_rebuild_it_again(tmp_path, capsys, monkeypatch):
+    import hifics_sim.bench.runner as runner
+
+    prepare_output(tmp_path, BenchConfig(grounders=("oracle",), image_size=(160, 120)), resume=False)
+    (tmp_path / "results.jsonl").write_text("")
+
+    def full(path, content):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(runner, "write_atomic", full)
+    assert exit_code(["report", str(tmp_path)]) == 3
+    [line] = capsys.readouterr().err.splitlines()
+    assert "[Errno 28 ENOSPC]" in line and "--resume" not in line
+    assert line.endswith(f"free some space or fix the folder, then run 'hifics-bench report {tmp_path}' again")
+
+
 def test_a_second_run_on_the_same_folder_is_refused(tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()

@@ -415,8 +415,8 @@ def rebuild_reports(out: Path) -> dict[str, Any]:
     with run_lock(out):
         try:
             return write_reports(out, config, execution)
-        except OSError as error:
-            raise OutputWriteError(out, error) from None
+        except OSError as error:  # nothing to resume: the report is what failed
+            raise OutputWriteError(out, error, again=f"run 'hifics-bench report {out}' again") from None
 
 
 def episode_label(record: dict[str, Any]) -> str:
