@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from test_report_pages import chunk_cards
 
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.cli import main
@@ -110,7 +111,8 @@ def test_terminal_control_characters_from_a_plug_in_reach_neither_the_console_no
     console = captured.out + captured.err
     assert "RuntimeError: gone\\x1b[2J\\x9b31m\\x0dquiet" in console
     assert not CONTROL.search(console.replace("\n", "").replace("\t", ""))
-    report = [path.read_text() for path in (out / "report").rglob("*") if path.suffix in (".html", ".js")]
+    # the page, and its cards as the browser gets them (decoded: the scripts' JSON would hide a "\u001b")
+    report = [(out / "report" / "index.html").read_text(), *(card for chunk in chunk_cards(out) for card in chunk)]
     assert "gone\\x1b[2J" in "".join(report)
     for text in [*report, (out / "table.md").read_text(), (out / "errors.log").read_text()]:
         assert not CONTROL.search(text.replace("\n", "").replace("\t", ""))

@@ -12,7 +12,7 @@ import pytest
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem
 from hifics_sim.bench.errors import OutputWriteError
-from hifics_sim.bench.report import episode_card
+from hifics_sim.bench.report_cards import episode_card
 from hifics_sim.bench.results import read_results, write_atomic
 
 

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from matplotlib.container import BarContainer
 from PIL import Image
+from test_report_pages import chunk_cards
 
 from hifics_sim.bench import BenchConfig, Execution, build_summary, run_benchmark
 from hifics_sim.bench.cli import main
@@ -20,7 +21,8 @@ from hifics_sim.bench.episode_files import episode_stem, failed
 from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
-from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, markdown_html, outcome
+from hifics_sim.bench.report import REPORT_FILE, markdown_html
+from hifics_sim.bench.report_cards import episode_card, episode_key, facets, outcome
 from hifics_sim.bench.runner import prepare_output
 from hifics_sim.bench.tables import failure_table, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
@@ -62,7 +64,7 @@ def cards(page: str) -> list[str]:
 
 def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_it_saved(run):
     out, records = run
-    page = (out / REPORT_FILE).read_text()
+    page = (out / REPORT_FILE).read_text() + "".join(card for chunk in chunk_cards(out) for card in chunk)
     keys = cards(page)
     assert len(keys) == len(records) == 8 and set(keys) == {episode_key(r) for r in records}
     by_key = {episode_key(r): r for r in records}
@@ -94,11 +96,12 @@ def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_i
 
 def test_report_rebuilds_the_same_page_from_the_results(run, capsys):
     out, _ = run
-    before = (out / REPORT_FILE).read_bytes()
+    before = (out / REPORT_FILE).read_bytes(), chunk_cards(out)
     (out / REPORT_FILE).unlink()
+    shutil.rmtree(out / "report" / "cards")
     assert main(["report", str(out)]) == 0
     assert "report: file://" in capsys.readouterr().out
-    assert (out / REPORT_FILE).read_bytes() == before
+    assert ((out / REPORT_FILE).read_bytes(), chunk_cards(out)) == before
 
 
 def test_report_of_a_folder_without_a_run_says_so(tmp_path, capsys):

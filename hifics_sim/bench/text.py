@@ -1,8 +1,9 @@
 """Text from plug-ins (grounder names, exception messages, tracebacks) made safe to show: on a terminal,
-in a log, in the report's HTML and in table.md."""
+in a log, in table.md and, escaped, in the report's HTML."""
 
 from __future__ import annotations
 
+import html
 import re
 
 # C0 and C1 control characters but newline and tab: ESC starts terminal sequences ("\x1b[2J" clears the
@@ -16,3 +17,13 @@ def printable(text: str) -> str:
     from a plug-in can drive the terminal, or make writing a log or report fail."""
     text = text.encode("utf-8", "backslashreplace").decode("utf-8")
     return _CONTROL.sub(lambda match: f"\\x{ord(match.group()):02x}", text)
+
+
+def html_text(text: str) -> str:
+    """``text`` (``printable``) escaped for an HTML element's content."""
+    return html.escape(printable(text), quote=False)
+
+
+def html_attr(text: str) -> str:
+    """``text`` (``printable``) escaped for a quoted HTML attribute's value."""
+    return html.escape(printable(text), quote=True)
