@@ -19,8 +19,7 @@ from typing import Any
 
 from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.plan import BenchConfig, config_differences, record_agent
-from hifics_sim.bench.results import planned_records, read_results
-from hifics_sim.bench.runner import CONFIG_FILE, RESULTS_FILE
+from hifics_sim.bench.results import CONFIG_FILE, RESULTS_FILE, planned_records, read_results
 from hifics_sim.bench.summary import compare_records, sort_records
 from hifics_sim.bench.tables import comparison_table
 from hifics_sim.bench.text import printable

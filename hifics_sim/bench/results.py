@@ -1,5 +1,5 @@
-"""results.jsonl read back: each line checked, a line cut by a kill repaired, one record per episode; and the
-lock that keeps a second run out of a run's folder."""
+"""A run's folder: made ready for a run (``prepare_output``), results.jsonl read back (each line checked, a line
+cut by a kill repaired, one record per episode), the lock that keeps a second run out, atomic writes."""
 
 from __future__ import annotations
 
@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from hifics_sim.bench.errors import BenchError
-from hifics_sim.bench.plan import BenchConfig, plan_episodes, record_key
+from hifics_sim.bench.plan import BenchConfig, config_differences, plan_episodes, record_key
 from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 LOCK_FILE = ".lock"
+CONFIG_FILE, RESULTS_FILE = "config.json", "results.jsonl"
 # Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again (the last:
 # a grounder server that died under the episode, ``hifics_sim.bench.server``).
 RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR, "GrounderServerError")
@@ -97,6 +98,49 @@ def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[
         if key in planned and (key not in kept or kept[key].get("error_type") in RERUN_ON_RESUME):
             kept[key] = record
     return list(kept.values())
+
+
+def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
+    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``). Without
+    ``resume``, a folder with a run of ``config`` that has no episode yet is taken as a new one."""
+    make_writable_folder(out)
+    config_path = out / CONFIG_FILE
+    if not config_path.exists():
+        if any(path.name != LOCK_FILE for path in out.iterdir()):
+            raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
+        config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
+        return []
+    records = read_results(out / RESULTS_FILE, repair=resume)
+    if not resume and records:
+        raise BenchError(
+            f"output folder {str(out)!r} already holds a run; pass --resume to continue it, or choose a new folder"
+        )
+    try:
+        previous = BenchConfig.from_json(json.loads(config_path.read_text()))
+    except (ValueError, TypeError) as error:
+        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
+    differences = config_differences(previous, config)
+    if differences:
+        raise BenchError(
+            f"{'--resume: ' if resume else ''}the run in {str(out)!r} has a different config "
+            f"({'; '.join(differences)}){'' if resume else ' and no episode yet'}; repeat its settings or choose "
+            "a new folder"
+        )
+    if not resume:
+        # A run of this config that ended before its first episode (its grounder server did not start, say):
+        # the same command starts it afresh.
+        (out / RESULTS_FILE).unlink(missing_ok=True)
+    return records
+
+
+def make_writable_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
 
 
 @contextlib.contextmanager

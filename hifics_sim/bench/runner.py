@@ -34,14 +34,23 @@ from hifics_sim.bench.plan import (
     BenchConfig,
     Episode,
     agent_label,
-    config_differences,
     plan_episodes,
     record_key,
 )
 from hifics_sim.bench.plots import write_plots
 from hifics_sim.bench.pool import LocalWorker, RayWorker, supervise
 from hifics_sim.bench.report import write_report
-from hifics_sim.bench.results import LOCK_FILE, RERUN_ON_RESUME, planned_records, read_results, run_lock, write_atomic
+from hifics_sim.bench.results import (
+    CONFIG_FILE,
+    RERUN_ON_RESUME,
+    RESULTS_FILE,
+    make_writable_folder,
+    planned_records,
+    prepare_output,
+    read_results,
+    run_lock,
+    write_atomic,
+)
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
@@ -49,7 +58,7 @@ from hifics_sim.bench.text import printable
 from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs
 
 BACKENDS = ("local", "ray")
-CONFIG_FILE, RESULTS_FILE, SUMMARY_FILE, TABLE_FILE = "config.json", "results.jsonl", "summary.json", "table.md"
+SUMMARY_FILE, TABLE_FILE = "summary.json", "table.md"  # CONFIG_FILE and RESULTS_FILE: results.py
 ERRORS_FILE = "errors.log"
 VIDEO_FAILURES = "failures"  # Execution.video: record every episode, keep the clips of those that failed
 DEFAULT_MAX_ERRORS = 10
@@ -185,49 +194,6 @@ def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
     return tuple(names)
 
 
-def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
-    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``). Without
-    ``resume``, a folder with a run of ``config`` that has no episode yet is taken as a new one."""
-    _make_writable_folder(out)
-    config_path = out / CONFIG_FILE
-    if not config_path.exists():
-        if any(path.name != LOCK_FILE for path in out.iterdir()):
-            raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
-        config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
-        return []
-    records = read_results(out / RESULTS_FILE, repair=resume)
-    if not resume and records:
-        raise BenchError(
-            f"output folder {str(out)!r} already holds a run; pass --resume to continue it, or choose a new folder"
-        )
-    try:
-        previous = BenchConfig.from_json(json.loads(config_path.read_text()))
-    except (ValueError, TypeError) as error:
-        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
-    differences = config_differences(previous, config)
-    if differences:
-        raise BenchError(
-            f"{'--resume: ' if resume else ''}the run in {str(out)!r} has a different config "
-            f"({'; '.join(differences)}){'' if resume else ' and no episode yet'}; repeat its settings or choose "
-            "a new folder"
-        )
-    if not resume:
-        # A run of this config that ended before its first episode (its grounder server did not start, say):
-        # the same command starts it afresh.
-        (out / RESULTS_FILE).unlink(missing_ok=True)
-    return records
-
-
-def _make_writable_folder(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
-
-
 def run_benchmark(
     config: BenchConfig,
     out: Path,
@@ -258,7 +224,7 @@ def run_benchmark(
     if execution.backend == "ray":
         _require_ray()
     _check_scene_objects(config)
-    _make_writable_folder(out)
+    make_writable_folder(out)
     with run_lock(out):
         done = planned_records(prepare_output(out, config, resume), config)
         if not keep_failed:
