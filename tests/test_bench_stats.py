@@ -217,3 +217,21 @@ def test_compare_two_real_runs(tmp_path, capsys):
         ("A:oracle", "B:grounding.oracle:OracleGrounder"),
     ]
     assert result["comparisons"][0]["overall"]["sa"] == {"diff": 0.0, "ci": [0.0, 0.0], "p": 1.0}
+
+
+def test_resampling_holds_a_bounded_block_of_draws_whatever_the_episodes(monkeypatch):
+    import tracemalloc
+
+    from hifics_sim.bench import stats
+
+    values = np.random.default_rng(0).choice([0.0, 100.0], 20_000)
+    whole = (bootstrap_mean_interval(values, 1), sign_flip_p_value(values - 50, 2))
+    monkeypatch.setattr(stats, "BLOCK_ELEMENTS", 1 << 16, raising=False)
+    tracemalloc.start()  # numpy's arrays are traced too
+    try:
+        blocked = (bootstrap_mean_interval(values, 1), sign_flip_p_value(values - 50, 2))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert blocked == whole  # the same draws, block by block
+    assert peak < 20e6  # at once, 2000 x 20,000 draws took 320 MB and 4999 x 20,000 sign flips 800 MB

@@ -18,6 +18,9 @@ CONFIDENCE = 0.95
 Z_95 = 1.959963984540054  # the standard normal's 97.5 % quantile
 BOOTSTRAP_RESAMPLES = 2000
 SIGN_FLIPS = 4999  # p-values resolve down to 1 / 5000
+# The most resamples x values a resampling function holds at once (32 MB a float64 array of them): a long
+# run's intervals then take memory bounded by this, not by its episodes times the resamples.
+BLOCK_ELEMENTS = 1 << 22
 
 
 def figure_seed(*identity: object) -> int:
@@ -67,12 +70,19 @@ def bootstrap_ratio_interval(
         raise ValueError(f"n_resamples must be positive, got {n_resamples!r}")
     order = np.lexsort((counts, sums))
     sums, counts = sums[order], counts[order]
-    draws = np.random.default_rng(seed).integers(0, len(sums), size=(n_resamples, len(sums)))
-    drawn_counts = counts[draws].sum(axis=1)
+    rng = np.random.default_rng(seed)
+    drawn_sums, drawn_counts = np.empty(n_resamples), np.empty(n_resamples)
+    # The resamples in blocks of rows (all at once, 100,000 episodes took 1.6 GB): the generator gives the
+    # same numbers drawn row block by row block, so the interval is the same.
+    rows = max(1, BLOCK_ELEMENTS // len(sums))
+    for start in range(0, n_resamples, rows):
+        draws = rng.integers(0, len(sums), size=(min(rows, n_resamples - start), len(sums)))
+        drawn_sums[start : start + len(draws)] = sums[draws].sum(axis=1)
+        drawn_counts[start : start + len(draws)] = counts[draws].sum(axis=1)
     kept = drawn_counts > 0
     if not kept.any():
         raise ValueError("every count is zero: the ratio is undefined")
-    ratios = sums[draws].sum(axis=1)[kept] / drawn_counts[kept]
+    ratios = drawn_sums[kept] / drawn_counts[kept]
     return _percentiles(ratios)
 
 
@@ -100,10 +110,12 @@ def sign_flip_p_value(diffs: Sequence[float], seed: int, n: int = SIGN_FLIPS) ->
     total = diffs.sum()
     # Random bits, 8 per byte, are far cheaper to draw than random signs; flipping the set S of
     # differences turns the sum into total - 2 * sum(S).
-    bits = np.unpackbits(
-        np.random.default_rng(seed).integers(0, 256, size=(n, -(-len(diffs) // 8)), dtype=np.uint8), axis=1
-    )[:, : len(diffs)]
-    flipped = np.abs(total - 2 * (bits @ diffs)) / len(diffs)
+    packed = np.random.default_rng(seed).integers(0, 256, size=(n, -(-len(diffs) // 8)), dtype=np.uint8)
+    flipped = np.empty(n)
+    rows = max(1, BLOCK_ELEMENTS // len(diffs))  # unpacked and multiplied by blocks: at once, 2 GB for 50,000
+    for start in range(0, n, rows):
+        bits = np.unpackbits(packed[start : start + rows], axis=1)[:, : len(diffs)]
+        flipped[start : start + len(bits)] = np.abs(total - 2 * (bits @ diffs)) / len(diffs)
     # A relative tolerance: float sums of the same values in another order differ in the last bits.
     extreme = int(np.count_nonzero(flipped >= observed * (1 - 1e-12)))
     return (1 + extreme) / (1 + n)
