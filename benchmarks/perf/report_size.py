@@ -30,6 +30,7 @@ from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem, failed
 from hifics_sim.bench.plan import episode_seed
 from hifics_sim.bench.runner import prepare_output
 
+BROWSER_TIMEOUT_S = 600
 # Run in a fresh process, so that its memory is the report's alone: the peak (VmHWM) is reset just before the
 # page is written, and read again after it (the whole command's peak is the larger of that and the one before).
 _CHILD = """
@@ -124,23 +125,19 @@ def _record(rng: random.Random, grounder: str, split: str, level: int, category:
 
 
 def _browser_s(page: Path) -> float | None:
+    """Seconds headless Chromium takes to give the page's DOM on its episodes tab (None: no Chromium; inf: it
+    had not after ``BROWSER_TIMEOUT_S``)."""
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
         return None
+    command = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom"]
     start = time.perf_counter()
-    subprocess.run(
-        [
-            chromium,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--dump-dom",
-            f"{page.resolve().as_uri()}#tab=episodes",
-        ],
-        capture_output=True,
-        check=True,
-        timeout=600,
-    )
+    try:
+        subprocess.run(
+            [*command, f"{page.resolve().as_uri()}#tab=episodes"], capture_output=True, timeout=BROWSER_TIMEOUT_S
+        )
+    except subprocess.TimeoutExpired:
+        return float("inf")
     return time.perf_counter() - start
 
 
@@ -180,7 +177,10 @@ def main() -> None:
             f"report/index.html {figures['page_mb']:.2f} MB; {figures['chunks']} card scripts beside it, "
             f"{figures['chunks_mb']:.2f} MB in all, the first {figures['first_chunk_mb']:.3f} MB"
         )
-        if figures.get("browser_s") is not None:
+        if figures.get("browser_s") == float("inf"):
+            print(f"headless Chromium had not opened it on the episodes tab after {BROWSER_TIMEOUT_S} s")
+            figures["browser_s"] = None
+        elif figures.get("browser_s") is not None:
             print(f"headless Chromium opens it on the episodes tab in {figures['browser_s']:.1f} s")
         print(json.dumps(figures))
     finally:
