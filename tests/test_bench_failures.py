@@ -3,8 +3,10 @@ run on the same folder, foreign lines, hanging constructors, non-deterministic g
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
+import multiprocessing
 import re
 import shutil
 import subprocess
@@ -12,13 +14,16 @@ import time
 
 import numpy as np
 import pytest
+from test_report_pages import chunk_cards
 
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.results import read_results, run_lock
 from hifics_sim.bench.runner import prepare_output
+from hifics_sim.bench.text import printable
 
+CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
 LONE_SURROGATE = b"/data/\xff.png".decode("utf-8", "surrogateescape")
 ONE_CELL = ["--objects", "seen", "--levels", "1", "--categories", "fruit", "--image-size", "160", "120"]
 ONE_CELL += ["--no-progress", "--workers", "1", "--protocol", "quick"]
@@ -34,6 +39,24 @@ class SurrogateMessageGrounder:
 class AlwaysRaisingGrounder:
     def predict(self, rgb, query, depth=None, camera=None):
         raise RuntimeError("broken on purpose")
+
+
+class TerminalControlGrounder:
+    """A plug-in whose message would clear the terminal's screen (ESC [2J), and a C1 CSI and a CR besides."""
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        raise RuntimeError("gone\x1b[2J\x9b31m\rquiet")
+
+
+class ServerlessGrounder:
+    """Loads in the run's own process, and fails to in any other: a grounder server that cannot start."""
+
+    def __init__(self):
+        if multiprocessing.parent_process() is not None:
+            raise RuntimeError("no model in a child process")
+
+    def predict(self, rgb, query, depth=None, camera=None):
+        return np.zeros(rgb.shape[:2], np.uint8)
 
 
 class HangingConstructorGrounder:
@@ -73,6 +96,26 @@ def test_a_message_with_a_lone_surrogate_is_logged_and_the_run_goes_on(tmp_path,
     (out / "results.jsonl").write_text(lines[0])
     assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 1
     assert len(read_results(out / "results.jsonl")) == 2
+
+
+def test_printable_shows_control_characters_as_escapes_but_newlines_and_tabs():
+    assert printable("a\x1b[2J\tb\nc\rd\x00\x7f\x9b") == "a\\x1b[2J\tb\nc\\x0dd\\x00\\x7f\\x9b"
+    assert printable(LONE_SURROGATE) == "/data/\\udcff.png" and printable("héllo ✓") == "héllo ✓"
+
+
+def test_terminal_control_characters_from_a_plug_in_reach_neither_the_console_nor_the_report(tmp_path, capfd):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:TerminalControlGrounder", *ONE_CELL, "--episodes-per-cell", "1"]
+    assert exit_code([*argv, "--out", str(out)]) == 1
+    captured = capfd.readouterr()
+    console = captured.out + captured.err
+    assert "RuntimeError: gone\\x1b[2J\\x9b31m\\x0dquiet" in console
+    assert not CONTROL.search(console.replace("\n", "").replace("\t", ""))
+    # the page, and its cards as the browser gets them (decoded: the scripts' JSON would hide a "\u001b")
+    report = [(out / "report" / "index.html").read_text(), *(card for chunk in chunk_cards(out) for card in chunk)]
+    assert "gone\\x1b[2J" in "".join(report)
+    for text in [*report, (out / "table.md").read_text(), (out / "errors.log").read_text()]:
+        assert not CONTROL.search(text.replace("\n", "").replace("\t", ""))
 
 
 def test_a_pack_that_breaks_the_split_rules_fails_before_any_episode(tmp_path, capsys):
@@ -143,8 +186,9 @@ def full_disk(tmp_path, monkeypatch):
 def test_a_full_disk_ends_the_run_with_one_line_and_resume_completes_it(full_disk, capfd):
     disk, make_room = full_disk
     out = disk / "run"
-    argv = ["--grounder", "oracle", *ONE_CELL, "--episodes-per-cell", "8", "--out", str(out)]
-    assert exit_code(argv) == 3
+    # No pictures: an episode's record is written after its pictures, and they would not fit in the space left.
+    argv = ["--grounder", "oracle", *ONE_CELL, "--episodes-per-cell", "8", "--save-episodes", "none"]
+    assert exit_code([*argv, "--out", str(out)]) == 3
     err = capfd.readouterr().err
     assert "Traceback" not in err
     assert err.splitlines()[-1].startswith(f"hifics-bench: error: cannot write the run's files in {str(out)!r}: ")
@@ -154,6 +198,48 @@ def test_a_full_disk_ends_the_run_with_one_line_and_resume_completes_it(full_dis
     make_room()
     assert exit_code(["--resume", "--out", str(out), "--no-progress"]) == 0
     assert len(read_results(out / "results.jsonl")) == 8
+
+
+def test_a_run_that_ended_before_its_first_episode_is_started_again_by_the_same_command(tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["--grounder", "test_bench_failures:ServerlessGrounder", *ONE_CELL, "--grounder-server", "on"]
+    for _ in range(2):  # the second try gets as far as the first: the folder does not block it
+        assert exit_code([*argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "grounder server for 'test_bench_failures:ServerlessGrounder' could not start" in err
+        assert "already holds a run" not in err and (out / "config.json").is_file()
+    assert read_results(out / "results.jsonl") == []
+
+
+def test_a_folder_whose_run_has_no_episode_is_reused_for_its_config_only(tmp_path):
+    config = BenchConfig(grounders=("oracle",), image_size=(160, 120))
+    prepare_output(tmp_path, config, resume=False)
+    (tmp_path / "results.jsonl").write_text('{"grounder": "ora')  # a first line cut by a kill: no episode
+    assert prepare_output(tmp_path, config, resume=False) == [] and not (tmp_path / "results.jsonl").exists()
+    with pytest.raises(BenchError, match=re.escape("has a different config (seed: 0 -> 3) and no episode yet")):
+        prepare_output(tmp_path, dataclasses.replace(config, seed=3), resume=False)
+    record = {"grounder": "oracle", "split": "seen", "level": 1, "category": "fruit", "index": 0, "seed": 1}
+    record |= {"sa": 0.0, "ga": 0.0, "error": None, "failure": None, "iou": [], "queries": [], "timings": {}}
+    (tmp_path / "results.jsonl").write_text(json.dumps(record) + "\n")
+    with pytest.raises(BenchError, match="already holds a run; pass --resume"):
+        prepare_output(tmp_path, config, resume=False)
+    assert prepare_output(tmp_path, config, resume=True) == [record]
+
+
+def test_a_full_disk_while_rebuilding_a_report_says_to_rebuild_it_again(tmp_path, capsys, monkeypatch):
+    import hifics_sim.bench.runner as runner
+
+    prepare_output(tmp_path, BenchConfig(grounders=("oracle",), image_size=(160, 120)), resume=False)
+    (tmp_path / "results.jsonl").write_text("")
+
+    def full(path, content):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(runner, "write_atomic", full)
+    assert exit_code(["report", str(tmp_path)]) == 3
+    [line] = capsys.readouterr().err.splitlines()
+    assert "[Errno 28 ENOSPC]" in line and "--resume" not in line
+    assert line.endswith(f"free some space or fix the folder, then run 'hifics-bench report {tmp_path}' again")
 
 
 def test_a_second_run_on_the_same_folder_is_refused(tmp_path, capsys):

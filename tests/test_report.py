@@ -13,15 +13,18 @@ import numpy as np
 import pytest
 from matplotlib.container import BarContainer
 from PIL import Image
+from test_report_pages import chunk_cards
 
 from hifics_sim.bench import BenchConfig, Execution, build_summary, run_benchmark
 from hifics_sim.bench.cli import main
-from hifics_sim.bench.episode_files import failed
+from hifics_sim.bench.episode_files import episode_stem, failed
 from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
-from hifics_sim.bench.report import REPORT_FILE, episode_card, episode_key, facets, outcome
-from hifics_sim.bench.tables import failure_table
+from hifics_sim.bench.report import REPORT_FILE, markdown_html
+from hifics_sim.bench.report_cards import episode_card, episode_key, facets, outcome
+from hifics_sim.bench.runner import prepare_output
+from hifics_sim.bench.tables import failure_table, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
 
 SMALL = (160, 120)
@@ -61,7 +64,7 @@ def cards(page: str) -> list[str]:
 
 def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_it_saved(run):
     out, records = run
-    page = (out / REPORT_FILE).read_text()
+    page = (out / REPORT_FILE).read_text() + "".join(card for chunk in chunk_cards(out) for card in chunk)
     keys = cards(page)
     assert len(keys) == len(records) == 8 and set(keys) == {episode_key(r) for r in records}
     by_key = {episode_key(r): r for r in records}
@@ -82,23 +85,23 @@ def test_the_report_has_a_card_per_episode_failed_first_with_pictures_of_those_i
     assert Image.open(next(pictures.glob("*_lift.jpg"))).size == (320, 240)
     # --video failures: clips of the failed episodes only, linked from their cards
     clips = sorted(path.name for path in (out / "videos").iterdir())
-    failed_stems = {
-        f"test_report_WholeImageGrounder_seen_L1_{c}_{i}.gif" for c in ("fruit", "soda_can") for i in (0, 1)
-    }
-    assert failed_stems <= set(clips)
-    assert all(name.startswith("test_report_") or "oracle" in name for name in clips)
-    assert 'href="../videos/test_report_WholeImageGrounder_seen_L1_fruit_0.gif"' in page
+    whole = [r for r in records if r["grounder"] == "test_report:WholeImageGrounder"]
+    failed_stems = {f"{episode_stem(r)}.gif" for r in whole}
+    assert len(failed_stems) == 4 and failed_stems <= set(clips)
+    assert all(name.startswith("test_report_WholeImageGrounder_") or "oracle" in name for name in clips)
+    assert f'href="../videos/{episode_stem(whole[0])}.gif"' in page
     table = (out / "table.md").read_text()
     assert "## Failures" in table and "**Failures of `test_report:WholeImageGrounder`.**" in table
 
 
 def test_report_rebuilds_the_same_page_from_the_results(run, capsys):
     out, _ = run
-    before = (out / REPORT_FILE).read_bytes()
+    before = (out / REPORT_FILE).read_bytes(), chunk_cards(out)
     (out / REPORT_FILE).unlink()
+    shutil.rmtree(out / "report" / "cards")
     assert main(["report", str(out)]) == 0
     assert "report: file://" in capsys.readouterr().out
-    assert (out / REPORT_FILE).read_bytes() == before
+    assert ((out / REPORT_FILE).read_bytes(), chunk_cards(out)) == before
 
 
 def test_report_of_a_folder_without_a_run_says_so(tmp_path, capsys):
@@ -252,3 +255,29 @@ def test_five_view_episodes_picture_the_minimal_the_grounding_and_the_last_round
     assert pictured_rounds(5, 2, views=5) == [0, 2, 4] and pictured_rounds(5, None, views=5) == [0, 4]
     assert pictured_rounds(1, 0, views=5) == [0]
     assert PICTURE_SIZES[5].view[0] * 5 <= 800  # a round's five views stay one card wide
+
+
+def test_a_pipe_or_backtick_in_a_plug_ins_name_stays_in_its_table_cell():
+    names = ("oracle", "pkg:Odd|Name", "pkg:Tick`Name")
+    config = BenchConfig(grounders=names, objects=("seen",), levels=(1,), categories=("fruit",))
+    records = [record(name, "fruit", i, 0.0, 0.0, [0.1], [1], "missed") for name in names for i in range(2)]
+    table = table_markdown(build_summary(records, config, {"config": config.to_json()}))
+    for block in re.split(r"\n(?!\|)", table):  # each table: its header, rule and rows, as many cells each
+        rows = [line for line in block.splitlines() if line.startswith("|")]
+        assert len({len(re.split(r"(?<!\\)\|", row)) for row in rows}) <= 1, block
+    assert "| `pkg:Odd\\|Name` | 1 |" in table and "| `` pkg:Tick`Name `` | 1 |" in table
+    assert "**Failures of `pkg:Odd|Name`.**" in table  # no table there: the backslash would show
+    page = markdown_html(table)
+    assert "<td><code>pkg:Odd|Name</code></td>" in page and "<td><code>pkg:Tick`Name</code></td>" in page
+    assert "<strong>Failures of <code>pkg:Odd|Name</code>.</strong>" in page
+
+
+def test_a_run_without_episodes_gets_a_page_saying_so(tmp_path, capsys):
+    prepare_output(tmp_path, CONFIG, resume=False)
+    (tmp_path / "results.jsonl").write_text("")  # e.g. interrupted before its first episode ended
+    assert main(["report", str(tmp_path)]) == 0
+    page = (tmp_path / REPORT_FILE).read_text()
+    assert page.startswith("<!DOCTYPE html>") and page.rstrip().endswith("</html>")
+    assert "No episodes yet." in page and "0 episodes" in page and "No plots." in page
+    assert "No episode has finished yet" in (tmp_path / "table.md").read_text()
+    assert json.loads((tmp_path / "summary.json").read_text())["meta"]["config"] == CONFIG.to_json()

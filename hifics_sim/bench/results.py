@@ -1,5 +1,5 @@
-"""results.jsonl read back: each line checked, a line cut by a kill repaired, one record per episode; and the
-lock that keeps a second run out of a run's folder."""
+"""A run's folder: made ready for a run (``prepare_output``), results.jsonl read back (each line checked, a line
+cut by a kill repaired, one record per episode), the lock that keeps a second run out, atomic writes."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from hifics_sim.bench.errors import BenchError
-from hifics_sim.bench.plan import BenchConfig, plan_episodes, record_key
+from hifics_sim.bench.plan import BenchConfig, config_differences, plan_episodes, record_key
 from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 # The files of a run's folder that its runs and resumes share.
@@ -176,6 +176,49 @@ def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[
     return list(kept.values())
 
 
+def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
+    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``). Without
+    ``resume``, a folder with a run of ``config`` that has no episode yet is taken as a new one."""
+    make_writable_folder(out)
+    config_path = out / CONFIG_FILE
+    if not config_path.exists():
+        if any(path.name != LOCK_FILE for path in out.iterdir()):
+            raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
+        config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
+        return []
+    records = read_results(out / RESULTS_FILE, repair=resume)
+    if not resume and records:
+        raise BenchError(
+            f"output folder {str(out)!r} already holds a run; pass --resume to continue it, or choose a new folder"
+        )
+    try:
+        previous = BenchConfig.from_json(json.loads(config_path.read_text()))
+    except (ValueError, TypeError) as error:
+        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
+    differences = config_differences(previous, config)
+    if differences:
+        raise BenchError(
+            f"{'--resume: ' if resume else ''}the run in {str(out)!r} has a different config "
+            f"({'; '.join(differences)}){'' if resume else ' and no episode yet'}; repeat its settings or choose "
+            "a new folder"
+        )
+    if not resume:
+        # A run of this config that ended before its first episode (its grounder server did not start, say):
+        # the same command starts it afresh.
+        (out / RESULTS_FILE).unlink(missing_ok=True)
+    return records
+
+
+def make_writable_folder(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as error:
+        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
+
+
 @contextlib.contextmanager
 def run_lock(out: Path):
     """Hold ``out/.lock`` (``flock``: released by the kernel if this process dies) for a whole run.
@@ -202,11 +245,15 @@ def run_lock(out: Path):
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a ``.partial`` file renamed over it: a reader never sees half a file."""
+def write_atomic(path: Path, content: str | bytes) -> None:
+    """Write ``content`` to ``path`` through a ``.partial`` file in the same folder renamed over it: a reader
+    never sees half a file, and a write cut short (a full disk) leaves the old file or none, never a torn one."""
     partial = path.with_name(path.name + ".partial")
     try:
-        partial.write_text(text, errors="backslashreplace")
+        if isinstance(content, bytes):
+            partial.write_bytes(content)
+        else:
+            partial.write_text(content, errors="backslashreplace")
         partial.replace(path)
     finally:
         partial.unlink(missing_ok=True)

@@ -34,7 +34,6 @@ from hifics_sim.bench.plan import (
     BenchConfig,
     Episode,
     agent_label,
-    config_differences,
     plan_episodes,
     record_key,
 )
@@ -44,10 +43,11 @@ from hifics_sim.bench.report import write_report
 from hifics_sim.bench.results import (
     CONFIG_FILE,
     EXECUTION_FILE,
-    LOCK_FILE,
     RERUN_ON_RESUME,
     RESULTS_FILE,
+    make_writable_folder,
     planned_records,
+    prepare_output,
     read_results,
     run_lock,
     write_atomic,
@@ -56,10 +56,11 @@ from hifics_sim.bench.resume import execution_settings
 from hifics_sim.bench.server import DEFAULT_BATCH_SIZE, DEFAULT_MAX_WAIT_S, grounder_servers
 from hifics_sim.bench.summary import build_summary, collect_meta, sort_records
 from hifics_sim.bench.tables import table_markdown
-from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs, printable
+from hifics_sim.bench.text import printable
+from hifics_sim.bench.worker import STOPPED_ERROR, grounder_load_kwargs
 
 BACKENDS = ("local", "ray")
-SUMMARY_FILE, TABLE_FILE = "summary.json", "table.md"
+SUMMARY_FILE, TABLE_FILE = "summary.json", "table.md"  # CONFIG_FILE and RESULTS_FILE: results.py
 ERRORS_FILE = "errors.log"
 VIDEO_FAILURES = "failures"  # Execution.video: record every episode, keep the clips of those that failed
 DEFAULT_MAX_ERRORS = 10
@@ -200,44 +201,8 @@ def resolve_grasp_planners(names: Sequence[str] | None) -> tuple[str, ...]:
         try:
             load_grasp_planner(name)
         except Exception as error:
-            raise BenchError(f"grasp planner {name!r} could not be loaded: {error}") from error
+            raise BenchError(f"grasp planner {name!r} could not be loaded: {printable(str(error))}") from error
     return tuple(names)
-
-
-def prepare_output(out: Path, config: BenchConfig, resume: bool) -> list[dict[str, Any]]:
-    """Make ``out`` ready for ``config``; return the records already there (only with ``resume``)."""
-    _make_writable_folder(out)
-    config_path = out / CONFIG_FILE
-    if not config_path.exists():
-        if any(path.name != LOCK_FILE for path in out.iterdir()):
-            raise BenchError(f"output folder {str(out)!r} is not empty and holds no benchmark run; choose a new folder")
-        config_path.write_text(json.dumps(config.to_json(), indent=2) + "\n")
-        return []
-    if not resume:
-        raise BenchError(
-            f"output folder {str(out)!r} already holds a run; pass --resume to continue it, or choose a new folder"
-        )
-    try:
-        previous = BenchConfig.from_json(json.loads(config_path.read_text()))
-    except (ValueError, TypeError) as error:
-        raise BenchError(f"{config_path} is not a benchmark config: {error}") from error
-    differences = config_differences(previous, config)
-    if differences:
-        raise BenchError(
-            f"--resume: the run in {str(out)!r} has a different config ({'; '.join(differences)}); "
-            "repeat its settings or choose a new folder"
-        )
-    return read_results(out / RESULTS_FILE)
-
-
-def _make_writable_folder(out: Path) -> None:
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise BenchError(f"cannot write to the output folder {str(out)!r}: {error}") from error
 
 
 def run_benchmark(
@@ -270,7 +235,7 @@ def run_benchmark(
     if execution.backend == "ray":
         _require_ray()
     _check_scene_objects(config)
-    _make_writable_folder(out)
+    make_writable_folder(out)
     with run_lock(out):
         done = planned_records(prepare_output(out, config, resume), config)
         try:  # what a later ``--resume`` alone keeps of how this run ran (hifics_sim.bench.resume)
@@ -329,6 +294,11 @@ def _run_missing(
         nonlocal sa_total, ga_total, errors, count
         agent = (record["grounder"], record.get("planner", DEFAULT_PLANNER))
         try:
+            # The episode's pictures and clip first, each whole or not at all: a record is only written once
+            # its files are, so a write that fails leaves the episode missing, and --resume runs it again.
+            for name, content in files.items():
+                (out / name).parent.mkdir(parents=True, exist_ok=True)
+                write_atomic(out / name, content)
             results.write(json.dumps(record, sort_keys=True) + "\n")
             results.flush()
             os.fsync(results.fileno())
@@ -336,13 +306,11 @@ def _run_missing(
                 # The console gets one line per failure (a traceback each would bury the progress);
                 # the traceback goes to errors.log, flushed now so a crash of this process keeps it.
                 stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-                error_log.write(f"=== {stamp} {episode_label(record)}: {record['error_type']} ===\n")
-                error_log.write((details or record["error"]).rstrip("\n") + "\n\n")
+                error_log.write(printable(f"=== {stamp} {episode_label(record)}: {record['error_type']} ===\n"))
+                error_log.write(printable((details or record["error"]).rstrip("\n") + "\n\n"))
                 error_log.flush()
-                bar.write(f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}", file=sys.stderr)
-            for name, content in files.items():
-                (out / name).parent.mkdir(parents=True, exist_ok=True)
-                (out / name).write_bytes(content)
+                message = f"hifics-bench: episode failed: {episode_label(record)}: {record['error']}"
+                bar.write(printable(message), file=sys.stderr)
         except OSError as error:
             raise OutputWriteError(out, error) from None
         if record["error_type"] != STOPPED_ERROR:
@@ -351,8 +319,10 @@ def _run_missing(
             label = agent_label(*agent, config.grasp_planners)
             stopped[agent] = f"not run: {label} was stopped after {execution.max_errors} errors in a row (--max-errors)"
             bar.write(
-                f"hifics-bench: stopping {label}: {execution.max_errors} episodes in a row failed; its other "
-                "episodes are recorded as 'stopped' (--max-errors N changes the limit, 0 never stops)",
+                printable(
+                    f"hifics-bench: stopping {label}: {execution.max_errors} episodes in a row failed; its other "
+                    "episodes are recorded as 'stopped' (--max-errors N changes the limit, 0 never stops)"
+                ),
                 file=sys.stderr,
             )
         sa_total, ga_total = sa_total + record["sa"], ga_total + record["ga"]
@@ -426,8 +396,8 @@ def rebuild_reports(out: Path) -> dict[str, Any]:
     with run_lock(out):
         try:
             return write_reports(out, config, execution)
-        except OSError as error:
-            raise OutputWriteError(out, error) from None
+        except OSError as error:  # nothing to resume: the report is what failed
+            raise OutputWriteError(out, error, again=f"run 'hifics-bench report {out}' again") from None
 
 
 def episode_label(record: dict[str, Any]) -> str:

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from assets import CATEGORIES
 from hifics_sim.bench.summary import COMPARISONS, MAX_ATTRIBUTE_BIN, grounder_sections
+from hifics_sim.bench.text import printable
 
 CATEGORY_HEADINGS = {
     "fruit": "Fruit",
@@ -15,6 +17,7 @@ CATEGORY_HEADINGS = {
     "hardware": "Hardware",
 }
 MISSING = "–"
+NO_EPISODES = "No episode has finished yet: the tables below are empty."
 
 
 def _percent(value: float | None, digits: int = 1) -> str:
@@ -27,6 +30,17 @@ def _with_half_width(scores: dict[str, Any] | None, metric: str, scale: float = 
         return MISSING
     low, high = scores[f"{metric}_ci"]
     return f"{scale * scores[metric]:.1f} ± {scale * (high - low) / 2:.1f}"
+
+
+def code(text: str, cell: bool = True) -> str:
+    """``text`` (a grounder's name: a plug-in may put anything in it) as a markdown code span, in a table
+    ``cell`` or not: a fence one backtick longer than the longest run of them inside, padded with a space
+    (CommonMark's rule); in a cell ``|`` escaped as ``\\|`` besides (GFM splits a row at any other ``|``, in
+    code too; outside a table the backslash would show)."""
+    text = text.replace("|", "\\|") if cell else text
+    longest = max((len(run) for run in re.findall(r"`+", text)), default=0)
+    fence, pad = "`" * (longest + 1), " " if longest else ""
+    return f"{fence}{pad}{text}{pad}{fence}"
 
 
 def _row(cells: list[str]) -> str:
@@ -52,7 +66,7 @@ def table5(summary: dict[str, Any], split: str | None = None) -> str:
         ]
         rows.append(("Ov", section["by_category"], section["overall"]))
         for level_label, per_category, row_total in rows:
-            cells = [f"`{name}`", level_label]
+            cells = [code(name), level_label]
             for category in categories:
                 cell = per_category.get(category)
                 if level_label == "Ov":
@@ -85,7 +99,7 @@ def table3(summary: dict[str, Any], split: str | None = None) -> str:
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in sections.items():
         miou = section["overall"]["miou"]
-        cells = [f"`{name}`", _percent(None if miou is None else 100 * miou, 2)]
+        cells = [code(name), _percent(None if miou is None else 100 * miou, 2)]
         for a in counts:
             group = section["by_attribute_count"].get(a)
             cells.append(MISSING if group is None else f"{100 * group['miou']:.2f} ({group['n']})")
@@ -125,7 +139,7 @@ def _overall_rows(summary: dict[str, Any], scopes: list[str], part) -> list[str]
     header = ["Method"] + [f"{scope} {figure}" for scope in scopes for figure in ("Ov-SA", "Ov-GA", "mIoU")]
     lines = [_row(header), _row(["---"] * len(header))]
     for name, section in grounder_sections(summary).items():
-        cells = [f"`{name}`"]
+        cells = [code(name)]
         for scope in scopes:
             figures = part(section, scope)
             cells += [
@@ -144,7 +158,7 @@ def comparison_table(comparisons: list[dict[str, Any]]) -> str:
     for comparison in comparisons:
         scopes = [("all", comparison["overall"]), *comparison["by_split"].items()]
         for scope, figures in scopes:
-            cells = [f"`{comparison['a']}`", f"`{comparison['b']}`", scope, str(figures["episodes"])]
+            cells = [code(comparison["a"]), code(comparison["b"]), scope, str(figures["episodes"])]
             for metric in ("sa", "ga"):
                 paired = figures[metric]
                 cells += _paired_cells(paired)
@@ -176,7 +190,7 @@ def robustness_table(summary: dict[str, Any]) -> str:
         for label, figures in section.get("by_conditions", {}).items():
             part = figures["overall"]
             cells = [
-                f"`{name}`",
+                code(name),
                 label,
                 str(part["episodes"]),
                 _with_half_width(part, "sa"),
@@ -213,8 +227,8 @@ def failure_table(summary: dict[str, Any], name: str) -> str | None:
     episodes = grounder_sections(summary)[name]["overall"]["episodes"]
     lines.append(_row(["**all**", "", "", f"**{episodes}**", *(f"**{t}**" for t in totals), f"**{missed}**"]))
     caption = (
-        f"**Failures of `{name}`.** Per (object split, level, category) with a failed episode: how many episodes "
-        "ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
+        f"**Failures of {code(name, cell=False)}.** Per (object split, level, category) with a failed episode: how "
+        "many episodes ended with each grasp failure reason (`error`: the episode did not finish, see errors.log), and how many "
         "were not grounded on the minimal query (SA < 100); cells without failures are left out; **all**: every episode "
         "of the grounder."
     )
@@ -226,6 +240,8 @@ def table_markdown(summary: dict[str, Any]) -> str:
     and Table 3 layouts per object split, then each grounder's failures."""
     planners = summary["meta"]["config"].get("grasp_planners", ["antipodal"])  # older runs had one planner
     parts = ["# hifics-bench results", f"Grasp planner{'s' if len(planners) > 1 else ''}: {', '.join(planners)}."]
+    if not grounder_sections(summary):
+        parts.append(NO_EPISODES)
     parts.append(split_table(summary))
     if any("by_conditions" in section for section in grounder_sections(summary).values()):
         parts.append(robustness_table(summary))
@@ -240,7 +256,7 @@ def table_markdown(summary: dict[str, Any]) -> str:
     failures = [table for name in grounder_sections(summary) if (table := failure_table(summary, name))]
     if failures:
         parts += ["## Failures", *failures]
-    return "\n\n".join(parts) + "\n"
+    return printable("\n\n".join(parts) + "\n")  # names and messages from plug-ins: no control characters
 
 
 def _paired_cells(paired: dict[str, Any] | None) -> list[str]:
@@ -261,7 +277,8 @@ def _split_label(split: str | None) -> str:
 
 def _error_notes(sections: dict[str, dict[str, Any]]) -> list[str]:
     notes = [
-        f"`{name}`: {section['overall']['errors']} episode(s) crashed or timed out (scored SA = GA = 0): "
+        f"{code(name, cell=False)}: {section['overall']['errors']} episode(s) crashed or timed out "
+        "(scored SA = GA = 0): "
         + ", ".join(f"{error_type} {count}" for error_type, count in section["errors_by_type"].items())
         + "; tracebacks in errors.log."
         for name, section in sections.items()
@@ -293,7 +310,7 @@ def no_target_table(summary: dict[str, Any]) -> str:
             continue
         figures = section["no_target"]
         for phrasing, part in [("all", figures), *figures.get("by_phrasing", {}).items()]:
-            cells = [f"`{name}`", phrasing, str(part["episodes"])]
+            cells = [code(name), phrasing, str(part["episodes"])]
             cells += [_with_half_width(part, "no_target_accuracy"), _with_half_width(part, "false_grasp_rate")]
             lines.append(_row(cells))
     caption = (
