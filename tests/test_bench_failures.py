@@ -163,8 +163,8 @@ def full_disk(tmp_path, monkeypatch):
     disk.mkdir()
     command = ["mount", "-t", "tmpfs", "-o", "size=4m", "tmpfs", str(disk)]
     if shutil.which("mount") and subprocess.run(command, capture_output=True).returncode == 0:
-        # Leave three 4 kB pages: the lock, config.json and a few records.
-        (disk / "filler").write_bytes(b"\0" * (4096 - 12) * 1024)
+        # Leave four 4 kB pages: the lock, config.json, execution.json and a few records.
+        (disk / "filler").write_bytes(b"\0" * (4096 - 16) * 1024)
         yield disk, lambda: (disk / "filler").unlink()
         subprocess.run(["umount", str(disk)], check=False)
         return

@@ -142,38 +142,44 @@ def wait_for(path: Path, limit_s: float = 30.0) -> None:
         time.sleep(0.02)
 
 
-def test_a_hung_server_is_killed_and_restarted_and_requests_queued_behind_it_go_through(markers, capsys):
-    with grounder_servers([RECORDER], {}, max_wait_s=0.0, timeout_s=2.0) as served:
-        hung, queued, rgb = ServedGrounder(served[RECORDER]), ServedGrounder(served[RECORDER]), images(4, 1)[0]
+def test_a_hung_server_is_killed_and_restarted_and_requests_queued_behind_it_go_through(markers):
+    # A 5 s deadline: short for a test, long enough for a restarted server to load on a busy machine.
+    server = GrounderServer(RECORDER, max_wait_s=0.0, timeout_s=5.0)
+    server.start(120)
+    try:
+        hung, queued, rgb = ServedGrounder(server.handle), ServedGrounder(server.handle), images(4, 1)[0]
         hung.predict(rgb, "warm")
         queued.predict(rgb, "warm")
         errors, answers = [], []
 
-        def ask(grounder, query, into):
+        def ask(grounder, query):
             try:
-                into.append(grounder.predict(rgb, query))
+                answers.append(grounder.predict(rgb, query))
             except Exception as error:
                 errors.append(error)
 
-        threads = [threading.Thread(target=ask, args=(hung, "hang", answers))]
+        threads = [threading.Thread(target=ask, args=(hung, "hang"))]
         threads[0].start()
         wait_for(markers / "hanging")
         old_pid = int((markers / "hanging").read_text())
         time.sleep(0.5)  # the next request waits behind the call that hangs
-        threads.append(threading.Thread(target=ask, args=(queued, "queued", answers)))
+        threads.append(threading.Thread(target=ask, args=(queued, "queued")))
         threads[1].start()
+        went, deadline = None, time.monotonic() + 60
+        while went is None and time.monotonic() < deadline:  # the watchdog's round (grounder_servers runs it)
+            went = server.restart_if_down()
+            time.sleep(0.05)
+        assert went == "missed its 5 s deadline (predict_batch hung) and was killed"
         for thread in threads:
-            thread.join(30)
+            thread.join(60)
         assert len(errors) == 1, errors
-        assert isinstance(errors[0], TimeoutError) and "gave no answer in 2 s" in str(errors[0])
+        assert isinstance(errors[0], TimeoutError) and "gave no answer in 5 s" in str(errors[0])
         [mask] = answers  # sent again to the new server, within its own deadline
         assert np.array_equal(mask, rgb[..., 0] > len("queued"))
         assert queued_pid(markers) != old_pid
         assert np.array_equal(hung.predict(rgb, "after"), rgb[..., 0] > 5)  # every later request is answered
-    assert (
-        f"grounder server for {RECORDER!r} missed its 2 s deadline (predict_batch hung) and was killed; restarted it"
-        in capsys.readouterr().err
-    )
+    finally:
+        server.stop()
 
 
 def queued_pid(folder: Path) -> int:
