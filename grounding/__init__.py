@@ -1,4 +1,5 @@
-"""Visual grounding: the ``Grounder`` interface and registry, the oracle, HiFi-CS and metrics.
+"""Visual grounding: the ``Grounder`` contract (``grounding.base``) and registry (``grounding.registry``),
+the oracle, HiFi-CS and metrics.
 
 Training code lives in ``grounding.training``, which nothing here imports.
 
@@ -6,10 +7,11 @@ Training code lives in ``grounding.training``, which nothing here imports.
 ``HiFiCSConfig``) import ``grounding.hifics`` on first access.
 """
 
-from grounding.base import BaseGrounder, Grounder, available_grounders, load_grounder, register_grounder
+from grounding.base import BaseGrounder, Grounder, PredictAdapter, uses_ground_truth
 from grounding.dataset import GroundingDataset, GroundingRecord, read_split, write_split
 from grounding.metrics import GroundingScores, mask_iou, mean_iou, precision_at, summarize
 from grounding.oracle import OracleGrounder
+from grounding.registry import available_grounders, load_grounder, register_grounder
 
 _LAZY = {"HiFiCS", "HiFiCSConfig", "HiFiCSGrounder"}
 
@@ -23,6 +25,7 @@ __all__ = [
     "HiFiCSConfig",
     "HiFiCSGrounder",
     "OracleGrounder",
+    "PredictAdapter",
     "available_grounders",
     "load_grounder",
     "mask_iou",
@@ -31,6 +34,7 @@ __all__ = [
     "read_split",
     "register_grounder",
     "summarize",
+    "uses_ground_truth",
     "write_split",
 ]
 

@@ -1,76 +1,46 @@
-"""The ``Grounder`` interface, input checks shared by grounders, and the registry of grounders by name.
+"""The grounder contract: the ``Grounder`` base, the adapter for plug-ins with ``predict`` only, the
+oracle's privilege, and the input checks shared by grounders.
 
-Importing this module stays light (numpy only): grounders are registered as ``"module:attribute"``
-strings and imported only when ``load_grounder`` asks for them, so ``import grounding`` never pulls
-in torch.
+A grounder implements ``predict_batch`` (``predict``, one image, is derived), or ``predict`` alone
+(``predict_batch`` is then the loop over it). A plug-in needs no base class: ``load_grounder`` wraps an
+object that has ``predict`` only in ``PredictAdapter``. The registry of grounders by name is
+``grounding.registry``. Importing this module stays light (numpy only).
 """
 
 from __future__ import annotations
 
-import functools
-import inspect
-import types
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-
-from assets.plugins import PluginRegistry
 
 Camera = Mapping[str, np.ndarray]  # {"intrinsics": K (3, 3), "pose": world-from-camera (4, 4)}
 
 
 @runtime_checkable
 class Grounder(Protocol):
-    """Maps an RGB image and a referring query to a mask of the referred object.
+    """Maps RGB images and referring queries to masks of the referred objects; the base of grounders.
 
-    ``predict`` returns an (H, W) binary mask at the resolution of ``rgb``: bool, or integers or
-    floats holding only 0 and 1 (see ``check_mask``). A probability map is not a mask: a model that
-    scores pixels must threshold them itself (e.g. ``probs > 0.5``); values strictly between 0 and 1,
-    NaN or inf are refused. ``depth`` (H, W) float32 metres and ``camera`` (``{"intrinsics",
-    "pose"}``) are there for grounders that use geometry and may be ignored. ``predict_batch`` does
-    the same for several images at once (faster for models that batch); a plug-in may leave it out,
-    ``load_grounder`` then gives it ``BaseGrounder``'s loop over ``predict``.
+    ``predict_batch`` gives one (H, W) binary mask per image, at that image's resolution: bool, or integers
+    or floats holding only 0 and 1 (see ``check_mask``). A probability map is not a mask: a model that
+    scores pixels must threshold them itself (e.g. ``probs > 0.5``); values strictly between 0 and 1, NaN
+    or inf are refused. ``depths`` ((H, W) float32 metres) and ``cameras`` (``{"intrinsics", "pose"}``)
+    are there for grounders that use geometry and may be ignored. ``predict`` is the same for one image.
+
+    A subclass implements ``predict_batch`` and inherits ``predict`` (a batch of one), or, for a model
+    that works image by image, implements ``predict`` and inherits ``predict_batch`` (the loop over it,
+    ``predict_each``). As a protocol it is also the type: any object with both methods is a ``Grounder``,
+    and one with ``predict`` alone becomes one in a ``PredictAdapter`` (what ``load_grounder`` does).
+
+    The oracle's privilege: a grounder whose class sets ``uses_target_mask = True`` is handed the
+    ground-truth mask, ``target_mask=`` to ``predict`` and ``target_masks=`` (one per image) to
+    ``predict_batch``; callers ask ``uses_ground_truth(grounder)``. No other grounder is given it.
     """
 
     def predict(
         self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray: ...
-
-    def predict_batch(
-        self,
-        rgbs: Sequence[np.ndarray],
-        queries: Sequence[str],
-        depths: Sequence[np.ndarray | None] | None = None,
-        cameras: Sequence[Camera | None] | None = None,
-    ) -> list[np.ndarray]: ...
-
-
-class BaseGrounder:
-    """Convenience base: ``predict_batch`` as a loop over ``predict``; subclasses that batch override it."""
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
     ) -> np.ndarray:
-        raise NotImplementedError
-
-    def predict_batch(
-        self,
-        rgbs: Sequence[np.ndarray],
-        queries: Sequence[str],
-        depths: Sequence[np.ndarray | None] | None = None,
-        cameras: Sequence[Camera | None] | None = None,
-    ) -> list[np.ndarray]:
-        depths, cameras = check_batch(rgbs, queries, depths, cameras)
-        return [self.predict(r, q, d, c) for r, q, d, c in zip(rgbs, queries, depths, cameras, strict=True)]
-
-
-class BatchGrounder(BaseGrounder):
-    """Base of grounders that run a batch as one model call: ``predict`` is ``predict_batch`` of one image."""
-
-    def predict(
-        self, rgb: np.ndarray, query: str, depth: np.ndarray | None = None, camera: Camera | None = None
-    ) -> np.ndarray:
+        """The mask of one image: ``predict_batch`` of a batch of one."""
         return self.predict_batch([rgb], [query], [depth], [camera])[0]
 
     def predict_batch(
@@ -79,8 +49,95 @@ class BatchGrounder(BaseGrounder):
         queries: Sequence[str],
         depths: Sequence[np.ndarray | None] | None = None,
         cameras: Sequence[Camera | None] | None = None,
+        *,
+        target_masks: Sequence[np.ndarray] | None = None,
     ) -> list[np.ndarray]:
-        raise NotImplementedError
+        """One mask per image, for its query: the loop over ``predict`` when a subclass implements that."""
+        if type(self).predict is Grounder.predict:
+            raise NotImplementedError(f"{type(self).__name__} must implement predict_batch (or predict)")
+        return predict_each(self.predict, rgbs, queries, depths, cameras, target_masks)
+
+
+BaseGrounder = Grounder  # deprecated: the former base of grounders implementing predict only; kept for plug-ins
+BatchGrounder = Grounder  # deprecated: the former base of grounders implementing predict_batch
+
+
+def predict_each(
+    predict: Callable[..., np.ndarray],
+    rgbs: Sequence[np.ndarray],
+    queries: Sequence[str],
+    depths: Sequence[np.ndarray | None] | None = None,
+    cameras: Sequence[Camera | None] | None = None,
+    target_masks: Sequence[np.ndarray] | None = None,
+) -> list[np.ndarray]:
+    """``predict_batch`` as a loop of ``predict`` (one image's mask) over the batch, after ``check_batch``.
+
+    ``target_masks`` (a privileged grounder's, one per image) go to ``predict`` as ``target_mask=``.
+    """
+    depths, cameras = check_batch(rgbs, queries, depths, cameras)
+    if target_masks is None:
+        return [predict(r, q, d, c) for r, q, d, c in zip(rgbs, queries, depths, cameras, strict=True)]
+    if len(target_masks) != len(rgbs):
+        raise ValueError(f"target_masks must have one entry per image ({len(rgbs)}), got {len(target_masks)}")
+    return [
+        predict(r, q, d, c, target_mask=m)
+        for r, q, d, c, m in zip(rgbs, queries, depths, cameras, target_masks, strict=True)
+    ]
+
+
+class PredictAdapter(Grounder):
+    """A ``Grounder`` around an object that implements ``predict`` only: ``predict`` is the object's,
+    ``predict_batch`` the loop over it (``predict_each``).
+
+    ``load_grounder`` wraps such a plug-in in one; the plug-in itself is ``wrapped``. Every other attribute
+    is the plug-in's (read, set and deleted through the adapter), so its settings and its
+    ``uses_target_mask`` are seen as they are; messages name the plug-in's class (``grounder_name``).
+    """
+
+    def __init__(self, wrapped: Any) -> None:
+        if not callable(getattr(wrapped, "predict", None)):
+            raise ValueError(f"{type(wrapped).__name__} has no callable predict method")
+        object.__setattr__(self, "wrapped", wrapped)
+
+    def __getattr__(self, name: str) -> Any:
+        try:  # not self.wrapped: before __init__ has run (copy, pickle) that would look itself up again
+            wrapped = self.__dict__["wrapped"]
+        except KeyError:
+            raise AttributeError(name) from None
+        return getattr(wrapped, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self.wrapped, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        delattr(self.wrapped, name)
+
+    def __repr__(self) -> str:
+        return f"PredictAdapter({self.wrapped!r})"
+
+    def predict(self, *args: Any, **kwargs: Any) -> np.ndarray:
+        return self.wrapped.predict(*args, **kwargs)
+
+    def predict_batch(
+        self,
+        rgbs: Sequence[np.ndarray],
+        queries: Sequence[str],
+        depths: Sequence[np.ndarray | None] | None = None,
+        cameras: Sequence[Camera | None] | None = None,
+        *,
+        target_masks: Sequence[np.ndarray] | None = None,
+    ) -> list[np.ndarray]:
+        return predict_each(self.wrapped.predict, rgbs, queries, depths, cameras, target_masks)
+
+
+def uses_ground_truth(grounder: Any) -> bool:
+    """Whether ``grounder`` is handed the ground-truth mask (the oracle): its class's ``uses_target_mask``."""
+    return bool(getattr(grounder, "uses_target_mask", False))
+
+
+def grounder_name(grounder: Any) -> str:
+    """The class name messages give ``grounder``: inside a ``PredictAdapter``, the plug-in's own."""
+    return type(grounder.wrapped if isinstance(grounder, PredictAdapter) else grounder).__name__
 
 
 def check_rgb(rgb: np.ndarray, name: str = "rgb") -> np.ndarray:
@@ -157,118 +214,3 @@ def check_batch(
     if len(cameras) != n:
         raise ValueError(f"cameras must have one entry per image ({n}), got {len(cameras)}")
     return depths, cameras
-
-
-# name -> factory, or "module:attribute" (imported on first use); see load_grounder.
-_REGISTRY = PluginRegistry(
-    "grounder",
-    {
-        "oracle": "grounding.oracle:OracleGrounder",
-        "hifics": "grounding.hifics:HiFiCSGrounder.from_checkpoint",
-        "hifics-sim": "grounding.hifics:load_sim_grounder",
-        "proposals": "grounding.proposals:ObjectProposer",
-        "clip-zeroshot": "grounding.clip_zeroshot:ClipZeroShotGrounder.create",
-        "hybrid": "grounding.hybrid:HybridGrounder.create",
-        # The model zoo (pip install -e '.[zoo]'): pretrained on the web, loaded from the Hugging Face cache.
-        "grounded-sam": "grounding.zoo.grounded_sam:GroundedSAM",
-        "owlv2-sam": "grounding.zoo.owlv2_sam:OWLv2SAM",
-        "clipseg": "grounding.zoo.clipseg:CLIPSeg",
-        "florence2": "grounding.zoo.florence2:Florence2",
-    },
-)
-
-
-def register_grounder(name: str, factory: Callable[..., Grounder] | str, *, overwrite: bool = False) -> None:
-    """Register ``factory`` under ``name``, so that ``load_grounder(name)`` and ``--grounder name`` build it.
-
-    Args:
-        name: the grounder's name.
-        factory: a callable returning a Grounder, or ``"module:attribute"`` (imported on first use).
-        overwrite: replace a grounder already registered under ``name``.
-
-    Raises:
-        ValueError: ``name`` is taken and ``overwrite`` is False.
-    """
-    _REGISTRY.register(name, factory, overwrite=overwrite)
-
-
-def available_grounders() -> tuple[str, ...]:
-    """The registered grounder names.
-
-    Returns:
-        The names, sorted.
-    """
-    return _REGISTRY.names()
-
-
-HYBRID_PREFIX = "hybrid:"  # hybrid:DETECTOR+GROUNDER, the paper's rule with any two grounders
-
-
-def grounder_factory(name: str) -> Callable[..., Grounder]:
-    """What ``load_grounder(name)`` calls: the registered factory, a plug-in's, or for
-    ``"hybrid:DETECTOR+GROUNDER"`` the paper's rule with those two (``grounding.hybrid``).
-
-    Raises:
-        ValueError: the name is unknown, or a hybrid name is malformed.
-    """
-    if isinstance(name, str) and name.startswith(HYBRID_PREFIX):
-        detector, plus, referring = name[len(HYBRID_PREFIX) :].partition("+")
-        if not (plus and detector and referring):
-            raise ValueError(
-                f"a general hybrid is named 'hybrid:DETECTOR+GROUNDER' (e.g. 'hybrid:grounded-sam+hifics-sim'), got {name!r}"
-            )
-        from grounding.hybrid import HybridGrounder
-
-        return functools.partial(HybridGrounder.create, detector, referring)
-    return _REGISTRY.factory(name)
-
-
-def accepts_keyword(factory: Callable[..., Any], keyword: str) -> bool:
-    """Whether ``factory`` names ``keyword`` among its parameters.
-
-    A bare ``**kwargs`` does not count: it says nothing about what the factory does with a keyword
-    (``ObjectProposer``'s are its config's fields and refuse ``device``), so the run's ``--device`` goes
-    only to factories that declare a ``device``; the others (oracle, proposals: numpy on the CPU) run
-    where they run whatever ``--device`` says.
-    """
-    try:
-        parameters = inspect.signature(factory).parameters.values()
-    except (TypeError, ValueError):  # a builtin or C callable without a signature
-        return False
-    return any(
-        p.name == keyword and p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
-        for p in parameters
-    )
-
-
-def load_grounder(name: str, **kwargs: Any) -> Grounder:
-    """Build the grounder registered as ``name``, or a plug-in given as ``"package.module:ClassName"``.
-
-    What it builds needs a callable ``predict``; one without ``predict_batch`` is given
-    ``BaseGrounder.predict_batch`` (the loop over ``predict``) as a method of its own.
-
-    Args:
-        name: a registered name (``available_grounders()``) or ``"package.module:ClassName"``.
-        **kwargs: passed to the factory, e.g. ``load_grounder("hifics", checkpoint="model.safetensors")``.
-
-    Returns:
-        The grounder.
-
-    Raises:
-        ValueError: ``name`` is neither registered nor importable, or what it builds has no ``predict``.
-    """
-    grounder = grounder_factory(name)(**kwargs)
-    if not callable(getattr(grounder, "predict", None)):
-        raise ValueError(
-            f"{name!r} built a {type(grounder).__name__}, which has no callable predict method; a grounder needs "
-            "predict(rgb, query, depth=None, camera=None) returning an (H, W) binary mask"
-        )
-    if not callable(getattr(grounder, "predict_batch", None)):
-        try:
-            grounder.predict_batch = types.MethodType(BaseGrounder.predict_batch, grounder)
-        except AttributeError as error:  # __slots__ or a frozen dataclass: no attribute can be added
-            raise ValueError(
-                f"{name!r} built a {type(grounder).__name__}, which has predict but no predict_batch, and takes no "
-                "new attribute to hold the loop over predict; subclass grounding.BaseGrounder or define predict_batch"
-            ) from error
-    return grounder

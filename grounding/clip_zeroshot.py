@@ -30,9 +30,10 @@ import torch
 from safetensors.torch import load_file
 from torch import nn
 
-from grounding.base import BaseGrounder, Camera, check_query, check_rgb, load_grounder
+from grounding.base import Camera, Grounder, check_query, check_rgb
 from grounding.hifics import _create_clip, _set_torch_threads, register_open_clip_config, weights_loaded_next
 from grounding.proposals import ObjectProposer, ProposalSource, check_k, check_proposal_source
+from grounding.registry import load_grounder
 from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "clip.safetensors"
@@ -87,7 +88,7 @@ def _load_sim_clip(path: Path, device: str) -> nn.Module:
     return model
 
 
-class ClipZeroShotGrounder(BaseGrounder):
+class ClipZeroShotGrounder(Grounder):
     """Scores proposals by CLIP similarity to the query; ``predict`` = the best, ``propose`` = ranked.
 
     ``model``: an open_clip CLIP (``encode_image``, ``encode_text``, a ViT ``visual`` with

@@ -6,7 +6,7 @@ attribute count A and by attribute name (``grounding.metrics``). The split's oth
 image give that image's objects, so the report also says how often the prediction fell on the target
 rather than on another object, and how well it outlined the target when it did. Records from the
 simulator carry their scene level, and every figure is also given per level. Grounders that
-declare ``uses_target_mask`` (the oracle) are handed the ground-truth mask.
+declare ``uses_target_mask`` (the oracle: ``grounding.base.uses_ground_truth``) are handed the ground-truth mask.
 """
 
 from __future__ import annotations
@@ -20,9 +20,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from grounding.base import Grounder, load_grounder
+from grounding.base import Grounder, uses_ground_truth
 from grounding.dataset import GroundingRecord, load_depth, load_mask, load_rgb, read_split
 from grounding.metrics import GroundingScores, mask_iou, picked_object, summarize
+from grounding.registry import load_grounder
 
 
 @dataclass(frozen=True)
@@ -70,7 +71,7 @@ def evaluate_grounder(
         if limit < 1:
             raise ValueError(f"limit must be >= 1, got {limit}")
         records = records[:limit]
-    oracle = getattr(grounder, "uses_target_mask", False)
+    oracle = uses_ground_truth(grounder)
     ious: list[float] = []
     picked: list[bool] = []
     object_masks: dict[str, np.ndarray] = {}  # the current image's, by mask path

@@ -29,23 +29,17 @@ proposals at all, the segmenter's mask is.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import functools
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from grounding.base import (
-    BatchGrounder,
-    Camera,
-    Grounder,
-    accepts_keyword,
-    check_batch,
-    check_query,
-    check_rgb,
-    grounder_factory,
-    load_grounder,
-)
+from grounding.base import Camera, Grounder, check_batch, check_query, check_rgb
 from grounding.proposals import ProposalSource, check_proposal_source
+from grounding.registry import accepts_keyword, grounder_factory, load_grounder
+
+PREFIX = "hybrid:"  # hybrid:DETECTOR+GROUNDER, the registry's prefix for the paper's rule with any two
 
 
 def best_overlap(candidates: Sequence[np.ndarray], reference: np.ndarray) -> int:
@@ -69,7 +63,7 @@ def _build(spec: Any, kwargs: Mapping[str, Any] | None, name: str, device: str |
     return spec
 
 
-class HybridGrounder(BatchGrounder):
+class HybridGrounder(Grounder):
     """Among the top ``top_k`` proposals of ``proposals`` for the query, the one that best overlaps
     ``grounder``'s mask (module docstring)."""
 
@@ -100,6 +94,20 @@ class HybridGrounder(BatchGrounder):
             _build(grounder, grounder_kwargs, "grounder", device),
             top_k,
         )
+
+    @classmethod
+    def named(cls, name: str) -> Callable[..., HybridGrounder]:
+        """The registry's ``hybrid:DETECTOR+GROUNDER``: ``create`` with those two registered names as the slots.
+
+        Raises:
+            ValueError: ``name`` is not ``hybrid:`` and two names joined by ``+``.
+        """
+        detector, plus, referring = name.removeprefix(PREFIX).partition("+")
+        if not (name.startswith(PREFIX) and plus and detector and referring):
+            raise ValueError(
+                f"a general hybrid is named 'hybrid:DETECTOR+GROUNDER' (e.g. 'hybrid:grounded-sam+hifics-sim'), got {name!r}"
+            )
+        return functools.partial(cls.create, detector, referring)
 
     def choose(
         self, rgb: np.ndarray, query: str, reference: np.ndarray, depth: np.ndarray | None, camera: Camera | None

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from grounding.base import available_grounders
+from grounding.registry import available_grounders
 
 
 @dataclass(frozen=True)

@@ -7,17 +7,17 @@ from typing import ClassVar
 
 import numpy as np
 
-from grounding.base import BaseGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import Camera, Grounder, check_batch, check_query, check_rgb, predict_each
 
 
-class OracleGrounder(BaseGrounder):
+class OracleGrounder(Grounder):
     """Returns the target mask passed explicitly as ``target_mask`` (the env's ``info["target_mask"]``).
 
     The oracle is stateless: the privileged mask travels with each call, so it can never answer with a
-    stale mask from an earlier episode. Callers find out that a grounder wants it through the class
-    attribute ``uses_target_mask``::
+    stale mask from an earlier episode. Its class attribute ``uses_target_mask`` is the privilege
+    (``grounding.base.Grounder``); callers ask ``uses_ground_truth``::
 
-        extra = {"target_mask": info["target_mask"]} if getattr(grounder, "uses_target_mask", False) else {}
+        extra = {"target_mask": info["target_mask"]} if uses_ground_truth(grounder) else {}
         mask = grounder.predict(rgb, query, depth, camera, **extra)
     """
 
@@ -54,10 +54,7 @@ class OracleGrounder(BaseGrounder):
         *,
         target_masks: Sequence[np.ndarray] | None = None,
     ) -> list[np.ndarray]:
-        depths, cameras = check_batch(rgbs, queries, depths, cameras)
+        check_batch(rgbs, queries, depths, cameras)
         if target_masks is None or len(target_masks) != len(rgbs):
             raise ValueError(f"the oracle grounder needs target_masks, one per image ({len(rgbs)})")
-        return [
-            self.predict(r, q, d, c, target_mask=m)
-            for r, q, d, c, m in zip(rgbs, queries, depths, cameras, target_masks, strict=True)
-        ]
+        return predict_each(self.predict, rgbs, queries, depths, cameras, target_masks)

@@ -40,7 +40,7 @@ import cv2
 import numpy as np
 
 from grasping.pointcloud import TABLE_HEIGHT, backproject, valid_depth, validate_camera
-from grounding.base import BaseGrounder, Camera, check_query, check_rgb
+from grounding.base import Camera, Grounder, check_query, check_rgb
 
 # The wrist camera's default vertical field of view: the intrinsics assumed when no camera is given
 # (exported data sets store no camera; their images come from this camera).
@@ -306,7 +306,7 @@ def objectness(rows: np.ndarray, cols: np.ndarray) -> float:
     return min(1.0, area / hull) * (1.0 - np.exp(-area / _SIZE_SCALE_PX))
 
 
-class ObjectProposer(BaseGrounder):
+class ObjectProposer(Grounder):
     """The ``proposals`` grounder: class-agnostic instance masks, best first; ``predict`` = the top one.
 
     The query is accepted (the ``ProposalSource`` interface) but not used: ranking is class-agnostic.

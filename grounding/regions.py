@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from grounding.base import BatchGrounder, Camera, check_batch
+from grounding.base import Camera, Grounder, check_batch
 
 
 def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndarray:
@@ -39,7 +39,7 @@ def most_probable_region(probabilities: np.ndarray, threshold: float) -> np.ndar
     return labels == 1 + int(np.argmax(mass[1:]))
 
 
-class ProbabilityMapGrounder(BatchGrounder):
+class ProbabilityMapGrounder(Grounder):
     """Base of grounders whose model scores pixels: ``predict_proba_batch`` gives each image's (H, W)
     probabilities, and the mask is the most probable region above ``threshold`` (``single_region``) or
     every pixel above it. Subclasses set ``threshold`` and ``single_region``."""

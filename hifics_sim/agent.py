@@ -9,7 +9,7 @@ import numpy as np
 
 from grasping import GraspPlanner, compute_grasp_plan
 from grasping.sampler import resolve_planner
-from grounding.base import check_mask
+from grounding.base import check_mask, grounder_name, uses_ground_truth
 from hifics_sim.env import NO_GRASP
 
 
@@ -22,9 +22,9 @@ class RGSAgent:
     the top view's mask for the query the env reports (``obs["query"]``) goes with the top view's
     depth to the grasp planner; the best grasp becomes the action, or ``NO_GRASP`` when the plan is
     empty. A mask that is not binary (``grounding.base.check_mask``: e.g. a probability map, NaN)
-    raises ValueError naming the grounder. Only an oracle grounder (class attribute
-    ``uses_target_mask``) is given ``info["target_mask"]``; every other grounder sees the
-    observation alone.
+    raises ValueError naming the grounder. Only an oracle grounder (``grounding.base.uses_ground_truth``:
+    its class attribute ``uses_target_mask``) is given ``info["target_mask"]``; every other grounder sees
+    the observation alone.
 
     ``planner``: the grasp planner (default: the antipodal sampler); ``sampler`` is its deprecated
     name, accepted with a DeprecationWarning for one release.
@@ -50,11 +50,11 @@ class RGSAgent:
         rgb = views["rgb"][view]
         camera = {"intrinsics": views["intrinsics"][view], "pose": views["camera_pose"][view]}
         kwargs = {}
-        if getattr(self.grounder, "uses_target_mask", False):
+        if uses_ground_truth(self.grounder):
             kwargs["target_mask"] = _with_view_axis(info["target_mask"], single=obs["rgb"].ndim == 3)[view]
         query = _view_queries(obs, len(views["rgb"]))[view]
         mask = self.grounder.predict(rgb, query, depth=views["depth"][view], camera=camera, **kwargs)
-        return check_mask(mask, rgb.shape[:2], f"mask returned by {type(self.grounder).__name__}.predict")
+        return check_mask(mask, rgb.shape[:2], f"mask returned by {grounder_name(self.grounder)}.predict")
 
     def _ground_round(self, views: dict[str, np.ndarray], obs: dict[str, Any], info: dict[str, Any]) -> np.ndarray:
         """Every view's mask of a round, (V, H, W): with several views in one ``predict_batch`` call (a
@@ -64,15 +64,15 @@ class RGSAgent:
             return np.stack([self._ground(views, obs, info, v) for v in range(count)])
         cameras = [{"intrinsics": views["intrinsics"][v], "pose": views["camera_pose"][v]} for v in range(count)]
         kwargs = {}
-        if getattr(self.grounder, "uses_target_mask", False):
+        if uses_ground_truth(self.grounder):
             kwargs["target_masks"] = list(info["target_mask"])
         rgbs, depths = list(views["rgb"]), list(views["depth"])
         masks = self.grounder.predict_batch(rgbs, _view_queries(obs, count), depths, cameras, **kwargs)
         if len(masks) != count:
             raise ValueError(
-                f"{type(self.grounder).__name__}.predict_batch returned {len(masks)} masks for {count} views"
+                f"{grounder_name(self.grounder)}.predict_batch returned {len(masks)} masks for {count} views"
             )
-        name = f"{type(self.grounder).__name__}.predict_batch"
+        name = f"{grounder_name(self.grounder)}.predict_batch"
         shape = views["rgb"].shape[1:3]
         return np.stack([check_mask(m, shape, f"mask {v} returned by {name}") for v, m in enumerate(masks)])
 

@@ -92,6 +92,13 @@ class SlottedPredictOnly:
 
     def predict(self, rgb, query, depth=None, camera=None):
         return np.ones(rgb.shape[:2], bool)
+
+
+class PrivilegedPredictOnly:
+    uses_target_mask = True
+
+    def predict(self, rgb, query, depth=None, camera=None, *, target_mask=None):
+        return np.asarray(target_mask, bool)
 """
 
 
@@ -99,17 +106,57 @@ def test_a_plugin_needs_only_predict(tmp_path, monkeypatch):
     (tmp_path / "predict_only_plugin.py").write_text(PLUGIN_SOURCE)
     monkeypatch.syspath_prepend(str(tmp_path))
     grounder = grounding.load_grounder("predict_only_plugin:PredictOnly", fill=True)
-    assert type(grounder).__name__ == "PredictOnly"  # the plug-in's own object, not a wrapper
+    # wrapped, not patched: the plug-in's own object inside an adapter that reads its attributes
+    assert isinstance(grounder, grounding.PredictAdapter) and type(grounder.wrapped).__name__ == "PredictOnly"
+    assert not hasattr(grounder.wrapped, "predict_batch") and grounder.fill is True
+    assert grounding.base.grounder_name(grounder) == "PredictOnly"
     assert isinstance(grounder, grounding.Grounder)
     rgbs = [np.zeros((4, 5, 3), np.uint8), np.zeros((2, 3, 3), np.uint8)]
     masks = grounder.predict_batch(rgbs, ["a", "b"])
     assert [m.shape for m in masks] == [(4, 5), (2, 3)] and all(m.all() for m in masks)
-    with pytest.raises(ValueError, match="one entry per image"):  # BaseGrounder's loop, batch checks included
+    grounder.fill = False  # set on the plug-in
+    assert grounder.wrapped.fill is False and not grounder.predict(rgbs[0], "a").any()
+    with pytest.raises(ValueError, match="one entry per image"):  # the loop over predict checks the batch
         grounder.predict_batch(rgbs, ["a", "b"], depths=[None])
     with pytest.raises(ValueError, match="PredictNotCallable, which has no callable predict method"):
         grounding.load_grounder("predict_only_plugin:PredictNotCallable")
-    with pytest.raises(ValueError, match="SlottedPredictOnly, which has predict but no predict_batch.*BaseGrounder"):
-        grounding.load_grounder("predict_only_plugin:SlottedPredictOnly")
+    slotted = grounding.load_grounder("predict_only_plugin:SlottedPredictOnly")  # nothing to patch: it works
+    assert [m.shape for m in slotted.predict_batch(rgbs, ["a", "b"])] == [(4, 5), (2, 3)]
+    privileged = grounding.load_grounder("predict_only_plugin:PrivilegedPredictOnly")
+    assert grounding.uses_ground_truth(privileged) and not grounding.uses_ground_truth(grounder)
+    truth = [np.eye(4, 5, dtype=bool), np.zeros((2, 3), bool)]
+    masks = privileged.predict_batch(rgbs, ["a", "b"], target_masks=truth)
+    assert all(np.array_equal(m, t) for m, t in zip(masks, truth, strict=True))
+
+
+def test_one_base_implements_either_method():
+    rgbs = [np.zeros((4, 5, 3), np.uint8), np.zeros((2, 3, 3), np.uint8)]
+
+    class Batched(grounding.Grounder):
+        def __init__(self):
+            self.calls = 0
+
+        def predict_batch(self, rgbs, queries, depths=None, cameras=None):
+            self.calls += 1
+            return [np.ones(rgb.shape[:2], bool) for rgb in rgbs]
+
+    class PerImage(grounding.Grounder):
+        def predict(self, rgb, query, depth=None, camera=None):
+            return np.zeros(rgb.shape[:2], bool)
+
+    batched = Batched()
+    assert batched.predict(rgbs[0], "a").all() and batched.calls == 1  # predict: a batch of one
+    assert [m.shape for m in PerImage().predict_batch(rgbs, ["a", "b"])] == [(4, 5), (2, 3)]  # the loop
+    with pytest.raises(ValueError, match="queries must be a sequence of 2 strings"):
+        PerImage().predict_batch(rgbs, ["a"])
+
+    class Neither(grounding.Grounder):
+        pass
+
+    with pytest.raises(NotImplementedError, match="Neither must implement predict_batch"):
+        Neither().predict(rgbs[0], "a")
+    assert grounding.BaseGrounder is grounding.Grounder  # the deprecated name of the base
+    assert type(grounding.load_grounder("oracle")) is grounding.OracleGrounder  # a Grounder is not wrapped
 
 
 def test_check_mask_accepts_binary_and_says_what_is_wrong():

@@ -20,9 +20,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from benchmarks.heldout import DEFAULT_GROUNDER  # noqa: E402
-from grounding.base import load_grounder  # noqa: E402
 from grounding.dataset import load_mask, load_rgb, read_split  # noqa: E402
 from grounding.metrics import mask_iou  # noqa: E402
+from grounding.registry import load_grounder  # noqa: E402
 
 
 def outline(mask: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from benchmarks.heldout import DEFAULT_GROUNDER, SEEDS_PER_LEVEL, held_out_seed
-from grounding import load_grounder
+from grounding import load_grounder, uses_ground_truth
 from grounding.evaluate import add_grounder_args_option
 from grounding.metrics import mask_iou
 from hifics_sim.agent import RGSAgent
@@ -47,7 +47,7 @@ def _share(outcomes: list[bool]) -> dict:
 
 def _correct(grounder, obs: dict, info: dict, view: int, query: str, iou_threshold: float) -> bool:
     camera = {"intrinsics": obs["intrinsics"][view], "pose": obs["camera_pose"][view]}
-    extra = {"target_mask": info["target_mask"][view]} if getattr(grounder, "uses_target_mask", False) else {}
+    extra = {"target_mask": info["target_mask"][view]} if uses_ground_truth(grounder) else {}
     mask = grounder.predict(obs["rgb"][view], query, depth=obs["depth"][view], camera=camera, **extra)
     return mask_iou(np.asarray(mask, bool), info["target_mask"][view]) >= iou_threshold
 

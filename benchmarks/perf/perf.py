@@ -45,7 +45,7 @@ import hifics_sim  # noqa: F401  (selects headless EGL before mujoco loads)
 import mujoco
 import numpy as np
 
-from grounding import available_grounders, load_grounder
+from grounding import available_grounders, load_grounder, uses_ground_truth
 from grounding.models import uncached_checkpoints
 from hifics_sim import rendering
 from hifics_sim.agent import RGSAgent
@@ -216,7 +216,7 @@ def predict_times(obs: dict, info: dict, repeats: int, names: tuple[str, ...] | 
         except Exception as error:  # a grounder that needs weights this machine lacks
             predict_ms[name] = f"not loadable here: {type(error).__name__}"
             continue
-        extra = {"target_mask": info["target_mask"]} if getattr(grounder, "uses_target_mask", False) else {}
+        extra = {"target_mask": info["target_mask"]} if uses_ground_truth(grounder) else {}
         grounder.predict(obs["rgb"], obs["query"], depth=obs["depth"], camera=camera, **extra)  # warm-up
         times = []
         for _ in range(repeats):

@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from grounding.base import BatchGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import Camera, Grounder, check_batch, check_query, check_rgb
 from grounding.zoo.hf import load_pretrained, require_transformers, resolve_device
 
 NAME = "florence2"
@@ -82,7 +82,7 @@ def polygons_to_mask(polygons: Sequence[Sequence[float] | np.ndarray], height: i
     return np.cumsum(runs, axis=1)[:, :width] > 0
 
 
-class Florence2(BatchGrounder):
+class Florence2(Grounder):
     """A native-transformers Florence-2 checkpoint (hub id or ``save_pretrained`` folder) as a grounder.
 
     Args:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from grounding.base import BatchGrounder, Camera, check_batch, check_query, check_rgb
+from grounding.base import Camera, Grounder, check_batch, check_query, check_rgb
 from grounding.zoo.hf import load_pretrained, require_transformers, resolve_device
 
 
@@ -102,7 +102,7 @@ class SamBoxSegmenter:
         return masks
 
 
-class BoxPromptedGrounder(BatchGrounder):
+class BoxPromptedGrounder(Grounder):
     """A detector's best box for the query, segmented by SAM; subclasses implement ``detect``.
 
     ``last_boxes`` holds the last batch's ``Detections`` (one per image, all boxes above the threshold), for

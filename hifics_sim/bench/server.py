@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from grounding.base import check_batch, check_mask
+from grounding.base import check_batch, check_mask, grounder_name, uses_ground_truth
 from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.worker import describe, format_traceback
 
@@ -266,7 +266,7 @@ def _serve(
         model = load_grounder(grounder, **load_kwargs)
         if "torch" in sys.modules:
             sys.modules["torch"].set_num_threads(threads)
-        status = ("ready", type(model).__name__, bool(getattr(model, "uses_target_mask", False)))
+        status = ("ready", grounder_name(model), uses_ground_truth(model))
     except Exception as error:
         load_error = (None, f"grounder {grounder!r} failed to load: {describe(error)}", format_traceback())
         status = ("failed", load_error[1])
@@ -312,7 +312,7 @@ def _answer(model: Any, batch: list[_Request], busy_since: Any) -> None:
     ``busy_since`` (a shared double) holds the call's start while it runs, for the watchdog's deadline.
     """
     rgbs = [r for q in batch for r in q.rgbs]
-    name = f"{type(model).__name__}.predict_batch"
+    name = f"{grounder_name(model)}.predict_batch"
     try:
         busy_since.value = time.monotonic()
         try:

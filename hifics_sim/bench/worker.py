@@ -30,7 +30,7 @@ MESSAGE_LIMIT = 300
 def grounder_load_kwargs(grounder: str, grounder_args: tuple[tuple[str, str, str], ...], device: str) -> dict[str, Any]:
     """The keyword arguments ``load_grounder(grounder, ...)`` gets in a run: its ``--grounder-arg`` values
     (``BenchConfig.grounder_args``), and ``device`` when its factory takes one and no argument set it."""
-    from grounding.base import accepts_keyword, grounder_factory
+    from grounding.registry import accepts_keyword, grounder_factory
 
     kwargs = {key: json.loads(value) for name, key, value in grounder_args if name == grounder}
     if "device" not in kwargs and accepts_keyword(grounder_factory(grounder), "device"):
