@@ -31,7 +31,7 @@ from safetensors.torch import load_file
 from torch import nn
 
 from grounding.base import Camera, Grounder, check_query, check_rgb
-from grounding.hifics import _create_clip, _set_torch_threads, register_open_clip_config, weights_loaded_next
+from grounding.open_clip_glue import create_clip, register_open_clip_config, set_torch_threads, weights_loaded_next
 from grounding.proposals import ObjectProposer, ProposalSource, check_k, check_proposal_source
 from grounding.registry import load_grounder
 from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG, isolate_rgb
@@ -112,7 +112,7 @@ class ClipZeroShotGrounder(Grounder):
             raise ValueError(f"input_mode must be one of {INPUT_MODES}, got {input_mode!r}")
         if not isinstance(prompt, str) or prompt.count("{}") != 1:
             raise ValueError(f"prompt must be a string with one '{{}}' for the noun phrase, got {prompt!r}")
-        _set_torch_threads(num_threads)
+        set_torch_threads(num_threads)
         self.model = model.eval()
         self.tokenizer = tokenizer
         self.input_mode = input_mode
@@ -170,7 +170,7 @@ class ClipZeroShotGrounder(Grounder):
             quick_gelu = False
             if not Path(pretrained).is_file() and open_clip.get_model_config(arch) is not None:
                 quick_gelu = bool(open_clip.get_pretrained_cfg(arch, pretrained).get("quick_gelu", False))
-            model = _create_clip(arch, pretrained, None, quick_gelu, device)
+            model = create_clip(arch, pretrained, None, quick_gelu, device)
             mode = input_mode or "crop"
         return cls(model, open_clip.get_tokenizer(arch), mode, proposals, num_threads=num_threads)
 

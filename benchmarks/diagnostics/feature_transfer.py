@@ -34,8 +34,8 @@ from tqdm import tqdm
 
 from grounding.clip_zeroshot import _load_sim_clip
 from grounding.dataset import load_mask, load_rgb
-from grounding.hifics import register_open_clip_config
 from grounding.image_prior import ImagePrior, load_image_prior_weights
+from grounding.open_clip_glue import register_open_clip_config
 from grounding.sim_clip import SIM_CLIP_ARCH, SIM_CLIP_CONFIG
 from grounding.training.pretrain_clip import ObjectView, isolate, load_views
 

@@ -34,7 +34,7 @@ from tqdm import tqdm
 
 from assets.folders import check_replaceable, replace_folder, staging_folder
 from grounding.dataset import load_mask, load_rgb, read_split
-from grounding.hifics import HiFiCS
+from grounding.hifics_model import HiFiCS
 
 CACHE_FORMAT = 3  # 2: model inputs cached, masks stored once per mask file; 3: image and text fingerprints
 

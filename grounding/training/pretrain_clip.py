@@ -210,7 +210,7 @@ def run(args: argparse.Namespace) -> int:
     from safetensors.torch import save_file
     from tqdm import tqdm
 
-    from grounding.hifics import register_open_clip_config
+    from grounding.open_clip_glue import register_open_clip_config
 
     if args.threads:
         torch.set_num_threads(args.threads)

@@ -25,7 +25,8 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from grounding.hifics import HiFiCS, HiFiCSConfig
+from grounding.hifics_config import HiFiCSConfig
+from grounding.hifics_model import HiFiCS
 from grounding.training.features import FeatureCache
 from grounding.training.relation_pairs import RelationTwins
 
