@@ -51,7 +51,11 @@ _SIZE_SCALE_PX = 1000.0
 
 @runtime_checkable
 class ProposalSource(Protocol):
-    """Anything that proposes instance masks, best first; a text-conditioned source ranks by ``query``."""
+    """Anything that proposes instance masks, best first; a text-conditioned source ranks by ``query``.
+
+    The detector slot of ``hybrid`` and ``clip-zeroshot`` (``ObjectProposer``, ``ClipZeroShotGrounder``, the
+    zoo's box-prompted SAM grounders): a second interface beside ``Grounder``, not another kind of grounder.
+    """
 
     def propose(
         self,

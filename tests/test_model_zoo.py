@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from grounding import load_grounder
-from grounding.base import BaseGrounder
+from grounding.base import Grounder
 from hifics_sim.agent import RGSAgent
 from hifics_sim.bench.cli import main as bench_main
 from hifics_sim.cli import main as sim_main
@@ -20,7 +20,7 @@ from hifics_sim.env import HiFiCSGraspEnv
 MARKER_ENV = "HIFICS_TEST_ZOO_DIR"
 
 
-class CountingGrounder(BaseGrounder):
+class CountingGrounder(Grounder):
     """Empty masks; counts its calls and the images each call held."""
 
     def __init__(self) -> None:
@@ -37,7 +37,7 @@ class CountingGrounder(BaseGrounder):
         return [np.zeros(rgb.shape[:2], bool) for rgb in rgbs]
 
 
-class KwargsGrounder(BaseGrounder):
+class KwargsGrounder(Grounder):
     """Writes the keyword arguments it was built with to a file, then answers with empty masks."""
 
     def __init__(self, fill: bool = False, device: str = "cpu") -> None:

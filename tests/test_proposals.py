@@ -15,7 +15,7 @@ from safetensors.torch import save_file
 
 import grounding
 from grounding import clip_zeroshot
-from grounding.base import BaseGrounder
+from grounding.base import Grounder
 from grounding.clip_zeroshot import ClipZeroShotGrounder, noun_phrase, square_crop
 from grounding.hifics import HiFiCS, HiFiCSGrounder, register_open_clip_config
 from grounding.hybrid import HybridGrounder, best_overlap
@@ -242,7 +242,7 @@ def test_clip_zeroshot_loading(tmp_path, monkeypatch):
         ClipZeroShotGrounder(model, open_clip.get_tokenizer(TINY_ARCH), input_mode="whole")
 
 
-class _BlobGrounder(BaseGrounder):
+class _BlobGrounder(Grounder):
     """A referring segmenter with HiFi-CS's failure mode: the right object, but a coarse, shifted blob."""
 
     def __init__(self, mask: np.ndarray):
