@@ -19,6 +19,7 @@ from hifics_sim.bench import BenchConfig, Execution, build_summary, episode_seed
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.episode_files import episode_stem
 from hifics_sim.bench.plan import SUITES, Episode
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.runner import prepare_output, read_results
 from hifics_sim.bench.tables import split_table, table3, table5, table_markdown
 from hifics_sim.bench.worker import EpisodeServer
@@ -81,23 +82,25 @@ def record(
     grounder="oracle",
     split="seen",
 ):
-    return {
-        "grounder": grounder,
-        "split": split,
-        "level": level,
-        "category": category,
-        "index": index,
-        "seed": episode_seed(0, level, category, index),
-        "views": 1,
-        "queries": [{"text": f"q{c}", "count": c, "attributes": {}} for c in counts],
-        "iou": ious,
-        "sa": sa,
-        "ga": ga,
-        "failure": "error" if error else failure,
-        "error": error,
-        "error_type": error_type,
-        "timings": {} if error else {"episode_s": 1.0},
-    }
+    return EpisodeRecord.from_json(
+        {
+            "grounder": grounder,
+            "split": split,
+            "level": level,
+            "category": category,
+            "index": index,
+            "seed": episode_seed(0, level, category, index),
+            "views": 1,
+            "queries": [{"text": f"q{c}", "count": c, "attributes": {}} for c in counts],
+            "iou": ious,
+            "sa": sa,
+            "ga": ga,
+            "failure": "error" if error else failure,
+            "error": error,
+            "error_type": error_type,
+            "timings": {} if error else {"episode_s": 1.0},
+        }
+    ).to_json()
 
 
 def means(scores):
@@ -295,6 +298,7 @@ def test_parallel_run_writes_results_reports_and_clips(tmp_path):
     lines = (tmp_path / "results.jsonl").read_text().splitlines()
     records = [json.loads(line) for line in lines]
     assert len(records) == 2 and {r["grounder"] for r in records} == set(config.grounders)
+    assert all(EpisodeRecord.from_json(r).to_json() == r for r in records)  # every line round-trips
     assert {r["seed"] for r in records} == {episode_seed(0, 1, "fruit", 0)}
     first, second = (strip_timings({k: v for k, v in r.items() if k != "grounder"}) for r in records)
     assert first == second  # same scene, same masks, same grasp: the second on the scene restored

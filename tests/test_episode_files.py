@@ -12,6 +12,7 @@ import pytest
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.episode_files import PICTURES_FOLDER, episode_stem
 from hifics_sim.bench.errors import OutputWriteError
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.report_cards import episode_card
 from hifics_sim.bench.results import read_results, write_atomic
 
@@ -37,7 +38,8 @@ def synthetic_record(grounder: str, **extra) -> dict:
         "correct_round": None,
         "target_name": "cola can",
     }
-    return {**values, **extra}
+    # as read_results gives a record: its fields checked, what it leaves out filled in
+    return EpisodeRecord.from_json({**values, **extra}).to_json()
 
 
 def test_names_that_differ_only_in_punctuation_get_their_own_files(tmp_path):

@@ -21,6 +21,7 @@ from hifics_sim.bench.episode_files import episode_stem, failed
 from hifics_sim.bench.episode_pictures import PICTURE_SIZES, pictured_rounds
 from hifics_sim.bench.plan import Episode, episode_seed
 from hifics_sim.bench.plots import plot_iou_by_count, plot_robustness, plot_sa_ga, plot_splits
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.report import REPORT_FILE, markdown_html
 from hifics_sim.bench.report_cards import episode_card, episode_key, facets, outcome
 from hifics_sim.bench.runner import prepare_output
@@ -188,7 +189,7 @@ def record(grounder, category, index, sa, ga, ious, counts, failure=None, condit
         "correct_round": 0 if sa == 100 else None,
         "target_name": "apple",
     }
-    return values if conditions is None else {**values, "conditions": conditions}
+    return EpisodeRecord.from_json(values if conditions is None else {**values, "conditions": conditions}).to_json()
 
 
 def known_summary(conditions=("nominal",)):

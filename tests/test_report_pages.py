@@ -16,6 +16,7 @@ from assets import CATEGORIES
 from hifics_sim.bench import BenchConfig, build_summary
 from hifics_sim.bench.episode_files import failed
 from hifics_sim.bench.plan import episode_seed
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.report import REPORT_FILE, write_report
 from hifics_sim.bench.report_cards import CARDS_FOLDER, episode_key
 from hifics_sim.bench.summary import sort_records
@@ -39,27 +40,34 @@ def synthetic_records(per_cell: int) -> tuple[BenchConfig, list[dict]]:
                     slipped = grounder == "mine" and index % 5 == 1
                     sa, ga = (0.0 if missed else 100.0), (0.0 if missed or slipped else 100.0)
                     records.append(
-                        {
-                            "grounder": grounder,
-                            "split": "seen",
-                            "level": level,
-                            "category": category,
-                            "index": index,
-                            "seed": episode_seed(0, level, category, index),
-                            "views": 1,
-                            "queries": [{"text": f"the {category}", "count": 1, "attributes": {}}],
-                            "iou": [0.1 if missed else 0.9],
-                            "sa": sa,
-                            "ga": ga,
-                            "failure": "missed" if missed else "slipped" if slipped else None,
-                            "error": None,
-                            "error_type": None,
-                            "timings": {"episode_s": 1.0},
-                            "correct_round": None if missed else 0,
-                            "target_name": category,
-                        }
+                        as_read(
+                            {
+                                "grounder": grounder,
+                                "split": "seen",
+                                "level": level,
+                                "category": category,
+                                "index": index,
+                                "seed": episode_seed(0, level, category, index),
+                                "views": 1,
+                                "queries": [{"text": f"the {category}", "count": 1, "attributes": {}}],
+                                "iou": [0.1 if missed else 0.9],
+                                "sa": sa,
+                                "ga": ga,
+                                "failure": "missed" if missed else "slipped" if slipped else None,
+                                "error": None,
+                                "error_type": None,
+                                "timings": {"episode_s": 1.0},
+                                "correct_round": None if missed else 0,
+                                "target_name": category,
+                            }
+                        )
                     )
     return config, sort_records(records, config)
+
+
+def as_read(values: dict) -> dict:
+    """A record as read_results gives it: its fields checked, what it leaves out filled in."""
+    return EpisodeRecord.from_json(values).to_json()
 
 
 def synthetic_report(out: Path, per_cell: int, **paging) -> list[dict]:

@@ -28,7 +28,7 @@ def agent_stem(record: dict[str, Any]) -> str:
     exact (grounder, planner, conditions), so that names that differ only where they are made file-safe
     (``pkg_mod:Cls`` and ``pkg.mod:Cls``, or a grounder "a_b" and grounder "a" with planner "b") differ."""
     grounder = record["grounder"]
-    planner, conditions = record.get("planner", DEFAULT_PLANNER), record.get("conditions", NOMINAL_LABEL)
+    planner, conditions = record["planner"], record["conditions"]
     if (planner, conditions) == (DEFAULT_PLANNER, NOMINAL_LABEL):
         if _PLAIN_NAME.fullmatch(grounder) and not _DIGEST_END.search(grounder):
             return grounder
@@ -56,7 +56,7 @@ def failed(record: dict[str, Any]) -> bool:
     if record["error"] is not None:
         return True
     if is_absent(record):
-        return record.get("no_target_correct") is not True
+        return record["no_target_correct"] is not True
     return record["sa"] < 100 or record["ga"] < 100
 
 

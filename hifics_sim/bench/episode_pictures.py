@@ -151,7 +151,7 @@ class EpisodePictures:
             files[f"{PICTURES_FOLDER}/{stem}_grasp.jpg"] = _jpeg(image, sizes.quality)
         lift = overview.render(data, OVERVIEW_CAMERA, depth=False, segmentation=False).rgb
         if is_absent(record):
-            right, grasped = record.get("no_target_correct"), record.get("false_grasp")
+            right, grasped = record["no_target_correct"], record["false_grasp"]
             caption = "absent target: " + (
                 "no grasp (right)" if right else "a false grasp" if grasped else "no grasp sent"
             )

@@ -4,8 +4,8 @@ absent-target episodes, scored apart from SA and GA.
 An absent-target episode asks for an object that is not in the scene (``scenes.absent``); the
 right answer is an empty mask. Its figures are the **no-target accuracy** (the share of such
 episodes answered with an empty mask in every view) and the **false-grasp rate** (the share in
-which a grasp was sent for the absent object). Records older than the language axis hold neither
-field: they ran the seen phrasing with the target present.
+which a grasp was sent for the absent object). Records older than the language axis ran the seen
+phrasing with the target present (``EpisodeRecord.from_json`` fills that in).
 """
 
 from __future__ import annotations
@@ -28,26 +28,12 @@ LANGUAGE_DEFINITIONS = {
 }
 
 
-def absent_target_fields(info: dict[str, Any]) -> dict[str, Any]:
-    """What an episode record takes from the env's language info. An absent target has no SA or
-    GA (the env's are None): its record holds 0 for both so that every reader's arithmetic works,
-    and ``target_present`` (set from the episode) keeps it out of every SA and GA figure."""
-    fields = {
-        "position_frame": info["position_frame"],
-        "no_target_correct": info["no_target_correct"],
-        "false_grasp": info["false_grasp"],
-    }
-    if not info["target_present"]:
-        fields.update(sa=0.0, ga=0.0)
-    return fields
-
-
 def phrasing_of(record: dict[str, Any]) -> str:
-    return record.get("phrasing", DEFAULT_PHRASING)
+    return record["phrasing"]
 
 
 def is_absent(record: dict[str, Any]) -> bool:
-    return record.get("target_present", True) is False
+    return record["target_present"] is False
 
 
 def present_records(records: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -74,8 +60,8 @@ def no_target_figures(records: Sequence[dict[str, Any]], phrasings: Sequence[str
 
 def _no_target_scores(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     n = len(records)
-    correct = sum(r.get("no_target_correct") is True for r in records)
-    false_grasps = sum(r.get("false_grasp") is True for r in records)
+    correct = sum(r["no_target_correct"] is True for r in records)
+    false_grasps = sum(r["false_grasp"] is True for r in records)
     return {
         "episodes": n,
         "errors": sum(r["error"] is not None for r in records),

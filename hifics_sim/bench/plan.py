@@ -277,19 +277,17 @@ def scene_groups(episodes: Iterable[Episode]) -> list[list[Episode]]:
 
 
 def record_key(record: dict[str, Any]) -> tuple[str, str, str, str, int, str, int, str, str]:
-    conditions = record.get("conditions", NOMINAL_LABEL)  # records made before conditions existed
-    planner = record.get("planner", DEFAULT_PLANNER)  # and before the planner axis
-    phrasing = record.get("phrasing", "seen")  # and before the language axis
-    target = "present" if record.get("target_present", True) else "absent"
+    """``Episode.key`` of a record (as ``read_results`` gives it: old records' fields filled in)."""
+    target = "present" if record["target_present"] else "absent"
     return (
-        record["grounder"], planner, conditions, record["split"], record["level"], record["category"], record["index"],
-        phrasing, target,
+        record["grounder"], record["planner"], record["conditions"], record["split"], record["level"],
+        record["category"], record["index"], record["phrasing"], target,
     )  # fmt: skip
 
 
 def record_agent(record: dict[str, Any], config: BenchConfig) -> str:
     """The label the record is reported under (``agent_label``)."""
-    return agent_label(record["grounder"], record.get("planner", DEFAULT_PLANNER), config.grasp_planners)
+    return agent_label(record["grounder"], record["planner"], config.grasp_planners)
 
 
 def conditions_of(label: str) -> dict[str, str]:

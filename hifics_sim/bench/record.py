@@ -17,6 +17,7 @@ from typing import Any
 
 from grasping.planners import DEFAULT_PLANNER
 from hifics_sim.bench.plan import NOMINAL_LABEL, Episode
+from hifics_sim.bench.text import one_line
 
 ERROR_FAILURE = "error"  # the failure reason of an episode that did not finish
 
@@ -64,10 +65,16 @@ class EpisodeRecord:
 
     @classmethod
     def from_info(
-        cls, episode: Episode, views: int, info: dict[str, Any], failure: str | None, timings: dict[str, float]
+        cls,
+        episode: Episode,
+        views: int,
+        info: dict[str, Any],
+        failure: str | None,
+        timings: dict[str, float],
+        deterministic: bool | None = None,
     ) -> EpisodeRecord:
         """The record of a finished episode from the env's final ``info``; ``failure`` is the agent's
-        account of it (``RGSAgent.failure``)."""
+        account of it (``RGSAgent.failure``), ``deterministic`` the rollout's check where it made one."""
         present = bool(info["target_present"])
         return cls(
             **_episode_fields(episode, views),
@@ -86,6 +93,7 @@ class EpisodeRecord:
             position_frame=info["position_frame"],
             no_target_correct=info["no_target_correct"],
             false_grasp=info["false_grasp"],
+            deterministic=deterministic,
         )
 
     @classmethod
@@ -96,7 +104,7 @@ class EpisodeRecord:
             sa=0.0,
             ga=0.0,
             failure=ERROR_FAILURE,
-            error=" ".join(message.split()),
+            error=one_line(message),
             error_type=error_type,
         )
 

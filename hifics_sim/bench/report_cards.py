@@ -50,9 +50,9 @@ def outcome(record: dict[str, Any]) -> str:
     if record["error"] is not None:
         return "error"
     if is_absent(record):
-        if record.get("no_target_correct") is True:
+        if record["no_target_correct"] is True:
             return "no target: right"
-        return "no target: false grasp" if record.get("false_grasp") else "no target: masked"
+        return "no target: false grasp" if record["false_grasp"] else "no target: masked"
     if record["failure"] is not None:
         return record["failure"]
     return "grounding missed" if record["sa"] < 100 else "success"
@@ -60,13 +60,13 @@ def outcome(record: dict[str, Any]) -> str:
 
 def facets(record: dict[str, Any]) -> dict[str, str]:
     """The card's value of each filter."""
-    planner = record.get("planner", DEFAULT_PLANNER)
+    planner = record["planner"]
     return {
         "grounder": record["grounder"] + ("" if planner == DEFAULT_PLANNER else f" + {planner}"),
         "split": record["split"],
         "level": str(record["level"]),
         "category": record["category"],
-        "conditions": record.get("conditions", NOMINAL_LABEL),
+        "conditions": record["conditions"],
         "phrasing": phrasing_of(record),
         "target": "absent" if is_absent(record) else "present",
         "outcome": outcome(record),
@@ -144,14 +144,14 @@ def episode_card(out: Path, record: dict[str, Any], files: EpisodeFiles | None =
         )
     if rounds:
         # One view: the rounds side by side; five: one wide strip of views per round, stacked.
-        layout = "rounds-across" if record.get("views", 1) == 1 else "rounds-down"
+        layout = "rounds-across" if record["views"] == 1 else "rounds-down"
         parts.append(f'<ol class="{layout}">{"".join(rounds)}</ol>')
     grasp = _picture(files, f"{stem}_grasp.jpg", "grasp on the top view") + _picture(
         files, f"{stem}_lift.jpg", "after the grasp"
     )
     if grasp:
         parts.append(f'<div class="grasp">{grasp}</div>')
-    if record.get("grasp_detail"):
+    if record["grasp_detail"]:
         parts.append(f'<div class="detail">grasp: {html_text(record["grasp_detail"])}</div>')
     if files.has(VIDEOS_FOLDER, f"{stem}.gif"):
         parts.append(f'<div class="detail"><a href="../{VIDEOS_FOLDER}/{html_attr(stem)}.gif">clip</a></div>')

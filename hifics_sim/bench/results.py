@@ -7,12 +7,12 @@ import contextlib
 import fcntl
 import json
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from hifics_sim.bench.errors import BenchError
 from hifics_sim.bench.plan import BenchConfig, config_differences, plan_episodes, record_key
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.worker import STOPPED_ERROR, TIMEOUT_ERROR, WORKER_DIED_ERROR
 
 # The files of a run's folder that its runs and resumes share.
@@ -20,75 +20,6 @@ CONFIG_FILE, RESULTS_FILE, EXECUTION_FILE, LOCK_FILE = "config.json", "results.j
 # Failures of the machinery, not scores of the grounder: ``resume`` runs these episodes again (the last:
 # a grounder server that died under the episode, ``hifics_sim.bench.server``).
 RERUN_ON_RESUME = (TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR, "GrounderServerError")
-_NUMBER = (int, float)
-
-
-def _finite(value: Any, low: float, high: float) -> bool:
-    return isinstance(value, _NUMBER) and not isinstance(value, bool) and low <= value <= high
-
-
-def _integer(value: Any, low: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= low
-
-
-def _optional(check: Callable[[Any], bool]) -> Callable[[Any], bool]:
-    return lambda value: value is None or check(value)
-
-
-def _an_iou(value: Any) -> bool:
-    # one view: a float per round; several views: a list of floats per round
-    return _finite(value, 0.0, 1.0) or (isinstance(value, list) and all(_finite(v, 0.0, 1.0) for v in value))
-
-
-def _a_query(value: Any) -> bool:
-    return (
-        isinstance(value, dict)
-        and isinstance(value.get("text"), str)
-        and _integer(value.get("count"), 0)
-        and isinstance(value.get("attributes"), dict)
-    )
-
-
-def _text(value: Any) -> bool:
-    return isinstance(value, str)
-
-
-# What each results.jsonl line must hold, field by field, for the reports to be computed from it: the
-# check and how a message states it. Fields a reader fills in for old records are checked when present.
-_RECORD_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "grounder": (lambda v: _text(v) and v != "", "a non-empty string"),
-    "split": (_text, "a string"),
-    "level": (lambda v: _integer(v, 1), "an integer >= 1"),
-    "category": (_text, "a string"),
-    "index": (lambda v: _integer(v, 0), "an integer >= 0"),
-    "seed": (lambda v: _integer(v, 0), "an integer >= 0"),
-    "sa": (lambda v: _finite(v, 0.0, 100.0), "a number in [0, 100]"),
-    "ga": (lambda v: _finite(v, 0.0, 100.0), "a number in [0, 100]"),
-    "error": (_optional(_text), "a string or null"),
-    "failure": (_optional(_text), "a string or null"),
-    "iou": (lambda v: isinstance(v, list) and all(map(_an_iou, v)), "a list of IoUs in [0, 1] (a list per round)"),
-    "queries": (
-        lambda v: isinstance(v, list) and all(map(_a_query, v)),
-        "a list of {text: string, count: integer >= 0, attributes: object}",
-    ),
-    "timings": (
-        lambda v: isinstance(v, dict) and all(_finite(t, 0.0, float("inf")) for t in v.values()),
-        "an object of durations in seconds (numbers >= 0)",
-    ),
-}
-_OPTIONAL_FIELDS: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "planner": (_text, "a string"),
-    "conditions": (lambda v: isinstance(v, str | dict), "a string"),
-    "phrasing": (_text, "a string"),
-    "views": (lambda v: _integer(v, 1), "an integer >= 1"),
-    "target_present": (lambda v: isinstance(v, bool), "true or false"),
-    "no_target_correct": (_optional(lambda v: isinstance(v, bool)), "true, false or null"),
-    "false_grasp": (_optional(lambda v: isinstance(v, bool)), "true, false or null"),
-    "deterministic": (lambda v: isinstance(v, bool), "true or false"),
-    "error_type": (_optional(_text), "a string or null"),
-    "correct_round": (_optional(lambda v: _integer(v, 0) or isinstance(v, list)), "an integer, a list or null"),
-    "minimal_count": (_optional(lambda v: _integer(v, 0)), "an integer >= 0 or null"),
-}
 
 
 def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
@@ -103,7 +34,8 @@ def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
             partial last line, or give a complete one its newline.
 
     Returns:
-        One dict per line, in file order.
+        One dict per line, in file order: each line read through ``EpisodeRecord`` (its fields checked,
+        what a record of an earlier version lacks filled in), as ``EpisodeRecord.to_json`` gives it.
 
     Raises:
         BenchError: a line is not JSON, or not an episode record (its number and what is wrong are named).
@@ -127,13 +59,13 @@ def read_results(path: Path, repair: bool = True) -> list[dict[str, Any]]:
             record = json.loads(line)
         except json.JSONDecodeError as error:
             raise BenchError(f"{path}: line {number} is not valid JSON ({error}); the file is damaged") from error
-        problem = _record_problem(record)
-        if problem is not None:
+        try:
+            records.append(EpisodeRecord.from_json(record).to_json())
+        except ValueError as problem:
             raise BenchError(
                 f"{path}: line {number} is not an episode record: {problem}; "
                 "delete or fix that line (hifics-bench did not write it), then run again"
-            )
-        records.append(record)
+            ) from None
     return records
 
 
@@ -143,25 +75,6 @@ def _parses(line: bytes) -> bool:
     except json.JSONDecodeError:
         return False
     return True
-
-
-def _record_problem(record: Any) -> str | None:
-    """What makes ``record`` unusable as a results.jsonl line (the first field found wrong), or None."""
-    if not isinstance(record, dict):
-        return f"it is a JSON {type(record).__name__}, not an object"
-    missing = [key for key in _RECORD_FIELDS if key not in record]
-    if missing:
-        return f"it lacks the fields {missing}"
-    checks = {**_RECORD_FIELDS, **{key: check for key, check in _OPTIONAL_FIELDS.items() if key in record}}
-    for key, (check, expected) in checks.items():
-        if not check(record[key]):
-            return f"field {key!r} is {_shown(record[key])}, not {expected}"
-    return None
-
-
-def _shown(value: Any) -> str:
-    text = json.dumps(value)
-    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def planned_records(records: list[dict[str, Any]], config: BenchConfig) -> list[dict[str, Any]]:

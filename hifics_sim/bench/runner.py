@@ -292,7 +292,7 @@ def _run_missing(
 
     def on_result(record: dict[str, Any], files: dict[str, bytes], details: str) -> None:
         nonlocal sa_total, ga_total, errors, count
-        agent = (record["grounder"], record.get("planner", DEFAULT_PLANNER))
+        agent = (record["grounder"], record["planner"])
         try:
             # The episode's pictures and clip first, each whole or not at all: a record is only written once
             # its files are, so a write that fails leaves the episode missing, and --resume runs it again.
@@ -402,8 +402,8 @@ def rebuild_reports(out: Path) -> dict[str, Any]:
 
 def episode_label(record: dict[str, Any]) -> str:
     """Which episode a record is, for people: grounder (+ planner), object split, level, category, index and seed."""
-    conditions = record.get("conditions", NOMINAL_LABEL)
-    planner = record.get("planner", DEFAULT_PLANNER)
+    conditions = record["conditions"]
+    planner = record["planner"]
     return (
         f"{record['grounder']}{'' if planner == DEFAULT_PLANNER else ' + ' + planner} {record['split']} level "
         f"{record['level']} {record['category']} #{record['index']} seed {record['seed']}"

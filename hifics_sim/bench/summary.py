@@ -7,7 +7,6 @@ before any sum, so the float results agree to the last bit (only ``timings`` dif
 from __future__ import annotations
 
 import importlib.metadata
-import json
 import os
 import platform
 import subprocess
@@ -179,7 +178,7 @@ def summarize_grounder(records: Sequence[dict[str, Any]], *identity: object) -> 
     timing_keys = sorted({key for r in records for key in r["timings"]})
     timed = [r for r in records if r["timings"]]
     # Records written before error_type existed (a run resumed across versions) count as "unknown".
-    error_types = Counter(r.get("error_type", "unknown") for r in records if r["error"] is not None)
+    error_types = Counter(r["error_type"] or "unknown" for r in records if r["error"] is not None)
     return {
         "overall": scores(records, *identity, "overall"),
         "errors_by_type": dict(sorted(error_types.items())),
@@ -306,11 +305,8 @@ def conditions_figures(records: Sequence[dict[str, Any]], grounder: str, labels:
 
 
 def conditions_label(record: dict[str, Any]) -> str:
-    """The episode's conditions as a matching key; records without the key ran the nominal conditions."""
-    conditions = record.get("conditions")
-    if conditions is None:
-        return NOMINAL_LABEL
-    return conditions if isinstance(conditions, str) else json.dumps(conditions, sort_keys=True)
+    """The episode's conditions as a matching key (``EpisodeRecord.conditions``)."""
+    return record["conditions"]
 
 
 def pair_key(record: dict[str, Any]) -> tuple[str, int, str, int, str, str, bool]:

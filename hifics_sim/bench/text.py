@@ -9,6 +9,8 @@ import re
 # C0 and C1 control characters but newline and tab: ESC starts terminal sequences ("\x1b[2J" clears the
 # screen), CR overwrites a line, and none of them belongs in HTML or markdown.
 _CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+# results.jsonl and the console get a message on one line, cut here; errors.log has it whole.
+MESSAGE_LIMIT = 300
 
 
 def printable(text: str) -> str:
@@ -27,3 +29,10 @@ def html_text(text: str) -> str:
 def html_attr(text: str) -> str:
     """``text`` (``printable``) escaped for a quoted HTML attribute's value."""
     return html.escape(printable(text), quote=True)
+
+
+def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    """``text`` (``printable``) with its whitespace runs (newlines included) made single spaces, cut to
+    ``limit`` characters."""
+    flat = " ".join(printable(text).split())
+    return flat if len(flat) <= limit else flat[: limit - 1] + "…"

@@ -16,16 +16,13 @@ import traceback
 from collections.abc import Callable
 from typing import Any
 
-from hifics_sim.bench.language import absent_target_fields
 from hifics_sim.bench.plan import Episode
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.text import printable
 
-ERROR_FAILURE = "error"
 # ``error_type`` of the failures that are not an exception raised inside the episode: past the
 # timeout, a dead worker, and an episode not run because its grounder was stopped (``--max-errors``).
 TIMEOUT_ERROR, WORKER_DIED_ERROR, STOPPED_ERROR = "timeout", "worker_died", "stopped"
-# results.jsonl and the console get the message on one line, cut here; errors.log has it whole.
-MESSAGE_LIMIT = 300
 
 
 def grounder_load_kwargs(grounder: str, grounder_args: tuple[tuple[str, str, str], ...], device: str) -> dict[str, Any]:
@@ -55,12 +52,6 @@ def worker_environment(threads: int) -> dict[str, str]:
     return {name: value for name, value in limits.items() if name not in os.environ}
 
 
-def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
-    """``text`` with its whitespace runs (newlines included) made single spaces, cut to ``limit`` characters."""
-    flat = " ".join(printable(text).split())
-    return flat if len(flat) <= limit else flat[: limit - 1] + "…"
-
-
 def describe(error: BaseException) -> str:
     """'ClassName: message' for any exception, even one whose ``__str__`` raises."""
     try:
@@ -75,42 +66,10 @@ def format_traceback() -> str:
 
 
 def error_record(episode: Episode, views: int, message: str, error_type: str) -> dict[str, Any]:
-    """The record of an episode that did not finish: scored SA = GA = 0, the reason on one line in ``error``.
-
-    ``error_type`` is the exception's class name, ``TIMEOUT_ERROR`` or ``WORKER_DIED_ERROR``.
-    """
-    return {
-        **_episode_fields(episode, views),
-        "target_name": None,
-        "target_variant": None,
-        "queries": [],
-        "minimal_count": None,
-        "iou": [],
-        "correct_round": None,
-        "sa": 0.0,
-        "ga": 0.0,
-        "failure": ERROR_FAILURE,
-        "grasp_detail": "",
-        "error": one_line(message),
-        "error_type": error_type,
-        "timings": {},
-    }
-
-
-def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
-    return {
-        "grounder": episode.grounder,
-        "planner": episode.planner,
-        "conditions": episode.conditions,
-        "split": episode.split,
-        "level": episode.level,
-        "category": episode.category,
-        "index": episode.index,
-        "seed": episode.seed,
-        "views": views,
-        "phrasing": episode.phrasing,
-        "target_present": episode.target == "present",
-    }
+    """The results.jsonl object of an episode that did not finish (``EpisodeRecord.error_record``): scored
+    SA = GA = 0, the reason on one line in ``error``; ``error_type`` is the exception's class name,
+    ``TIMEOUT_ERROR``, ``WORKER_DIED_ERROR`` or ``STOPPED_ERROR``."""
+    return EpisodeRecord.error_record(episode, views, message, error_type).to_json()
 
 
 class EpisodeServer:
@@ -264,25 +223,8 @@ class EpisodeServer:
             "plan_s": rollout.plan_s,
             "episode_s": rollout.episode_s,
         }
-        record = {
-            **_episode_fields(episode, self.views),
-            "target_name": info["target_name"],
-            "target_variant": info["target_variant"],
-            "queries": info["queries"],
-            "minimal_count": info["minimal_count"],
-            "iou": info["iou"],
-            "correct_round": info["correct_round"],
-            "sa": info["sa"],
-            "ga": info["ga"],
-            "failure": agent.failure(info),
-            "grasp_detail": info["grasp_detail"],
-            "error": None,
-            "error_type": None,
-            "timings": timings,
-            **absent_target_fields(info),
-        }
-        if deterministic is not None:
-            record["deterministic"] = deterministic
+        record = EpisodeRecord.from_info(episode, self.views, info, agent.failure(info), timings, deterministic)
+        record = record.to_json()
         files = {}
         if clip is not None and not (self.clips_of_failures_only and not failed(record)):
             files[f"videos/{episode_stem(record)}.gif"] = clip
