@@ -1,4 +1,4 @@
-"""argparse ``type=`` functions shared by ``hifics-sim`` and ``hifics-bench``.
+"""argparse ``type=`` functions and options shared by ``hifics-sim`` and ``hifics-bench``.
 
 Each raises ``argparse.ArgumentTypeError`` with a sentence for every bad value, the unparseable ones
 included: argparse turns a plain ``ValueError`` (``int("abc")``) into "invalid _positive_int value",
@@ -47,3 +47,16 @@ def _integer(text: str, minimum: int, what: str) -> int:
     if value < minimum:
         raise argparse.ArgumentTypeError(f"{text!r} is not {what}")
     return value
+
+
+def add_object_pack_option(parser: argparse.ArgumentParser) -> None:
+    """``--object-pack DIR`` (repeatable) as ``args.object_packs``: None means ``$HIFICS_OBJECT_PACKS``."""
+    parser.add_argument(
+        "--object-pack",
+        dest="object_packs",
+        action="append",
+        default=None,
+        metavar="DIR",
+        help="an asset-pack folder (with pack.json) whose objects join the catalog's; repeatable "
+        "(default: $HIFICS_OBJECT_PACKS)",
+    )

@@ -7,7 +7,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from assets.object_asset import SPLITS
-from hifics_sim.argtypes import positive_int, scene_level
+from hifics_sim.argtypes import add_object_pack_option, positive_int, scene_level
 
 
 def cmd_render(args: argparse.Namespace) -> None:
@@ -156,19 +156,6 @@ def _add_assets(sub: argparse._SubParsersAction) -> None:
     parser.add_argument("--columns", type=positive_int, default=6, help="tiles per row (default 6)")
     add_object_pack_option(parser)
     parser.set_defaults(func=cmd_assets)
-
-
-def add_object_pack_option(parser: argparse.ArgumentParser) -> None:
-    """``--object-pack DIR`` (repeatable) as ``args.object_packs``: None means ``$HIFICS_OBJECT_PACKS``."""
-    parser.add_argument(
-        "--object-pack",
-        dest="object_packs",
-        action="append",
-        default=None,
-        metavar="DIR",
-        help="an asset-pack folder (with pack.json) whose objects join the catalog's; repeatable "
-        "(default: $HIFICS_OBJECT_PACKS)",
-    )
 
 
 def _add_fetch_pack(sub: argparse._SubParsersAction) -> None:

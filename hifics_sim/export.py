@@ -376,7 +376,7 @@ def export_dataset(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from hifics_sim.cli import add_object_pack_option
+    from hifics_sim.argtypes import add_object_pack_option
 
     parser.add_argument(
         "--out",

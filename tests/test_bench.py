@@ -22,7 +22,7 @@ from hifics_sim.bench.plan import SUITES, Episode
 from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.runner import prepare_output, read_results
 from hifics_sim.bench.tables import split_table, table3, table5, table_markdown
-from hifics_sim.bench.worker import EpisodeServer
+from hifics_sim.bench.worker import EpisodeRunner
 
 SMALL = (160, 120)
 MARKER_ENV = "HIFICS_TEST_FLAKY_DIR"
@@ -407,7 +407,7 @@ def test_failed_episodes_print_one_line_each_and_log_their_tracebacks(tmp_path, 
 
 
 def test_a_grounder_that_fails_to_load_in_the_worker_fails_each_episode_with_its_traceback():
-    server = EpisodeServer(views=1, image_size=SMALL)
+    server = EpisodeRunner(views=1, image_size=SMALL)
     try:
         for index in range(2):
             episode = Episode("no_such_module:Grounder", "seen", 1, "fruit", index, episode_seed(0, 1, "fruit", index))

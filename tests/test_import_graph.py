@@ -31,12 +31,7 @@ PACKAGES = ("assets", "scenes", "grasping", "grounding", "hifics_sim")
 # Circles outside grounding/ that exist today, each as the set of modules of its strongly connected
 # component. They are to be removed (issue #46), then struck from here; a new circle, or one of these
 # growing, fails the test.
-KNOWN_CYCLES: list[frozenset[str]] = [
-    # server takes worker's describe and format_traceback; worker imports the server's ServedGrounder on first use
-    frozenset({"hifics_sim.bench.server", "hifics_sim.bench.worker"}),
-    # cli runs export by name (MODULE_COMMANDS); export takes cli's add_object_pack_option
-    frozenset({"hifics_sim.cli", "hifics_sim.export"}),
-]
+KNOWN_CYCLES: list[frozenset[str]] = []  # none left: keep it so
 
 
 def product_modules(root: Path = ROOT) -> dict[str, Path]:

@@ -26,7 +26,7 @@ from hifics_sim.bench.report import REPORT_FILE, markdown_html
 from hifics_sim.bench.report_cards import episode_card, episode_key, facets, outcome
 from hifics_sim.bench.runner import prepare_output
 from hifics_sim.bench.tables import failure_table, table_markdown
-from hifics_sim.bench.worker import EpisodeServer
+from hifics_sim.bench.worker import EpisodeRunner
 
 SMALL = (160, 120)
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -115,7 +115,7 @@ def test_report_of_a_folder_without_a_run_says_so(tmp_path, capsys):
 def test_a_worker_draws_an_episodes_pictures_only_when_asked():
     episode = Episode("oracle", "seen", 1, "fruit", 0, episode_seed(0, 1, "fruit", 0))
     for mode, expected in (("all", {"r0", "grasp", "lift"}), ("none", set())):
-        server = EpisodeServer(views=1, image_size=SMALL, save_episodes=mode)
+        server = EpisodeRunner(views=1, image_size=SMALL, save_episodes=mode)
         try:
             record, files, _ = server.run(episode)
         finally:
@@ -125,7 +125,7 @@ def test_a_worker_draws_an_episodes_pictures_only_when_asked():
         for content in files.values():
             assert Image.open(io.BytesIO(content)).format == "JPEG"
     with pytest.raises(ValueError, match="save_episodes must be one of"):
-        EpisodeServer(views=1, image_size=SMALL, save_episodes="some")
+        EpisodeRunner(views=1, image_size=SMALL, save_episodes="some")
 
 
 def test_the_page_loads_in_chromium_without_errors_and_its_filters_narrow_the_cards(run, tmp_path):

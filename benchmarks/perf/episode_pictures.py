@@ -1,6 +1,6 @@
 """What the report's episode pictures cost a worker: the same episodes with ``--save-episodes all`` and ``none``.
 
-Two ``EpisodeServer``s (one saving every episode's pictures, one saving none) run the same bench episodes
+Two ``EpisodeRunner``s (one saving every episode's pictures, one saving none) run the same bench episodes
 alternately, which goes first swapped per episode; prints the median episode time of each, the
 difference, the pictures' bytes per episode, and checks that the records are the same (timings aside).
 
@@ -16,7 +16,7 @@ import time
 
 from benchmarks.heldout import DEFAULT_GROUNDER
 from hifics_sim.bench.plan import Episode, episode_seed
-from hifics_sim.bench.worker import EpisodeServer
+from hifics_sim.bench.worker import EpisodeRunner
 
 CATEGORIES = ("fruit", "soda can", "food container", "spray bottle", "hardware")
 
@@ -29,7 +29,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=10)
     args = parser.parse_args()
     servers = {
-        mode: EpisodeServer(views=args.views, image_size=(640, 480), save_episodes=mode) for mode in ("all", "none")
+        mode: EpisodeRunner(views=args.views, image_size=(640, 480), save_episodes=mode) for mode in ("all", "none")
     }
     seconds: dict[str, list[float]] = {mode: [] for mode in servers}
     sizes, same = [], True

@@ -21,7 +21,7 @@ from pathlib import Path
 from assets import CATEGORIES, SPLITS
 from assets.packs import load_packs, pack_paths
 from grasping.planners import DEFAULT_PLANNER, available_grasp_planners
-from hifics_sim.argtypes import non_negative_int, positive_float, positive_int, scene_level
+from hifics_sim.argtypes import add_object_pack_option, non_negative_int, positive_float, positive_int, scene_level
 from hifics_sim.bench.episode_files import SAVE_EPISODES
 from hifics_sim.bench.errors import BenchError, OutputWriteError
 from hifics_sim.bench.plan import (
@@ -51,7 +51,6 @@ from hifics_sim.bench.server import DEFAULT_BATCH_SIZE
 from hifics_sim.bench.summary import grounder_sections
 from hifics_sim.bench.text import printable
 from hifics_sim.bench.worker import STOPPED_ERROR
-from hifics_sim.cli import add_object_pack_option
 from hifics_sim.conditions import Conditions, parse_assignments
 from scenes.attributes import POSITION_FRAMES
 from scenes.language import PHRASINGS

@@ -26,7 +26,7 @@ from hifics_sim.bench.worker import (
     STOPPED_ERROR,
     TIMEOUT_ERROR,
     WORKER_DIED_ERROR,
-    EpisodeServer,
+    EpisodeRunner,
     error_record,
     worker_environment,
 )
@@ -42,7 +42,7 @@ class Event:
     """What a worker reports: ``started`` (setup done), ``done`` (record, files, details) or ``dead`` (message).
 
     ``files`` maps paths under the run's folder to the bytes the episode wrote there (its clip, its
-    pictures); ``details`` is the traceback of an episode that raised (``EpisodeServer.run``), else "".
+    pictures); ``details`` is the traceback of an episode that raised (``EpisodeRunner.run``), else "".
     """
 
     kind: str
@@ -131,8 +131,8 @@ def supervise(
 # -- local processes --------------------------------------------------------------------------
 
 
-def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, server: dict[str, Any]) -> None:
-    server = EpisodeServer(**server)
+def _run_episodes(tasks: multiprocessing.Queue, events: multiprocessing.Queue, runner_kwargs: dict[str, Any]) -> None:
+    runner = EpisodeRunner(**runner_kwargs)
     parent = multiprocessing.parent_process()
     try:
         while True:
@@ -146,24 +146,26 @@ def _serve(tasks: multiprocessing.Queue, events: multiprocessing.Queue, server: 
                 return
             episode, video, check = task
             started = functools.partial(events.put, ("started",))
-            record, files, details = server.run(episode, video, started, check_determinism=check)
+            record, files, details = runner.run(episode, video, started, check_determinism=check)
             events.put(("done", record, files, details))
     finally:
-        server.close()
+        runner.close()
 
 
 class LocalWorker:
     """A spawned process holding its own env and grounders (spawn: no GL or torch state inherited).
 
-    ``server`` holds ``EpisodeServer``'s keyword arguments (``threads`` among them).
+    ``runner_kwargs`` holds ``EpisodeRunner``'s keyword arguments (``threads`` among them).
     """
 
-    def __init__(self, server: dict[str, Any]) -> None:
+    def __init__(self, runner_kwargs: dict[str, Any]) -> None:
         context = multiprocessing.get_context("spawn")
         self._tasks = context.Queue()
         self._events = context.Queue()
-        threads = server.get("threads", 1)
-        self._process = context.Process(target=_serve, args=(self._tasks, self._events, server), daemon=True)
+        threads = runner_kwargs.get("threads", 1)
+        self._process = context.Process(
+            target=_run_episodes, args=(self._tasks, self._events, runner_kwargs), daemon=True
+        )
         # A spawned child copies os.environ at start, before it imports numpy or makes a GL context.
         extra = worker_environment(threads)
         os.environ.update(extra)
@@ -213,18 +215,18 @@ class LocalWorker:
 
 
 class RayWorker:
-    """An ``EpisodeServer`` as a Ray actor (1 CPU), on any node of the cluster ``ray.init`` joined.
+    """An ``EpisodeRunner`` as a Ray actor (1 CPU), on any node of the cluster ``ray.init`` joined.
 
-    ``server`` holds ``EpisodeServer``'s keyword arguments (``threads`` among them).
+    ``runner_kwargs`` holds ``EpisodeRunner``'s keyword arguments (``threads`` among them).
     """
 
-    def __init__(self, server: dict[str, Any]) -> None:
+    def __init__(self, runner_kwargs: dict[str, Any]) -> None:
         import ray
 
         self._ray = ray
-        actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeServer)
-        runtime_env = {"env_vars": worker_environment(server.get("threads", 1))}
-        self._actor = actor_class.options(runtime_env=runtime_env).remote(**server)
+        actor_class = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0)(EpisodeRunner)
+        runtime_env = {"env_vars": worker_environment(runner_kwargs.get("threads", 1))}
+        self._actor = actor_class.options(runtime_env=runtime_env).remote(**runner_kwargs)
         self._prepare = self._run = None
 
     def submit(self, episode: Episode, video: bool, check_determinism: bool = False) -> None:

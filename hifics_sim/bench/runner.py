@@ -416,7 +416,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
     """Execute ``todo`` on the chosen backend; returns the number of workers used."""
     if not todo:
         return 0
-    server = {
+    runner_kwargs = {
         "views": config.views,
         "image_size": tuple(config.image_size),
         "object_packs": tuple(folder for folder, _ in config.object_packs),
@@ -433,7 +433,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         with _grounder_servers(config, execution, threads) as served:
             supervise(
                 todo,
-                lambda: LocalWorker({**server, "threads": threads, "served": served}),
+                lambda: LocalWorker({**runner_kwargs, "threads": threads, "served": served}),
                 workers,
                 config.views,
                 execution.timeout_s,
@@ -454,7 +454,7 @@ def _run(todo, config: BenchConfig, execution: Execution, video_keys, check_keys
         workers = min(execution.workers or cpus, cpus)
         supervise(
             todo,
-            lambda: RayWorker({**server, "threads": 1}),
+            lambda: RayWorker({**runner_kwargs, "threads": 1}),
             workers,
             config.views,
             execution.timeout_s,

@@ -43,8 +43,7 @@ import numpy as np
 
 from grounding.base import check_batch, check_mask, grounder_name, uses_ground_truth
 from hifics_sim.bench.errors import BenchError
-from hifics_sim.bench.text import printable
-from hifics_sim.bench.worker import describe, format_traceback
+from hifics_sim.bench.text import describe, format_traceback, printable
 
 DEFAULT_BATCH_SIZE = 16
 DEFAULT_MAX_WAIT_S = 0.005

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import html
 import re
+import traceback
 
 # C0 and C1 control characters but newline and tab: ESC starts terminal sequences ("\x1b[2J" clears the
 # screen), CR overwrites a line, and none of them belongs in HTML or markdown.
@@ -36,3 +37,16 @@ def one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
     ``limit`` characters."""
     flat = " ".join(printable(text).split())
     return flat if len(flat) <= limit else flat[: limit - 1] + "…"
+
+
+def describe(error: BaseException) -> str:
+    """'ClassName: message' for any exception, even one whose ``__str__`` raises."""
+    try:
+        message = str(error)
+    except Exception as failure:
+        message = f"<str() of the exception raised {type(failure).__name__}>"
+    return printable(f"{type(error).__name__}: {message}")
+
+
+def format_traceback() -> str:
+    return printable(traceback.format_exc())

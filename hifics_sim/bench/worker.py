@@ -1,6 +1,6 @@
 """Worker side of a run: one env and one grounder per name per process, an episode in, a record out.
 
-A record is the JSON-ready line results.jsonl holds for one finished episode. ``EpisodeServer`` is
+A record is the JSON-ready line results.jsonl holds for one finished episode. ``EpisodeRunner`` is
 what a local worker process or a Ray actor runs; an exception inside an episode becomes an error
 record (its one-line message and type; the full traceback travels beside it, for errors.log) and
 the server stays usable.
@@ -12,13 +12,12 @@ import contextlib
 import json
 import os
 import sys
-import traceback
 from collections.abc import Callable
 from typing import Any
 
 from hifics_sim.bench.plan import Episode
 from hifics_sim.bench.record import EpisodeRecord
-from hifics_sim.bench.text import printable
+from hifics_sim.bench.text import describe, format_traceback
 
 # ``error_type`` of the failures that are not an exception raised inside the episode: past the
 # timeout, a dead worker, and an episode not run because its grounder was stopped (``--max-errors``).
@@ -52,19 +51,6 @@ def worker_environment(threads: int) -> dict[str, str]:
     return {name: value for name, value in limits.items() if name not in os.environ}
 
 
-def describe(error: BaseException) -> str:
-    """'ClassName: message' for any exception, even one whose ``__str__`` raises."""
-    try:
-        message = str(error)
-    except Exception as failure:
-        message = f"<str() of the exception raised {type(failure).__name__}>"
-    return printable(f"{type(error).__name__}: {message}")
-
-
-def format_traceback() -> str:
-    return printable(traceback.format_exc())
-
-
 def error_record(episode: Episode, views: int, message: str, error_type: str) -> dict[str, Any]:
     """The results.jsonl object of an episode that did not finish (``EpisodeRecord.error_record``): scored
     SA = GA = 0, the reason on one line in ``error``; ``error_type`` is the exception's class name,
@@ -72,7 +58,7 @@ def error_record(episode: Episode, views: int, message: str, error_type: str) ->
     return EpisodeRecord.error_record(episode, views, message, error_type).to_json()
 
 
-class EpisodeServer:
+class EpisodeRunner:
     """Runs episodes in this process, reusing the env (compiled model, renderer) and loaded grounders.
 
     ``threads`` caps torch's threads so that N workers on N cores do not oversubscribe them; the
