@@ -7,7 +7,8 @@ import pytest
 from test_bench import SMALL, record
 
 from hifics_sim.bench import BenchConfig, Execution, build_summary, plan_episodes, run_benchmark
-from hifics_sim.bench.cli import build_parser, config_from_args, console_summary
+from hifics_sim.bench.cli import build_parser, config_from_args
+from hifics_sim.bench.console import console_summary
 from hifics_sim.bench.plan import record_key
 from hifics_sim.bench.tables import table_markdown
 

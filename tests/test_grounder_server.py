@@ -15,7 +15,8 @@ from grounding.base import BaseGrounder
 from hifics_sim.bench import BenchConfig, Execution, read_results, run_benchmark
 from hifics_sim.bench import runner as runner_module
 from hifics_sim.bench.cli import build_parser
-from hifics_sim.bench.server import GrounderServer, GrounderServerError, ServedGrounder, grounder_servers
+from hifics_sim.bench.served_grounder import GrounderServerError, ServedGrounder
+from hifics_sim.bench.server import GrounderServer, grounder_servers
 
 SMALL = (160, 120)
 MARKER_ENV = "HIFICS_TEST_SERVER_DIR"

@@ -166,7 +166,7 @@ class EpisodeRunner:
                 position_frame=self.position_frame,
             )
         if grounder in self.served:
-            from hifics_sim.bench.server import ServedGrounder
+            from hifics_sim.bench.served_grounder import ServedGrounder
 
             self._grounders[grounder] = ServedGrounder(self.served[grounder])
         else:
