@@ -19,6 +19,7 @@ from test_report_pages import chunk_cards
 from hifics_sim.bench import BenchConfig, Execution, run_benchmark
 from hifics_sim.bench.cli import main
 from hifics_sim.bench.errors import BenchError
+from hifics_sim.bench.record import EpisodeRecord
 from hifics_sim.bench.results import read_results, run_lock
 from hifics_sim.bench.runner import prepare_output
 from hifics_sim.bench.text import printable
@@ -223,7 +224,7 @@ def test_a_folder_whose_run_has_no_episode_is_reused_for_its_config_only(tmp_pat
     (tmp_path / "results.jsonl").write_text(json.dumps(record) + "\n")
     with pytest.raises(BenchError, match="already holds a run; pass --resume"):
         prepare_output(tmp_path, config, resume=False)
-    assert prepare_output(tmp_path, config, resume=True) == [record]
+    assert prepare_output(tmp_path, config, resume=True) == [EpisodeRecord.from_json(record).to_json()]
 
 
 def test_a_full_disk_while_rebuilding_a_report_says_to_rebuild_it_again(tmp_path, capsys, monkeypatch):

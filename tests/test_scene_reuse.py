@@ -170,8 +170,9 @@ class FakeWorker:
         if episode.key in self.dies_on:
             self.events.extend([Event("started"), Event("dead", message="worker process died (exit code 3)")])
             return
-        fields_ = ("grounder", "planner", "conditions", "split", "level", "category", "index")
+        fields_ = ("grounder", "planner", "conditions", "split", "level", "category", "index", "phrasing")
         record = {**{name: getattr(episode, name) for name in fields_}, "error_type": None}
+        record["target_present"] = episode.target == "present"
         self.events.extend([Event("started"), Event("done", record=record)])
 
     def poll(self) -> Event | None:
