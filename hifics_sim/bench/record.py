@@ -130,8 +130,9 @@ class EpisodeRecord:
         return record
 
     def to_json(self) -> dict[str, Any]:
-        """The results.jsonl object (``deterministic`` only where it was checked)."""
-        data = asdict(self)
+        """The results.jsonl object (``deterministic`` only where it was checked). Its lists and dicts are the
+        record's own, not copies: ``read_results`` makes one per line, and a deep copy tripled its time."""
+        data = {name: getattr(self, name) for name in _FIELD_NAMES}
         if data["deterministic"] is None:
             del data["deterministic"]
         return data
@@ -143,6 +144,9 @@ class EpisodeRecord:
             self.grounder, self.planner, self.conditions, self.split, self.level, self.category, self.index,
             self.phrasing, "present" if self.target_present else "absent",
         )  # fmt: skip
+
+
+_FIELD_NAMES = tuple(f.name for f in fields(EpisodeRecord))
 
 
 def _episode_fields(episode: Episode, views: int) -> dict[str, Any]:
